@@ -1,0 +1,61 @@
+cmake_minimum_required(VERSION 3.16)
+project(crane3d VERSION 0.1.0 LANGUAGES CXX)
+
+# Tests, benchmarks and examples only when crane3d is the project being built,
+# never when it is pulled into another build with add_subdirectory.
+if(CMAKE_SOURCE_DIR STREQUAL PROJECT_SOURCE_DIR)
+  set(CRANE3D_TOP_LEVEL ON)
+else()
+  set(CRANE3D_TOP_LEVEL OFF)
+endif()
+option(CRANE3D_BUILD_TESTS "Build the Catch2 tests" ${CRANE3D_TOP_LEVEL})
+option(CRANE3D_BUILD_BENCH "Build the Google Benchmark suite" ${CRANE3D_TOP_LEVEL})
+option(CRANE3D_BUILD_APPS "Build the programs under src/" ${CRANE3D_TOP_LEVEL})
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+
+# --- the header-only core -----------------------------------------------------------
+add_library(crane3d INTERFACE)
+add_library(crane3d::crane3d ALIAS crane3d)
+target_include_directories(crane3d INTERFACE
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(crane3d INTERFACE Eigen3::Eigen)
+target_compile_features(crane3d INTERFACE cxx_std_17)
+
+# Warnings for this project's own targets (not imposed on consumers).
+add_library(crane3d_warnings INTERFACE)
+target_compile_options(crane3d_warnings INTERFACE
+  $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion>)
+
+install(DIRECTORY include/crane3d DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(TARGETS crane3d EXPORT crane3dTargets)
+set(CRANE3D_CMAKE_DIR ${CMAKE_INSTALL_DATADIR}/cmake/crane3d)
+install(EXPORT crane3dTargets NAMESPACE crane3d:: DESTINATION ${CRANE3D_CMAKE_DIR})
+configure_package_config_file(cmake/crane3dConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/crane3dConfig.cmake
+  INSTALL_DESTINATION ${CRANE3D_CMAKE_DIR})
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/crane3dConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion ARCH_INDEPENDENT)
+install(FILES
+  ${CMAKE_CURRENT_BINARY_DIR}/crane3dConfig.cmake
+  ${CMAKE_CURRENT_BINARY_DIR}/crane3dConfigVersion.cmake
+  DESTINATION ${CRANE3D_CMAKE_DIR})
+
+if(CRANE3D_BUILD_APPS)
+  add_subdirectory(src)
+endif()
+if(CRANE3D_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(CRANE3D_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,459 @@
+// crane3d: state equations of the 3D overhead crane and their analytic derivatives.
+//
+// State (31)   x = [x_M, y_M, a_x, a_y, xdot_M, ydot_M, adot_x, adot_y]
+// Control (31) u = [u_x, u_y]     (forces [N]; normalised motor signals with an actuator)
+//
+// With s3 = sin x3, c3 = cos x3, s4 = sin x4, c4 = cos x4 and (34)
+//   S = sqrt(s3^2 + s4^2) = sin(a),  T = sqrt(1 - s3^2 - s4^2) = cos(a),
+//   A1 = u_x + m g s3 T + b_x(x5),   B1 = m s3 S,   C1 = m_C + m_F,
+//   A2 = u_y + m g s4 T + b_y(x6),   B2 = m s4 S,   C2 = m_C,
+// the cart accelerations X = xddot_M, Y = yddot_M solve (18)
+//   A1 + B1 R = C1 X,  A2 + B2 R = C2 Y,  R = sqrt(X^2 + Y^2).
+// R is the non-negative root of the quadratic (23), multiplied by C1^2 C2^2:
+//   P(R) = D R^2 - 2 N1 R + K = 0,        with (48)
+//   N1 = -(A1 B1 C2^2 + A2 B2 C1^2),  K = A1^2 C2^2 + A2^2 C1^2,
+//   N2 = K - (A1 B2 - A2 B1)^2,       D = B1^2 C2^2 + B2^2 C1^2 - C1^2 C2^2,
+//   R0 = (N1 - C1 C2 sqrt(N2)) / D    (28) corrected: the printed root lacks C1 C2,
+// evaluated without cancellation as K / (N1 + C1 C2 sqrt(N2)) when N1 > 0. Then (29)
+//   X = (A1 + B1 R0) / C1,  Y = (A2 + B2 R0) / C2
+// and (32)-(33)
+//   F = [x5, x6, x7, x8, X, Y,
+//        x7^2 tan x3 - X / (l c3) - tan x3 (g T + S R0) / l,
+//        x8^2 tan x4 - Y / (l c4) - tan x4 (g T + S R0) / l].
+//
+// Domain: |x3|, |x4| < pi/2, s3^2 + s4^2 < 1, D < 0 (then N2 >= 0 and the root is
+// unique). See docs/model.md and docs/seed-errata.md.
+#pragma once
+
+#include <cmath>
+
+#include <Eigen/Core>
+
+#include "crane3d/errors.hpp"
+#include "crane3d/params.hpp"
+
+namespace crane3d {
+
+template <typename Scalar>
+using StateTpl = Eigen::Matrix<Scalar, kNx, 1>;
+template <typename Scalar>
+using ControlTpl = Eigen::Matrix<Scalar, kNu, 1>;
+
+// Workspace of one evaluation: the outputs and the intermediates that calc() leaves for
+// calcDiff(). Preallocated, fixed-size, no heap. One Data per thread.
+template <typename Scalar>
+struct CraneDataTpl {
+  EIGEN_MAKE_ALIGNED_OPERATOR_NEW
+
+  StateTpl<Scalar> f;                           // F(x, u)
+  Eigen::Matrix<Scalar, kNx, kNx> df_dx;        // dF/dx (calcDiff)
+  Eigen::Matrix<Scalar, kNx, kNu> df_du;        // dF/du (calcDiff)
+  Eigen::Matrix<Scalar, kNx, kNp> df_dp;        // dF/dp (calcDiffParams)
+
+  // Intermediates, named as in the seed.
+  Scalar s3, c3, s4, c4, tan3, tan4;  // sin, cos, tan of the rope angles
+  Scalar S, T;                        // (34)
+  Scalar A1, A2, B1, B2;              // (34)
+  Scalar N1, N2, sqrtN2, D, K;        // (48), K: constant term of (23) times C1^2 C2^2
+  Scalar R, X, Y;                     // (28), (29)
+  Scalar G;                           // g T + S R, the bracket of (33)
+  Scalar th_x, th_y;                  // tanh(v / v_eps) per axis (0 when unused)
+  Scalar dfx_dv, dfy_dv;              // d(u_force + b)/dv per axis
+  Scalar dfx_du, dfy_du;              // d(u_force)/du per axis (1 without actuator)
+
+  CraneDataTpl() {
+    // The structural part of the Jacobians never changes: calcDiff writes only the rest.
+    f.setZero();
+    df_dx.setZero();
+    df_dx.template topRightCorner<4, 4>().setIdentity();  // (32): xdot_1..4 = x5..8
+    df_du.setZero();
+    df_dp.setZero();
+  }
+};
+
+template <typename Scalar>
+class CraneModelTpl {
+ public:
+  using Params = ParamsTpl<Scalar>;
+  using Data = CraneDataTpl<Scalar>;
+  using State = StateTpl<Scalar>;
+  using Control = ControlTpl<Scalar>;
+  using MatrixXX = Eigen::Matrix<Scalar, kNx, kNx>;
+  using MatrixXU = Eigen::Matrix<Scalar, kNx, kNu>;
+  using MatrixXP = Eigen::Matrix<Scalar, kNx, kNp>;
+
+  // Throws ParameterError if p is invalid.
+  explicit CraneModelTpl(const Params& p = Params()) { setParams(p); }
+
+  const Params& params() const noexcept { return p_; }
+  void setParams(const Params& p) {
+    validateParams(p);
+    p_ = p;
+    C1_ = p_.m_cart + p_.m_bridge;
+    C2_ = p_.m_cart;
+    if (p_.actuator) {
+      C1_ += p_.inertia_x;
+      C2_ += p_.inertia_y;
+    }
+    mg_ = p_.m_load * p_.g;
+  }
+
+  template <typename NewScalar>
+  CraneModelTpl<NewScalar> cast() const {
+    return CraneModelTpl<NewScalar>(p_.template cast<NewScalar>());
+  }
+
+  // Effective moving masses of (18): C1 = m_C + m_F (+ inertia_x), C2 = m_C (+ inertia_y).
+  const Scalar& C1() const noexcept { return C1_; }
+  const Scalar& C2() const noexcept { return C2_; }
+
+  // ---------------------------------------------------------------------------------
+  // F(x, u) into d.f, plus the intermediates calcDiff needs.
+  // Precondition (unchecked, for speed): x, u finite and inside the domain above. Outside
+  // it the result is NaN or meaningless; use tryCalc / calcChecked when unsure.
+  template <class DX, class DU>
+  void calc(Data& d, const Eigen::MatrixBase<DX>& x, const Eigen::MatrixBase<DU>& u) const {
+    EIGEN_STATIC_ASSERT_VECTOR_SPECIFIC_SIZE(DX, kNx);
+    EIGEN_STATIC_ASSERT_VECTOR_SPECIFIC_SIZE(DU, kNu);
+    using std::cos;
+    using std::sin;
+    using std::sqrt;
+    d.s3 = sin(x[2]);
+    d.c3 = cos(x[2]);
+    d.s4 = sin(x[3]);
+    d.c4 = cos(x[3]);
+    const Scalar ss = d.s3 * d.s3 + d.s4 * d.s4;
+    d.S = sqrt(ss);               // (34), sin(alpha) by (5)
+    d.T = sqrt(Scalar(1) - ss);   // (34), cos(alpha)
+    d.tan3 = d.s3 / d.c3;
+    d.tan4 = d.s4 / d.c4;
+
+    const Scalar fx = axisForce(x[4], u[0], p_.c_x, p_.fc_x, p_.gain_x, p_.emf_x,
+                                p_.rotor_fc_x, d.th_x, d.dfx_dv, d.dfx_du);
+    const Scalar fy = axisForce(x[5], u[1], p_.c_y, p_.fc_y, p_.gain_y, p_.emf_y,
+                                p_.rotor_fc_y, d.th_y, d.dfy_dv, d.dfy_du);
+    d.A1 = fx + mg_ * d.s3 * d.T;
+    d.A2 = fy + mg_ * d.s4 * d.T;
+    d.B1 = p_.m_load * d.s3 * d.S;
+    d.B2 = p_.m_load * d.s4 * d.S;
+
+    const Scalar C1sq = C1_ * C1_, C2sq = C2_ * C2_;
+    d.N1 = -(d.A1 * d.B1 * C2sq + d.A2 * d.B2 * C1sq);
+    d.K = d.A1 * d.A1 * C2sq + d.A2 * d.A2 * C1sq;
+    const Scalar E = d.A1 * d.B2 - d.A2 * d.B1;
+    d.N2 = d.K - E * E;
+    d.D = d.B1 * d.B1 * C2sq + d.B2 * d.B2 * C1sq - C1sq * C2sq;
+    d.sqrtN2 = sqrt(d.N2);
+    const Scalar q = C1_ * C2_ * d.sqrtN2;
+    // Both branches are the same root (their product form is Vieta's); each is the one
+    // that adds numbers of equal sign, so neither cancels.
+    d.R = (d.N1 <= Scalar(0)) ? Scalar((d.N1 - q) / d.D) : Scalar(d.K / (d.N1 + q));
+    d.X = (d.A1 + d.B1 * d.R) / C1_;  // (29)
+    d.Y = (d.A2 + d.B2 * d.R) / C2_;
+    d.G = p_.g * d.T + d.S * d.R;
+
+    const Scalar l = p_.rope_length;
+    d.f[0] = x[4];  // (32)
+    d.f[1] = x[5];
+    d.f[2] = x[6];
+    d.f[3] = x[7];
+    d.f[4] = d.X;
+    d.f[5] = d.Y;
+    // (33), written as (16)/(17): one division per row
+    d.f[6] = (l * x[6] * x[6] * d.s3 - d.X - d.s3 * d.G) / (l * d.c3);
+    d.f[7] = (l * x[7] * x[7] * d.s4 - d.Y - d.s4 * d.G) / (l * d.c4);
+  }
+
+  // dF/dx into d.df_dx and dF/du into d.df_du. Precondition: calc(d, x, u) ran last.
+  //
+  // This is (35)-(44) with dR0 obtained by differentiating P(R0) = 0 implicitly, which
+  // is the corrected (49)-(50) in a form that needs no 1/D^2:
+  //   dR0 = (C2 X (dA1 + R0 dB1) + C1 Y (dA2 + R0 dB2)) / sqrt(N2).
+  // Where printed expressions are 0/0 the limits are used: at S = 0 the factors s_i dS
+  // vanish (|s_i s_j| / S <= S); at R0 = 0 (X = Y = 0, so sqrt(N2) = 0) dR0 is taken as
+  // 0. At rest (S = 0 too) that is the exact derivative; off rest with X = Y = 0 and
+  // S > 0, F has a kink in u (R0 = |.|-like) and this is its symmetric generalised
+  // derivative.
+  template <class DX, class DU>
+  void calcDiff(Data& d, const Eigen::MatrixBase<DX>& x, const Eigen::MatrixBase<DU>& u) const {
+    EIGEN_STATIC_ASSERT_VECTOR_SPECIFIC_SIZE(DX, kNx);
+    EIGEN_STATIC_ASSERT_VECTOR_SPECIFIC_SIZE(DU, kNu);
+    (void)u;
+    const Scalar m = p_.m_load;
+    const Scalar l = p_.rope_length;
+    const Scalar zero(0);
+    // (43), (44)
+    const Scalar invS = (d.S > zero) ? Scalar(Scalar(1) / d.S) : zero;
+    const Scalar S_3 = d.s3 * d.c3 * invS, S_4 = d.s4 * d.c4 * invS;
+    const Scalar invT = Scalar(1) / d.T;
+    const Scalar T_3 = -d.s3 * d.c3 * invT, T_4 = -d.s4 * d.c4 * invT;
+    // (37)-(42): the non-zero partials of A and B in x3, x4, x5, x6, u
+    const Scalar A1_3 = mg_ * (d.c3 * d.T + d.s3 * T_3), A1_4 = mg_ * d.s3 * T_4;
+    const Scalar A2_3 = mg_ * d.s4 * T_3, A2_4 = mg_ * (d.c4 * d.T + d.s4 * T_4);
+    const Scalar B1_3 = m * (d.c3 * d.S + d.s3 * S_3), B1_4 = m * d.s3 * S_4;
+    const Scalar B2_3 = m * d.s4 * S_3, B2_4 = m * (d.c4 * d.S + d.s4 * S_4);
+    // corrected (49)
+    const Scalar invQ = (d.sqrtN2 > zero) ? Scalar(Scalar(1) / d.sqrtN2) : zero;
+    const Scalar k1 = C2_ * d.X * invQ, k2 = C1_ * d.Y * invQ;
+    const Scalar R = d.R;
+    const Scalar R_3 = k1 * (A1_3 + R * B1_3) + k2 * (A2_3 + R * B2_3);
+    const Scalar R_4 = k1 * (A1_4 + R * B1_4) + k2 * (A2_4 + R * B2_4);
+    const Scalar R_5 = k1 * d.dfx_dv, R_6 = k2 * d.dfy_dv;
+    const Scalar R_u1 = k1 * d.dfx_du, R_u2 = k2 * d.dfy_du;
+    // (36)
+    const Scalar iC1 = Scalar(1) / C1_, iC2 = Scalar(1) / C2_;
+    const Scalar X_3 = (A1_3 + R * B1_3 + d.B1 * R_3) * iC1;
+    const Scalar X_4 = (A1_4 + R * B1_4 + d.B1 * R_4) * iC1;
+    const Scalar X_5 = (d.dfx_dv + d.B1 * R_5) * iC1;
+    const Scalar X_6 = d.B1 * R_6 * iC1;
+    const Scalar X_u1 = (d.dfx_du + d.B1 * R_u1) * iC1;
+    const Scalar X_u2 = d.B1 * R_u2 * iC1;
+    const Scalar Y_3 = (A2_3 + R * B2_3 + d.B2 * R_3) * iC2;
+    const Scalar Y_4 = (A2_4 + R * B2_4 + d.B2 * R_4) * iC2;
+    const Scalar Y_5 = d.B2 * R_5 * iC2;
+    const Scalar Y_6 = (d.dfy_dv + d.B2 * R_6) * iC2;
+    const Scalar Y_u1 = d.B2 * R_u1 * iC2;
+    const Scalar Y_u2 = (d.dfy_du + d.B2 * R_u2) * iC2;
+    // derivatives of G = g T + S R0 (the bracket of (33))
+    const Scalar G_3 = p_.g * T_3 + S_3 * R + d.S * R_3;
+    const Scalar G_4 = p_.g * T_4 + S_4 * R + d.S * R_4;
+    const Scalar G_5 = d.S * R_5, G_6 = d.S * R_6, G_u1 = d.S * R_u1, G_u2 = d.S * R_u2;
+
+    auto& J = d.df_dx;
+    J(4, 2) = X_3;
+    J(4, 3) = X_4;
+    J(4, 4) = X_5;
+    J(4, 5) = X_6;
+    J(5, 2) = Y_3;
+    J(5, 3) = Y_4;
+    J(5, 4) = Y_5;
+    J(5, 5) = Y_6;
+    // (35): row 7 = -(X_j + s3 G_j) / (l c3) for j != 3, plus the explicit x3 and x7 terms
+    const Scalar i7 = Scalar(1) / (l * d.c3), i8 = Scalar(1) / (l * d.c4);
+    const Scalar w7 = x[6] * x[6], w8 = x[7] * x[7];
+    // d/dx3 of (l x7^2 s3 - X - s3 G) / (l c3); the quotient's second part is f7 tan3.
+    J(6, 2) = (l * w7 * d.c3 - X_3 - d.c3 * d.G - d.s3 * G_3) * i7 + d.f[6] * d.tan3;
+    J(6, 3) = -(X_4 + d.s3 * G_4) * i7;
+    J(6, 4) = -(X_5 + d.s3 * G_5) * i7;
+    J(6, 5) = -(X_6 + d.s3 * G_6) * i7;
+    J(6, 6) = Scalar(2) * x[6] * d.tan3;
+    J(7, 2) = -(Y_3 + d.s4 * G_3) * i8;
+    J(7, 3) = (l * w8 * d.c4 - Y_4 - d.c4 * d.G - d.s4 * G_4) * i8 + d.f[7] * d.tan4;
+    J(7, 4) = -(Y_5 + d.s4 * G_5) * i8;
+    J(7, 5) = -(Y_6 + d.s4 * G_6) * i8;
+    J(7, 7) = Scalar(2) * x[7] * d.tan4;
+
+    auto& Ju = d.df_du;
+    Ju(4, 0) = X_u1;
+    Ju(4, 1) = X_u2;
+    Ju(5, 0) = Y_u1;
+    Ju(5, 1) = Y_u2;
+    Ju(6, 0) = -(X_u1 + d.s3 * G_u1) * i7;
+    Ju(6, 1) = -(X_u2 + d.s3 * G_u2) * i7;
+    Ju(7, 0) = -(Y_u1 + d.s4 * G_u1) * i8;
+    Ju(7, 1) = -(Y_u2 + d.s4 * G_u2) * i8;
+  }
+
+  // dF/dp into d.df_dp (columns in ParamIndex order). Precondition: calc(d, x, u) ran last.
+  // The parameters enter through A, B (m_load, friction, actuator), C1, C2 (masses,
+  // reflected inertia) and l; dR0 follows from P(R0) = 0 as in calcDiff, now with
+  //   dP/dC1 = -2 C1 C2^2 X^2,  dP/dC2 = -2 C1^2 C2 Y^2.
+  template <class DX, class DU>
+  void calcDiffParams(Data& d, const Eigen::MatrixBase<DX>& x,
+                      const Eigen::MatrixBase<DU>& u) const {
+    EIGEN_STATIC_ASSERT_VECTOR_SPECIFIC_SIZE(DX, kNx);
+    EIGEN_STATIC_ASSERT_VECTOR_SPECIFIC_SIZE(DU, kNu);
+    using Row = Eigen::Matrix<Scalar, 1, kNp>;
+    Row dA1 = Row::Zero(), dA2 = Row::Zero(), dB1 = Row::Zero(), dB2 = Row::Zero();
+    Row dC1 = Row::Zero(), dC2 = Row::Zero();
+    const Scalar vx = x[4], vy = x[5];
+    dA1[kMLoad] = p_.g * d.s3 * d.T;
+    dA2[kMLoad] = p_.g * d.s4 * d.T;
+    dB1[kMLoad] = d.s3 * d.S;
+    dB2[kMLoad] = d.s4 * d.S;
+    if (p_.friction != FrictionKind::none) {
+      dA1[kCx] = -vx;
+      dA2[kCy] = -vy;
+    }
+    if (p_.friction == FrictionKind::coulomb_viscous) {
+      dA1[kFcx] = -d.th_x;
+      dA2[kFcy] = -d.th_y;
+    }
+    dC1[kMCart] = Scalar(1);
+    dC1[kMBridge] = Scalar(1);
+    dC2[kMCart] = Scalar(1);
+    if (p_.actuator) {
+      dA1[kGainX] = u[0];
+      dA2[kGainY] = u[1];
+      dA1[kEmfX] = -vx;
+      dA2[kEmfY] = -vy;
+      dA1[kRotorFcX] = -d.th_x;
+      dA2[kRotorFcY] = -d.th_y;
+      dC1[kInertiaX] = Scalar(1);
+      dC2[kInertiaY] = Scalar(1);
+    }
+    const Scalar zero(0);
+    const Scalar invQ = (d.sqrtN2 > zero) ? Scalar(Scalar(1) / d.sqrtN2) : zero;
+    const Row e1 = dA1 + d.R * dB1 - d.X * dC1;  // C1 dX - B1 dR
+    const Row e2 = dA2 + d.R * dB2 - d.Y * dC2;
+    const Row dR = (C2_ * d.X * invQ) * e1 + (C1_ * d.Y * invQ) * e2;
+    const Row dX = (e1 + d.B1 * dR) / C1_;
+    const Row dY = (e2 + d.B2 * dR) / C2_;
+    const Row dG = d.S * dR;
+    const Scalar l = p_.rope_length;
+    const Scalar i7 = Scalar(1) / (l * d.c3), i8 = Scalar(1) / (l * d.c4);
+    d.df_dp.row(4) = dX;
+    d.df_dp.row(5) = dY;
+    d.df_dp.row(6) = -(dX + d.s3 * dG) * i7;
+    d.df_dp.row(7) = -(dY + d.s4 * dG) * i8;
+    // l enters (33) only through 1/l: d/dl of -(X + s3 G)/(l c3) is (X + s3 G)/(l^2 c3).
+    d.df_dp(6, kRopeLength) = (d.X + d.s3 * d.G) * i7 / l;
+    d.df_dp(7, kRopeLength) = (d.Y + d.s4 * d.G) * i8 / l;
+  }
+
+  // ---------------------------------------------------------------------------------
+  // Adjoint right-hand side for a running cost g(x, u):
+  //   lam_dot = -(dF/dx)^T lam - (dg/dx)^T.
+  // Precondition: calcDiff(d, x, u) ran last.
+  template <class DL, class DG, class DO>
+  void adjointRhs(const Data& d, const Eigen::MatrixBase<DL>& lam,
+                  const Eigen::MatrixBase<DG>& dg_dx, const Eigen::MatrixBase<DO>& lam_dot) const {
+    Eigen::MatrixBase<DO>& out = const_cast<Eigen::MatrixBase<DO>&>(lam_dot);
+    out.noalias() = -(d.df_dx.transpose() * lam);
+    out -= dg_dx;
+  }
+
+  // Density of the control gradient: (dF/du)^T lam + (dg/du)^T, integrated over an
+  // interval it gives dJ/dU_k. Precondition: calcDiff(d, x, u) ran last.
+  template <class DL, class DG>
+  Control controlGradientDensity(const Data& d, const Eigen::MatrixBase<DL>& lam,
+                                 const Eigen::MatrixBase<DG>& dg_du) const {
+    return d.df_du.transpose() * lam + dg_du;
+  }
+
+  // ---------------------------------------------------------------------------------
+  // Checked entry points. They never produce NaN: an (x, u) outside the domain is
+  // reported, with the offending values, instead of evaluated.
+  template <class DX, class DU>
+  DomainStatus checkInputs(const Eigen::MatrixBase<DX>& x,
+                           const Eigen::MatrixBase<DU>& u) const noexcept {
+    DomainStatus st;
+    for (int i = 0; i < kNx; ++i) {
+      const double v = valueOf(x[i]);
+      if (!std::isfinite(v)) return fail(DomainCondition::non_finite_state, i, v);
+    }
+    for (int i = 0; i < kNu; ++i) {
+      const double v = valueOf(u[i]);
+      if (!std::isfinite(v)) return fail(DomainCondition::non_finite_control, i, v);
+    }
+    const double ax = valueOf(x[2]), ay = valueOf(x[3]);
+    const double half_pi = 1.5707963267948966;
+    if (!(std::abs(ax) < half_pi && std::abs(ay) < half_pi))
+      return fail(DomainCondition::angle_out_of_range, ax, ay);
+    const double sx = std::sin(ax), sy = std::sin(ay);
+    const double ss = sx * sx + sy * sy;
+    if (!(ss < 1.0)) return fail(DomainCondition::rope_horizontal, ss, 0.0);
+    return st;
+  }
+
+  // Checks what only the evaluation can tell: N2 >= 0 (a real root), D < 0 (a unique
+  // non-negative root), a finite F. Overflow of the intermediates is reported as such
+  // rather than as the NaN comparison it would otherwise turn into.
+  DomainStatus checkResult(const Data& d) const noexcept {
+    const double N2 = valueOf(d.N2), D = valueOf(d.D);
+    if (!std::isfinite(N2) || !std::isfinite(D))
+      return fail(DomainCondition::non_finite_result, -1, std::isfinite(N2) ? D : N2);
+    if (!(N2 >= 0.0)) return fail(DomainCondition::negative_discriminant, N2, 0);
+    if (!(D < 0.0)) return fail(DomainCondition::degenerate_system, D, 0);
+    for (int i = 0; i < kNx; ++i)
+      if (!std::isfinite(valueOf(d.f[i]))) return fail(DomainCondition::non_finite_result, i, 0);
+    return DomainStatus{};
+  }
+
+  // calc() behind the domain checks; on failure d.f is left unspecified.
+  template <class DX, class DU>
+  DomainStatus tryCalc(Data& d, const Eigen::MatrixBase<DX>& x,
+                       const Eigen::MatrixBase<DU>& u) const noexcept {
+    DomainStatus st = checkInputs(x, u);
+    if (!st) return st;
+    calc(d, x, u);
+    return checkResult(d);
+  }
+
+  // calc() + calcDiff() behind the domain checks; the Jacobians are checked finite too.
+  template <class DX, class DU>
+  DomainStatus tryCalcDiff(Data& d, const Eigen::MatrixBase<DX>& x,
+                           const Eigen::MatrixBase<DU>& u) const noexcept {
+    DomainStatus st = tryCalc(d, x, u);
+    if (!st) return st;
+    calcDiff(d, x, u);
+    for (int i = 0; i < kNx; ++i) {
+      for (int j = 0; j < kNx; ++j)
+        if (!std::isfinite(valueOf(d.df_dx(i, j))))
+          return fail(DomainCondition::non_finite_result, kNx + i * kNx + j, 0);
+      for (int j = 0; j < kNu; ++j)
+        if (!std::isfinite(valueOf(d.df_du(i, j))))
+          return fail(DomainCondition::non_finite_result, kNx * (kNx + 1) + i * kNu + j, 0);
+    }
+    return st;
+  }
+
+  // Throwing forms: DomainError carries the DomainStatus.
+  template <class DX, class DU>
+  void calcChecked(Data& d, const Eigen::MatrixBase<DX>& x, const Eigen::MatrixBase<DU>& u) const {
+    const DomainStatus st = tryCalc(d, x, u);
+    if (!st) throw DomainError(st);
+  }
+  template <class DX, class DU>
+  void calcDiffChecked(Data& d, const Eigen::MatrixBase<DX>& x,
+                       const Eigen::MatrixBase<DU>& u) const {
+    const DomainStatus st = tryCalcDiff(d, x, u);
+    if (!st) throw DomainError(st);
+  }
+
+ private:
+  static DomainStatus fail(DomainCondition c, double a, double b) noexcept {
+    DomainStatus st;
+    st.condition = c;
+    st.values = {{a, b}};
+    return st;
+  }
+
+  // Input force plus resistance along one axis, u + b(v) of eq. (1), with the actuator
+  // (params.hpp) when enabled. Leaves tanh(v / v_eps) and the partials in v and u.
+  Scalar axisForce(const Scalar& v, const Scalar& u, const Scalar& c, const Scalar& fc,
+                   const Scalar& gain, const Scalar& emf, const Scalar& rotor_fc, Scalar& th,
+                   Scalar& df_dv, Scalar& df_du) const {
+    using std::tanh;
+    const bool coulomb = p_.friction == FrictionKind::coulomb_viscous;
+    th = (coulomb || p_.actuator) ? Scalar(tanh(v / p_.v_eps)) : Scalar(0);
+    const Scalar dth = (Scalar(1) - th * th) / p_.v_eps;
+    Scalar f = u, dv(0);
+    df_du = Scalar(1);
+    if (p_.friction != FrictionKind::none) {
+      f -= c * v;
+      dv -= c;
+    }
+    if (coulomb) {
+      f -= fc * th;
+      dv -= fc * dth;
+    }
+    if (p_.actuator) {
+      f = gain * u + (f - u) - emf * v - rotor_fc * th;
+      dv -= emf + rotor_fc * dth;
+      df_du = gain;
+    }
+    df_dv = dv;
+    return f;
+  }
+
+  Params p_;
+  Scalar C1_, C2_, mg_;
+};
+
+using CraneModel = CraneModelTpl<double>;
+using CraneData = CraneDataTpl<double>;
+using State = StateTpl<double>;
+using Control = ControlTpl<double>;
+
+}  // namespace crane3d

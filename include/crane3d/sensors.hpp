@@ -1,0 +1,115 @@
+// crane3d: what the laboratory crane measures, and where the payload is.
+//
+// The state uses the rope angles a_x, a_y (31); the encoders measure b_x, b_y, related
+// by eq. (4):  sin a_x = cos a_y sin b_x,  a_y = b_y.  Both directions are defined on
+// the model's domain sin^2 a_x + sin^2 a_y < 1 (equivalently |sin a_x| < cos a_y).
+// The payload hangs at the cart position plus l [sin a_x, sin a_y, -cos a] (10), (34),
+// with the cart on the plane z = 0.
+#pragma once
+
+#include <cmath>
+
+#include <Eigen/Core>
+
+#include "crane3d/errors.hpp"
+#include "crane3d/params.hpp"
+
+namespace crane3d {
+
+namespace detail {
+inline DomainStatus anglesStatus(double ax, double ay, double ss) {
+  DomainStatus st;
+  const double half_pi = 1.5707963267948966;
+  if (!std::isfinite(ax) || !std::isfinite(ay) || !(std::abs(ax) < half_pi) ||
+      !(std::abs(ay) < half_pi)) {
+    st.condition = DomainCondition::angle_out_of_range;
+    st.values = {{ax, ay}};
+  } else if (!(ss < 1.0)) {
+    st.condition = DomainCondition::rope_horizontal;
+    st.values = {{ss, 0.0}};
+  }
+  return st;
+}
+}  // namespace detail
+
+// (a_x, a_y) -> (b_x, b_y). J_beta_alpha, if given, receives d(b)/d(a).
+// Throws DomainError outside the domain.
+template <typename Scalar>
+Eigen::Matrix<Scalar, 2, 1> sensorFromState(const Scalar& ax, const Scalar& ay,
+                                            Eigen::Matrix<Scalar, 2, 2>* J_beta_alpha = nullptr) {
+  using std::asin;
+  using std::cos;
+  using std::sin;
+  using std::sqrt;
+  const Scalar s3 = sin(ax), c3 = cos(ax), s4 = sin(ay), c4 = cos(ay);
+  const Scalar ss = s3 * s3 + s4 * s4;
+  const DomainStatus st = detail::anglesStatus(valueOf(ax), valueOf(ay), valueOf(ss));
+  if (!st) throw DomainError(st);
+  Eigen::Matrix<Scalar, 2, 1> beta;
+  beta << asin(s3 / c4), ay;
+  if (J_beta_alpha) {
+    // cos b_x = sqrt(c4^2 - s3^2) / c4 = T / c4 with T = cos(a)
+    const Scalar T = sqrt(Scalar(1) - ss);
+    *J_beta_alpha << c3 / T, s3 * s4 / (c4 * T), Scalar(0), Scalar(1);
+  }
+  return beta;
+}
+
+// (b_x, b_y) -> (a_x, a_y). J_alpha_beta, if given, receives d(a)/d(b).
+// Every finite |b_x|, |b_y| < pi/2 maps into the domain.
+template <typename Scalar>
+Eigen::Matrix<Scalar, 2, 1> stateFromSensor(const Scalar& bx, const Scalar& by,
+                                            Eigen::Matrix<Scalar, 2, 2>* J_alpha_beta = nullptr) {
+  using std::asin;
+  using std::cos;
+  using std::sin;
+  const double half_pi = 1.5707963267948966;
+  const double vx = valueOf(bx), vy = valueOf(by);
+  if (!std::isfinite(vx) || !std::isfinite(vy) || !(std::abs(vx) < half_pi) ||
+      !(std::abs(vy) < half_pi)) {
+    DomainStatus st;
+    st.condition = DomainCondition::angle_out_of_range;
+    st.values = {{vx, vy}};
+    throw DomainError(st);
+  }
+  const Scalar sx = sin(bx), cx = cos(bx), sy = sin(by), cy = cos(by);
+  const Scalar s3 = cy * sx;
+  const Scalar ax = asin(s3);
+  Eigen::Matrix<Scalar, 2, 1> alpha;
+  alpha << ax, by;
+  if (J_alpha_beta) {
+    const Scalar c3 = cos(ax);
+    *J_alpha_beta << cy * cx / c3, -sy * sx / c3, Scalar(0), Scalar(1);
+  }
+  return alpha;
+}
+
+// World position of the payload for state x and rope length l. J_pos_x, if given,
+// receives d(position)/dx (3 x 8). Throws DomainError outside the domain.
+template <typename Scalar, class DX>
+Eigen::Matrix<Scalar, 3, 1> payloadPosition(const Eigen::MatrixBase<DX>& x, const Scalar& l,
+                                            Eigen::Matrix<Scalar, 3, kNx>* J_pos_x = nullptr) {
+  using std::cos;
+  using std::sin;
+  using std::sqrt;
+  const Scalar s3 = sin(Scalar(x[2])), c3 = cos(Scalar(x[2]));
+  const Scalar s4 = sin(Scalar(x[3])), c4 = cos(Scalar(x[3]));
+  const Scalar ss = s3 * s3 + s4 * s4;
+  const DomainStatus st = detail::anglesStatus(valueOf(x[2]), valueOf(x[3]), valueOf(ss));
+  if (!st) throw DomainError(st);
+  const Scalar T = sqrt(Scalar(1) - ss);
+  Eigen::Matrix<Scalar, 3, 1> pos;
+  pos << x[0] + l * s3, x[1] + l * s4, -l * T;
+  if (J_pos_x) {
+    J_pos_x->setZero();
+    (*J_pos_x)(0, 0) = Scalar(1);
+    (*J_pos_x)(1, 1) = Scalar(1);
+    (*J_pos_x)(0, 2) = l * c3;
+    (*J_pos_x)(1, 3) = l * c4;
+    (*J_pos_x)(2, 2) = l * s3 * c3 / T;
+    (*J_pos_x)(2, 3) = l * s4 * c4 / T;
+  }
+  return pos;
+}
+
+}  // namespace crane3d

@@ -1,0 +1,8 @@
+find_package(Catch2 2 REQUIRED)
+include(Catch)
+
+add_executable(crane3d_tests
+  main.cpp test_solution.cpp test_derivatives.cpp test_linear.cpp test_domain.cpp
+  test_errata.cpp test_sensors.cpp)
+target_link_libraries(crane3d_tests PRIVATE crane3d::crane3d crane3d_warnings Catch2::Catch2)
+catch_discover_tests(crane3d_tests)

@@ -1,0 +1,225 @@
+// Analytic Jacobians judged three ways: automatic differentiation of the same templated
+// F (Eigen's AutoDiffScalar), central differences, and, for the adjoint, the gradient of
+// the Hamiltonian H = lam^T F + g computed by forward-mode AD.
+#include <catch2/catch.hpp>
+
+#include "support.hpp"
+
+using namespace testing;
+
+TEST_CASE("dF/dx and dF/du equal automatic differentiation to 1e-10") {
+  for (const auto& set : parameterSets()) {
+    SECTION(set.name) {
+      const CraneModel model(set.p);
+      CraneData d;
+      Sampler sampler(3, set.max_angle);
+      double worst_x = 0, worst_u = 0;
+      for (int k = 0; k < 1000; ++k) {
+        const Sample s = sampler.draw(model);
+        model.calc(d, s.x, s.u);
+        model.calcDiff(d, s.x, s.u);
+        const AdJacobians ad = adJacobians(set.p, s.x, s.u);
+        REQUIRE(relErr(d.f, ad.f) <= 1e-15);
+        worst_x = std::max(worst_x, relErr(d.df_dx, ad.df_dx));
+        worst_u = std::max(worst_u, relErr(d.df_du, ad.df_du, 1e-3));
+      }
+      INFO("worst relative error: df_dx " << worst_x << ", df_du " << worst_u);
+      CHECK(worst_x <= 1e-10);
+      CHECK(worst_u <= 1e-10);
+    }
+  }
+}
+
+TEST_CASE("dF/dp equals automatic differentiation to 1e-10") {
+  for (const auto& set : parameterSets()) {
+    SECTION(set.name) {
+      const CraneModel model(set.p);
+      CraneData d;
+      Sampler sampler(5, set.max_angle);
+      double worst = 0;
+      for (int k = 0; k < 500; ++k) {
+        const Sample s = sampler.draw(model);
+        model.calc(d, s.x, s.u);
+        model.calcDiffParams(d, s.x, s.u);
+        worst = std::max(worst, relErr(d.df_dp, adParamJacobian(set.p, s.x, s.u)));
+      }
+      INFO("worst relative error of df_dp: " << worst);
+      CHECK(worst <= 1e-10);
+    }
+  }
+}
+
+TEST_CASE("Jacobians equal central differences (step 1e-6, tolerance 1e-6)") {
+  for (const auto& set : parameterSets()) {
+    SECTION(set.name) {
+      const CraneModel model(set.p);
+      CraneData d;
+      Sampler sampler(9, set.max_angle);
+      double worst = 0, worst_p = 0;
+      for (int k = 0; k < 200; ++k) {
+        const Sample s = sampler.draw(model);
+        model.calc(d, s.x, s.u);
+        model.calcDiff(d, s.x, s.u);
+        model.calcDiffParams(d, s.x, s.u);
+        Eigen::VectorXd z(10);
+        z << s.x, s.u;
+        const Eigen::MatrixXd Jfd = centralJacobian(
+            [&](const Eigen::VectorXd& w) -> Eigen::VectorXd {
+              return evalF(model, w.head<8>(), w.tail<2>());
+            },
+            z);
+        Eigen::MatrixXd J(8, 10);
+        J << d.df_dx, d.df_du;
+        worst = std::max(worst, relErr(J, Jfd));
+        const Eigen::MatrixXd Jp = centralJacobian(
+            [&](const Eigen::VectorXd& pv) -> Eigen::VectorXd {
+              Params q = set.p;
+              q.setVector(Eigen::Matrix<double, crane3d::kNp, 1>(pv));
+              return evalF(CraneModel(q), s.x, s.u);
+            },
+            set.p.vector());
+        worst_p = std::max(worst_p, relErr(d.df_dp, Jp));
+      }
+      INFO("worst relative error vs central differences: x,u " << worst << ", p " << worst_p);
+      CHECK(worst <= 1e-6);
+      CHECK(worst_p <= 1e-6);
+    }
+  }
+}
+
+TEST_CASE("At rest and on the axes the Jacobians are finite and equal their limits") {
+  for (const auto& set : parameterSets()) {
+    SECTION(set.name) {
+      const CraneModel model(set.p);
+      CraneData d;
+      auto check_fd = [&](const Vec8& x, const Vec2& u) {
+        model.calcDiffChecked(d, x, u);
+        Eigen::VectorXd z(10);
+        z << x, u;
+        const Eigen::MatrixXd Jfd = centralJacobian(
+            [&](const Eigen::VectorXd& w) -> Eigen::VectorXd {
+              return evalF(model, w.head<8>(), w.tail<2>());
+            },
+            z);
+        Eigen::MatrixXd J(8, 10);
+        J << d.df_dx, d.df_du;
+        REQUIRE(J.allFinite());
+        return relErr(J, Jfd);
+      };
+      // At rest: S = 0 and R0 = 0; (35) and (43) are 0/0 there.
+      CHECK(check_fd(Vec8::Zero(), Vec2::Zero()) <= 1e-6);
+      // Rope vertical while the cart accelerates: S = 0, R0 > 0.
+      Vec8 x;
+      x << 0.1, -0.2, 0.0, 0.0, 0.3, -0.2, 0.5, -0.4;
+      const Vec2 u(set.p.actuator ? 0.4 : 10.0, set.p.actuator ? -0.2 : -5.0);
+      CHECK(check_fd(x, u) <= 1e-6);
+      // ... and the limit from nearby points, where AD is defined, is the same.
+      Vec8 xn = x;
+      xn[2] = 1e-9;
+      xn[3] = -2e-9;
+      const AdJacobians ad = adJacobians(set.p, xn, u);
+      model.calcDiffChecked(d, x, u);
+      CHECK(relErr(d.df_dx, ad.df_dx) <= 1e-7);
+      CHECK(relErr(d.df_du, ad.df_du, 1e-3) <= 1e-7);
+      // On the axes: one angle exactly 0, S > 0; AD applies directly.
+      for (int axis = 0; axis < 2; ++axis) {
+        Vec8 xa = x;
+        xa[2 + axis] = 0.0;
+        xa[3 - axis] = 0.35;
+        model.calcDiffChecked(d, xa, u);
+        const AdJacobians ada = adJacobians(set.p, xa, u);
+        CHECK(relErr(d.df_dx, ada.df_dx) <= 1e-10);
+        CHECK(relErr(d.df_du, ada.df_du, 1e-3) <= 1e-10);
+        CHECK(check_fd(xa, u) <= 1e-6);
+      }
+    }
+  }
+}
+
+TEST_CASE("Adjoint RHS and control-gradient density are -grad_x H and grad_u H") {
+  // H(x, u) = lam^T F(x, u) + g(x, u) with g = (x - r)^T Q (x - r) + u^T Rw u; its gradient
+  // is taken here by forward-mode AD, independently of the analytic Jacobian.
+  for (const auto& set : parameterSets()) {
+    SECTION(set.name) {
+      const CraneModel model(set.p);
+      CraneData d;
+      Sampler sampler(13, set.max_angle);
+      Vec8 qdiag;
+      qdiag << 1, 1, 10, 10, 0.1, 0.1, 1, 1;
+      const double rw = 1e-3;
+      double worst = 0, worst_u = 0, worst_dot = 0;
+      for (int k = 0; k < 300; ++k) {
+        const Sample s = sampler.draw(model);
+        Vec8 lam, r, v;
+        for (int i = 0; i < 8; ++i) {
+          lam[i] = sampler.uni(-1, 1);
+          r[i] = sampler.uni(-1, 1);
+          v[i] = sampler.uni(-1, 1);
+        }
+        model.calc(d, s.x, s.u);
+        model.calcDiff(d, s.x, s.u);
+        const Vec8 dg_dx = 2.0 * qdiag.cwiseProduct(s.x - r);
+        const Vec2 dg_du = 2.0 * rw * s.u;
+        Vec8 lam_dot;
+        model.adjointRhs(d, lam, dg_dx, lam_dot);
+        const Vec2 gu = model.controlGradientDensity(d, lam, dg_du);
+
+        const crane3d::CraneModelTpl<AD> ma(set.p.cast<AD>());
+        crane3d::CraneDataTpl<AD> da;
+        Eigen::Matrix<AD, 8, 1> xa;
+        Eigen::Matrix<AD, 2, 1> ua;
+        for (int i = 0; i < 8; ++i) xa[i] = AD(s.x[i], kNxu, i);
+        for (int i = 0; i < 2; ++i) ua[i] = AD(s.u[i], kNxu, 8 + i);
+        ma.calc(da, xa, ua);
+        AD H(0.0);
+        for (int i = 0; i < 8; ++i) {
+          H += lam[i] * da.f[i];
+          const AD e = xa[i] - r[i];
+          H += qdiag[i] * e * e;
+        }
+        for (int i = 0; i < 2; ++i) H += rw * ua[i] * ua[i];
+        const Eigen::Matrix<double, 10, 1> grad = H.derivatives();
+        worst = std::max(worst, relErr(lam_dot, -grad.head<8>()));
+        worst_u = std::max(worst_u, relErr(gu, grad.tail<2>(), 1e-3));
+        // the dot-product identity <lam, Fx v> = <Fx^T lam, v>, Fx v by AD
+        const double lhs = lam.dot(d.df_dx * v);
+        Vec8 fxt_lam;
+        model.adjointRhs(d, lam, Vec8::Zero(), fxt_lam);
+        double jvp = 0;
+        for (int i = 0; i < 8; ++i) jvp += lam[i] * da.f[i].derivatives().head<8>().dot(v);
+        worst_dot = std::max(worst_dot, std::abs(jvp + fxt_lam.dot(v)) / std::max(1.0, std::abs(lhs)));
+      }
+      INFO("adjoint " << worst << ", control density " << worst_u << ", dot identity " << worst_dot);
+      CHECK(worst <= 1e-10);
+      CHECK(worst_u <= 1e-10);
+      CHECK(worst_dot <= 1e-10);
+    }
+  }
+}
+
+TEST_CASE("A float instantiation compiles and agrees loosely with double") {
+  for (const auto& set : parameterSets()) {
+    SECTION(set.name) {
+      const CraneModel model(set.p);
+      const crane3d::CraneModelTpl<float> mf = model.cast<float>();
+      CraneData d;
+      crane3d::CraneDataTpl<float> df;
+      Sampler sampler(17, 0.8);
+      double worst = 0, worst_j = 0;
+      for (int k = 0; k < 500; ++k) {
+        const Sample s = sampler.draw(model);
+        model.calc(d, s.x, s.u);
+        model.calcDiff(d, s.x, s.u);
+        const Eigen::Matrix<float, 8, 1> xf = s.x.cast<float>();
+        const Eigen::Matrix<float, 2, 1> uf = s.u.cast<float>();
+        REQUIRE(mf.tryCalc(df, xf, uf).ok());
+        mf.calcDiff(df, xf, uf);
+        worst = std::max(worst, relErr(df.f.cast<double>(), d.f));
+        worst_j = std::max(worst_j, relErr(df.df_dx.cast<double>(), d.df_dx));
+      }
+      INFO("float vs double: F " << worst << ", df_dx " << worst_j);
+      CHECK(worst <= 1e-4);
+      CHECK(worst_j <= 1e-3);
+    }
+  }
+}

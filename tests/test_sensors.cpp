@@ -1,0 +1,56 @@
+// Sensor angles (4)-(5) and the payload position (10): relations checked directly,
+// Jacobians against AD.
+#include <catch2/catch.hpp>
+
+#include "support.hpp"
+
+using namespace testing;
+using AD2 = Eigen::AutoDiffScalar<Eigen::Vector2d>;
+
+TEST_CASE("alpha <-> beta satisfy (4) and invert each other, Jacobians by AD") {
+  Sampler sampler(31);
+  const CraneModel model;
+  for (int k = 0; k < 1000; ++k) {
+    const Sample s = sampler.draw(model);
+    const double ax = s.x[2], ay = s.x[3];
+    Eigen::Matrix2d Jb, Ja;
+    const Eigen::Vector2d beta = crane3d::sensorFromState(ax, ay, &Jb);
+    CHECK(std::sin(ax) == Approx(std::cos(ay) * std::sin(beta[0])).margin(1e-14));
+    CHECK(beta[1] == ay);
+    const Eigen::Vector2d alpha = crane3d::stateFromSensor(beta[0], beta[1], &Ja);
+    CHECK(alpha[0] == Approx(ax).margin(1e-12));
+    CHECK(alpha[1] == ay);
+    CHECK(relErr(Ja * Jb, Eigen::Matrix2d::Identity()) < 1e-10);
+    const auto bad = crane3d::sensorFromState(AD2(ax, 2, 0), AD2(ay, 2, 1));
+    Eigen::Matrix2d Jad;
+    Jad << bad[0].derivatives().transpose(), bad[1].derivatives().transpose();
+    CHECK(relErr(Jb, Jad) < 1e-12);
+    const auto aad = crane3d::stateFromSensor(AD2(beta[0], 2, 0), AD2(beta[1], 2, 1));
+    Jad << aad[0].derivatives().transpose(), aad[1].derivatives().transpose();
+    CHECK(relErr(Ja, Jad) < 1e-12);
+  }
+  CHECK_THROWS_AS(crane3d::sensorFromState(0.8, 0.8), crane3d::DomainError);
+  CHECK_THROWS_AS(crane3d::stateFromSensor(1.6, 0.0), crane3d::DomainError);
+}
+
+TEST_CASE("The payload hangs one rope length below and beside the cart") {
+  Sampler sampler(32);
+  const CraneModel model;
+  const double l = 0.5;
+  using ADx = Eigen::AutoDiffScalar<Eigen::Matrix<double, 8, 1>>;
+  for (int k = 0; k < 1000; ++k) {
+    const Sample s = sampler.draw(model);
+    Eigen::Matrix<double, 3, 8> J;
+    const Eigen::Vector3d p = crane3d::payloadPosition(s.x, l, &J);
+    const Eigen::Vector3d cart(s.x[0], s.x[1], 0.0);
+    CHECK((p - cart).norm() == Approx(l).epsilon(1e-14));
+    CHECK(p[2] < 0);
+    CHECK(p[0] == Approx(s.x[0] + l * std::sin(s.x[2])).margin(1e-15));  // (10)
+    Eigen::Matrix<ADx, 8, 1> xa;
+    for (int i = 0; i < 8; ++i) xa[i] = ADx(s.x[i], 8, i);
+    const auto pa = crane3d::payloadPosition(xa, ADx(l));
+    Eigen::Matrix<double, 3, 8> Jad;
+    for (int i = 0; i < 3; ++i) Jad.row(i) = pa[i].derivatives().transpose();
+    CHECK(relErr(J, Jad) < 1e-12);
+  }
+}
