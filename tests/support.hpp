@@ -3,13 +3,12 @@
 // seed's auxiliaries (34) used to judge the model from outside.
 #pragma once
 
+#include <Eigen/Core>
 #include <cmath>
 #include <random>
 #include <string>
-#include <vector>
-
-#include <Eigen/Core>
 #include <unsupported/Eigen/AutoDiff>
+#include <vector>
 
 #include "crane3d/crane3d.hpp"
 
@@ -160,9 +159,12 @@ struct Aux {
 
 inline double frictionRef(const Params& p, double v, double c, double fc) {
   switch (p.friction) {
-    case crane3d::FrictionKind::none: return 0.0;
-    case crane3d::FrictionKind::viscous: return -c * v;
-    case crane3d::FrictionKind::coulomb_viscous: return -(c * v + fc * std::tanh(v / p.v_eps));
+    case crane3d::FrictionKind::none:
+      return 0.0;
+    case crane3d::FrictionKind::viscous:
+      return -c * v;
+    case crane3d::FrictionKind::coulomb_viscous:
+      return -(c * v + fc * std::tanh(v / p.v_eps));
   }
   return 0.0;
 }

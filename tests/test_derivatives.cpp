@@ -187,9 +187,11 @@ TEST_CASE("Adjoint RHS and control-gradient density are -grad_x H and grad_u H")
         model.adjointRhs(d, lam, Vec8::Zero(), fxt_lam);
         double jvp = 0;
         for (int i = 0; i < 8; ++i) jvp += lam[i] * da.f[i].derivatives().head<8>().dot(v);
-        worst_dot = std::max(worst_dot, std::abs(jvp + fxt_lam.dot(v)) / std::max(1.0, std::abs(lhs)));
+        worst_dot =
+            std::max(worst_dot, std::abs(jvp + fxt_lam.dot(v)) / std::max(1.0, std::abs(lhs)));
       }
-      INFO("adjoint " << worst << ", control density " << worst_u << ", dot identity " << worst_dot);
+      INFO("adjoint " << worst << ", control density " << worst_u << ", dot identity "
+                      << worst_dot);
       CHECK(worst <= 1e-10);
       CHECK(worst_u <= 1e-10);
       CHECK(worst_dot <= 1e-10);

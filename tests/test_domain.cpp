@@ -93,12 +93,18 @@ TEST_CASE("Invalid parameters are rejected by name") {
     double value;
   };
   const Case cases[] = {
-      {"m_cart", &Params::m_cart, 0.0},          {"m_bridge", &Params::m_bridge, -1.0},
-      {"m_load", &Params::m_load, 0.0},          {"rope_length", &Params::rope_length, nan},
-      {"g", &Params::g, -9.81},                  {"c_x", &Params::c_x, -1.0},
-      {"fc_y", &Params::fc_y, -0.5},             {"v_eps", &Params::v_eps, 0.0},
-      {"gain_x", &Params::gain_x, 0.0},          {"emf_y", &Params::emf_y, -2.0},
-      {"inertia_x", &Params::inertia_x, -0.1},   {"rotor_fc_y", &Params::rotor_fc_y, nan},
+      {"m_cart", &Params::m_cart, 0.0},
+      {"m_bridge", &Params::m_bridge, -1.0},
+      {"m_load", &Params::m_load, 0.0},
+      {"rope_length", &Params::rope_length, nan},
+      {"g", &Params::g, -9.81},
+      {"c_x", &Params::c_x, -1.0},
+      {"fc_y", &Params::fc_y, -0.5},
+      {"v_eps", &Params::v_eps, 0.0},
+      {"gain_x", &Params::gain_x, 0.0},
+      {"emf_y", &Params::emf_y, -2.0},
+      {"inertia_x", &Params::inertia_x, -0.1},
+      {"rotor_fc_y", &Params::rotor_fc_y, nan},
   };
   for (const Case& c : cases) {
     Params p;

@@ -18,26 +18,34 @@ namespace crane3d {
 // Why an (x, u) pair was rejected. The numbering is part of the public interface.
 enum class DomainCondition : int {
   ok = 0,
-  non_finite_state,     // some x_i is NaN or Inf (value: index i, x_i)
-  non_finite_control,   // some u_i is NaN or Inf (value: index i, u_i)
-  angle_out_of_range,   // |alpha_x| or |alpha_y| >= pi/2 (value: alpha_x, alpha_y)
-  rope_horizontal,      // sin^2(ax) + sin^2(ay) >= 1: cos(alpha) = T is not real (value: sum)
-  degenerate_system,    // D >= 0 in eq. (48): (18) has no unique non-negative root (value: D)
+  non_finite_state,       // some x_i is NaN or Inf (value: index i, x_i)
+  non_finite_control,     // some u_i is NaN or Inf (value: index i, u_i)
+  angle_out_of_range,     // |alpha_x| or |alpha_y| >= pi/2 (value: alpha_x, alpha_y)
+  rope_horizontal,        // sin^2(ax) + sin^2(ay) >= 1: cos(alpha) = T is not real (value: sum)
+  degenerate_system,      // D >= 0 in eq. (48): (18) has no unique non-negative root (value: D)
   negative_discriminant,  // N2 < 0 in eq. (48): (18) has no real root (value: N2)
-  non_finite_result,    // the evaluation overflowed (values: index of the first bad entry,
-                        // -1 for the intermediates N2/D, and the bad value)
+  non_finite_result,      // the evaluation overflowed (values: index of the first bad entry,
+                          // -1 for the intermediates N2/D, and the bad value)
 };
 
 inline const char* conditionName(DomainCondition c) noexcept {
   switch (c) {
-    case DomainCondition::ok: return "ok";
-    case DomainCondition::non_finite_state: return "non_finite_state";
-    case DomainCondition::non_finite_control: return "non_finite_control";
-    case DomainCondition::angle_out_of_range: return "angle_out_of_range";
-    case DomainCondition::rope_horizontal: return "rope_horizontal";
-    case DomainCondition::degenerate_system: return "degenerate_system";
-    case DomainCondition::negative_discriminant: return "negative_discriminant";
-    case DomainCondition::non_finite_result: return "non_finite_result";
+    case DomainCondition::ok:
+      return "ok";
+    case DomainCondition::non_finite_state:
+      return "non_finite_state";
+    case DomainCondition::non_finite_control:
+      return "non_finite_control";
+    case DomainCondition::angle_out_of_range:
+      return "angle_out_of_range";
+    case DomainCondition::rope_horizontal:
+      return "rope_horizontal";
+    case DomainCondition::degenerate_system:
+      return "degenerate_system";
+    case DomainCondition::negative_discriminant:
+      return "negative_discriminant";
+    case DomainCondition::non_finite_result:
+      return "non_finite_result";
   }
   return "unknown";
 }
@@ -53,7 +61,8 @@ struct DomainStatus {
   std::string message() const {
     char buf[200];
     switch (condition) {
-      case DomainCondition::ok: return "ok";
+      case DomainCondition::ok:
+        return "ok";
       case DomainCondition::non_finite_state:
         std::snprintf(buf, sizeof buf, "state entry x[%d] is not finite (%g)",
                       static_cast<int>(values[0]), values[1]);
@@ -84,7 +93,8 @@ struct DomainStatus {
       case DomainCondition::non_finite_result:
         if (values[0] < 0)
           std::snprintf(buf, sizeof buf,
-                        "the intermediates of (48) overflowed (%g): inputs far too large", values[1]);
+                        "the intermediates of (48) overflowed (%g): inputs far too large",
+                        values[1]);
         else
           std::snprintf(buf, sizeof buf, "result entry %d is not finite (overflow near D = 0?)",
                         static_cast<int>(values[0]));

@@ -25,9 +25,8 @@
 // unique). See docs/model.md and docs/seed-errata.md.
 #pragma once
 
-#include <cmath>
-
 #include <Eigen/Core>
+#include <cmath>
 
 #include "crane3d/errors.hpp"
 #include "crane3d/params.hpp"
@@ -45,10 +44,10 @@ template <typename Scalar>
 struct CraneDataTpl {
   EIGEN_MAKE_ALIGNED_OPERATOR_NEW
 
-  StateTpl<Scalar> f;                           // F(x, u)
-  Eigen::Matrix<Scalar, kNx, kNx> df_dx;        // dF/dx (calcDiff)
-  Eigen::Matrix<Scalar, kNx, kNu> df_du;        // dF/du (calcDiff)
-  Eigen::Matrix<Scalar, kNx, kNp> df_dp;        // dF/dp (calcDiffParams)
+  StateTpl<Scalar> f;                     // F(x, u)
+  Eigen::Matrix<Scalar, kNx, kNx> df_dx;  // dF/dx (calcDiff)
+  Eigen::Matrix<Scalar, kNx, kNu> df_du;  // dF/du (calcDiff)
+  Eigen::Matrix<Scalar, kNx, kNp> df_dp;  // dF/dp (calcDiffParams)
 
   // Intermediates, named as in the seed.
   Scalar s3, c3, s4, c4, tan3, tan4;  // sin, cos, tan of the rope angles
@@ -123,15 +122,15 @@ class CraneModelTpl {
     d.s4 = sin(x[3]);
     d.c4 = cos(x[3]);
     const Scalar ss = d.s3 * d.s3 + d.s4 * d.s4;
-    d.S = sqrt(ss);               // (34), sin(alpha) by (5)
-    d.T = sqrt(Scalar(1) - ss);   // (34), cos(alpha)
+    d.S = sqrt(ss);              // (34), sin(alpha) by (5)
+    d.T = sqrt(Scalar(1) - ss);  // (34), cos(alpha)
     d.tan3 = d.s3 / d.c3;
     d.tan4 = d.s4 / d.c4;
 
-    const Scalar fx = axisForce(x[4], u[0], p_.c_x, p_.fc_x, p_.gain_x, p_.emf_x,
-                                p_.rotor_fc_x, d.th_x, d.dfx_dv, d.dfx_du);
-    const Scalar fy = axisForce(x[5], u[1], p_.c_y, p_.fc_y, p_.gain_y, p_.emf_y,
-                                p_.rotor_fc_y, d.th_y, d.dfy_dv, d.dfy_du);
+    const Scalar fx = axisForce(x[4], u[0], p_.c_x, p_.fc_x, p_.gain_x, p_.emf_x, p_.rotor_fc_x,
+                                d.th_x, d.dfx_dv, d.dfx_du);
+    const Scalar fy = axisForce(x[5], u[1], p_.c_y, p_.fc_y, p_.gain_y, p_.emf_y, p_.rotor_fc_y,
+                                d.th_y, d.dfy_dv, d.dfy_du);
     d.A1 = fx + mg_ * d.s3 * d.T;
     d.A2 = fy + mg_ * d.s4 * d.T;
     d.B1 = p_.m_load * d.s3 * d.S;

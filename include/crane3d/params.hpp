@@ -4,11 +4,10 @@
 // has its unit next to it; the seed's symbol is given where the seed has one.
 #pragma once
 
+#include <Eigen/Core>
 #include <array>
 #include <cmath>
 #include <string>
-
-#include <Eigen/Core>
 
 #include "crane3d/errors.hpp"
 
@@ -54,9 +53,15 @@ inline const std::array<const char*, kNp>& paramNames() {
 }
 
 // The plain value of a scalar (double, float, or an automatic-differentiation scalar).
-inline double valueOf(double x) { return x; }
-inline double valueOf(float x) { return static_cast<double>(x); }
-inline double valueOf(long double x) { return static_cast<double>(x); }
+inline double valueOf(double x) {
+  return x;
+}
+inline double valueOf(float x) {
+  return static_cast<double>(x);
+}
+inline double valueOf(long double x) {
+  return static_cast<double>(x);
+}
 template <class T>
 double valueOf(const T& x) {
   return static_cast<double>(x.value());
@@ -73,11 +78,11 @@ struct ParamsTpl {
 
   // --- resistance b_x(xdot_M), b_y(ydot_M) of eq. (1) ---
   FrictionKind friction = FrictionKind::coulomb_viscous;
-  Scalar c_x = Scalar(100.0);  // [N s/m] viscous coefficient, x (bridge + cart)
-  Scalar c_y = Scalar(82.0);   // [N s/m] viscous coefficient, y (cart)
-  Scalar fc_x = Scalar(5.0);   // [N]     Coulomb level, x
-  Scalar fc_y = Scalar(7.5);   // [N]     Coulomb level, y
-  Scalar v_eps = Scalar(0.01); // [m/s]   smoothing speed of tanh(v / v_eps)
+  Scalar c_x = Scalar(100.0);   // [N s/m] viscous coefficient, x (bridge + cart)
+  Scalar c_y = Scalar(82.0);    // [N s/m] viscous coefficient, y (cart)
+  Scalar fc_x = Scalar(5.0);    // [N]     Coulomb level, x
+  Scalar fc_y = Scalar(7.5);    // [N]     Coulomb level, y
+  Scalar v_eps = Scalar(0.01);  // [m/s]   smoothing speed of tanh(v / v_eps)
 
   // --- actuator model (seed, last section), off by default ---
   // With actuator = true the controls u are normalised motor signals (dimensionless,
@@ -102,16 +107,16 @@ struct ParamsTpl {
   // The identified parameters in ParamIndex order.
   Eigen::Matrix<Scalar, kNp, 1> vector() const {
     Eigen::Matrix<Scalar, kNp, 1> p;
-    p << m_cart, m_bridge, m_load, rope_length, c_x, c_y, fc_x, fc_y, gain_x, gain_y, emf_x,
-        emf_y, inertia_x, inertia_y, rotor_fc_x, rotor_fc_y;
+    p << m_cart, m_bridge, m_load, rope_length, c_x, c_y, fc_x, fc_y, gain_x, gain_y, emf_x, emf_y,
+        inertia_x, inertia_y, rotor_fc_x, rotor_fc_y;
     return p;
   }
 
   template <class Derived>
   void setVector(const Eigen::MatrixBase<Derived>& p) {
     static_assert(Derived::SizeAtCompileTime == kNp, "parameter vector must have kNp entries");
-    Scalar* fields[kNp] = {&m_cart, &m_bridge, &m_load, &rope_length, &c_x,       &c_y,
-                           &fc_x,   &fc_y,     &gain_x, &gain_y,      &emf_x,     &emf_y,
+    Scalar* fields[kNp] = {&m_cart,    &m_bridge,  &m_load,     &rope_length, &c_x,   &c_y,
+                           &fc_x,      &fc_y,      &gain_x,     &gain_y,      &emf_x, &emf_y,
                            &inertia_x, &inertia_y, &rotor_fc_x, &rotor_fc_y};
     for (int i = 0; i < kNp; ++i) *fields[i] = p[i];
   }
@@ -166,7 +171,8 @@ void validateParams(const ParamsTpl<Scalar>& p) {
   positive("rope_length", p.rope_length);
   positive("g", p.g);
   const int kind = static_cast<int>(p.friction);
-  if (kind < 0 || kind > 2) throw ParameterError("friction", kind, "must be none, viscous or coulomb_viscous");
+  if (kind < 0 || kind > 2)
+    throw ParameterError("friction", kind, "must be none, viscous or coulomb_viscous");
   nonnegative("c_x", p.c_x);
   nonnegative("c_y", p.c_y);
   nonnegative("fc_x", p.fc_x);

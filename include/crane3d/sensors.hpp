@@ -7,9 +7,8 @@
 // with the cart on the plane z = 0.
 #pragma once
 
-#include <cmath>
-
 #include <Eigen/Core>
+#include <cmath>
 
 #include "crane3d/errors.hpp"
 #include "crane3d/params.hpp"

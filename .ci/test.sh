@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Every test: set up, build with warnings as errors, run the unit tests, install the
+# package and build the consumer project against the installed copy.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash .ci/build.sh
+
+echo "== unit tests (ctest)"
+ctest --test-dir build --output-on-failure --parallel 2
+
+echo "== installed package: find_package(crane3d) from a consumer project"
+rm -rf build/prefix build/consumer
+cmake --install build --prefix build/prefix >/dev/null
+cmake -S tests/consumer -B build/consumer -G Ninja -DCMAKE_PREFIX_PATH="$PWD/build/prefix" >/dev/null
+cmake --build build/consumer >/dev/null
+./build/consumer/crane3d_consumer
+
+echo "== formatting (clang-format)"
+files=$(git ls-files '*.hpp' '*.cpp')
+clang-format --dry-run --Werror $files
+echo "all checks passed"

@@ -1,0 +1,6 @@
+# A project outside crane3d's build that uses only the installed package.
+cmake_minimum_required(VERSION 3.16)
+project(crane3d_consumer LANGUAGES CXX)
+find_package(crane3d 0.1 CONFIG REQUIRED)
+add_executable(crane3d_consumer main.cpp)
+target_link_libraries(crane3d_consumer PRIVATE crane3d::crane3d)
