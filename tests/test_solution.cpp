@@ -151,3 +151,29 @@ TEST_CASE("Where D > 0 (18) has two solutions or none: the model's domain exclud
   CHECK(model.tryCalc(d, x, u_complex).condition ==
         crane3d::DomainCondition::negative_discriminant);
 }
+
+TEST_CASE("Near D = 0 the root of (23) keeps full precision") {
+  // Heavy payload swung along y until D = C1^2 (B2^2 - C2^2) is nearly 0 from below,
+  // with u_y against the swing so that N1 > 0: the printed (N1 - C1 C2 sqrt N2) / D then
+  // subtracts nearly equal numbers.
+  Params p;
+  p.m_load = 2.0 * p.m_cart;
+  const CraneModel model(p);
+  for (double eps : {1e-6, 1e-9}) {
+    Vec8 x = Vec8::Zero();
+    x[3] = std::asin(std::sqrt(p.m_cart / p.m_load * (1 - eps)));
+    const Vec2 u(0.0, -20.0);
+    const Aux a = auxRef(p, x, u);
+    const Vec8 f = evalF(model, x, u);
+    INFO("eps = " << eps);
+    CHECK(residual18(a, f[4], f[5]) <= 1e-12);
+    // the same numbers through the printed form lose digits: the test can tell
+    const double C1 = a.C1, C2 = a.C2;
+    const double N1 = -(a.A1 * a.B1 * C2 * C2 + a.A2 * a.B2 * C1 * C1);
+    const double E = a.A1 * a.B2 - a.A2 * a.B1;
+    const double N2 = a.A1 * a.A1 * C2 * C2 + a.A2 * a.A2 * C1 * C1 - E * E;
+    const double D = a.B1 * a.B1 * C2 * C2 + a.B2 * a.B2 * C1 * C1 - C1 * C1 * C2 * C2;
+    const double R = (N1 - C1 * C2 * std::sqrt(N2)) / D;
+    CHECK(residual18(a, (a.A1 + a.B1 * R) / C1, (a.A2 + a.B2 * R) / C2) > 1e-11);
+  }
+}
