@@ -11,6 +11,7 @@ endif()
 option(CRANE3D_BUILD_TESTS "Build the Catch2 tests" ${CRANE3D_TOP_LEVEL})
 option(CRANE3D_BUILD_BENCH "Build the Google Benchmark suite" ${CRANE3D_TOP_LEVEL})
 option(CRANE3D_BUILD_APPS "Build the programs under src/" ${CRANE3D_TOP_LEVEL})
+option(CRANE3D_WITH_CVODES "Build and install the CVODES integration layer (crane3d::cvodes)" ON)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -30,6 +31,17 @@ target_include_directories(crane3d INTERFACE
 target_link_libraries(crane3d INTERFACE Eigen3::Eigen)
 target_compile_features(crane3d INTERFACE cxx_std_17)
 
+# --- the CVODES integration layer (header-only too; links SUNDIALS) --------------------
+if(CRANE3D_WITH_CVODES)
+  find_package(SUNDIALS 6.4 REQUIRED CONFIG
+    COMPONENTS cvodes nvecserial sunmatrixdense sunlinsoldense)
+  add_library(crane3d_cvodes INTERFACE)
+  add_library(crane3d::cvodes ALIAS crane3d_cvodes)
+  set_target_properties(crane3d_cvodes PROPERTIES EXPORT_NAME cvodes)
+  target_link_libraries(crane3d_cvodes INTERFACE crane3d
+    SUNDIALS::cvodes SUNDIALS::nvecserial SUNDIALS::sunmatrixdense SUNDIALS::sunlinsoldense)
+endif()
+
 # Warnings for this project's own targets (not imposed on consumers).
 add_library(crane3d_warnings INTERFACE)
 target_compile_options(crane3d_warnings INTERFACE
@@ -39,6 +51,10 @@ install(DIRECTORY include/crane3d DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(TARGETS crane3d EXPORT crane3dTargets)
 set(CRANE3D_CMAKE_DIR ${CMAKE_INSTALL_DATADIR}/cmake/crane3d)
 install(EXPORT crane3dTargets NAMESPACE crane3d:: DESTINATION ${CRANE3D_CMAKE_DIR})
+if(CRANE3D_WITH_CVODES)
+  install(TARGETS crane3d_cvodes EXPORT crane3dCvodesTargets)
+  install(EXPORT crane3dCvodesTargets NAMESPACE crane3d:: DESTINATION ${CRANE3D_CMAKE_DIR})
+endif()
 configure_package_config_file(cmake/crane3dConfig.cmake.in
   ${CMAKE_CURRENT_BINARY_DIR}/crane3dConfig.cmake
   INSTALL_DESTINATION ${CRANE3D_CMAKE_DIR})

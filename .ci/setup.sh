@@ -6,9 +6,11 @@ set -euo pipefail
 APT_PACKAGES=(
   build-essential cmake ninja-build pkg-config
   libeigen3-dev          # the core's only dependency
+  libsundials-dev        # CVODES (pulls ~160 packages)
   catch2                 # unit tests (v2)
   libbenchmark-dev       # Google Benchmark
   clang-format
+  valgrind               # leak check of the integration tests
 )
 
 SUDO=""

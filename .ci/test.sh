@@ -14,6 +14,11 @@ cmake --install build --prefix build/prefix >/dev/null
 cmake -S tests/consumer -B build/consumer -G Ninja -DCMAKE_PREFIX_PATH="$PWD/build/prefix" >/dev/null
 cmake --build build/consumer >/dev/null
 ./build/consumer/crane3d_consumer
+./build/consumer/crane3d_consumer_gradient
+
+echo "== leak check of the integration layer (valgrind)"
+valgrind --quiet --leak-check=full --errors-for-leak-kinds=definite,indirect,possible \
+  --error-exitcode=1 ./build/tests/crane3d_cvodes_tests "[memcheck]"
 
 echo "== formatting (clang-format)"
 files=$(git ls-files '*.hpp' '*.cpp')

@@ -1,3 +1,7 @@
 find_package(benchmark REQUIRED)
 add_executable(crane3d_bench_model bench_model.cpp)
 target_link_libraries(crane3d_bench_model PRIVATE crane3d::crane3d crane3d_warnings benchmark::benchmark)
+if(CRANE3D_WITH_CVODES)
+  add_executable(crane3d_bench_cvodes bench_cvodes.cpp)
+  target_link_libraries(crane3d_bench_cvodes PRIVATE crane3d::cvodes crane3d_warnings benchmark::benchmark)
+endif()

@@ -1,0 +1,92 @@
+// crane3d: Bolza costs J = phi(x(T)) + sum_k int_{t_k}^{t_{k+1}} g(x, U_k, t) dt for the
+// integrators in cvodes.hpp.
+#pragma once
+
+#include <Eigen/Core>
+#include <stdexcept>
+#include <string>
+
+#include "crane3d/model.hpp"
+
+namespace crane3d {
+
+using RowMatrixX8 = Eigen::Matrix<double, Eigen::Dynamic, kNx, Eigen::RowMajor>;
+using RowMatrixX2 = Eigen::Matrix<double, Eigen::Dynamic, kNu, Eigen::RowMajor>;
+
+// A cost the integrators can differentiate. Implement it for your own g and phi; the
+// gradients are needed only when the pointers are non-null. Called from inside the
+// solver: must not throw for states in the model's domain.
+class Cost {
+ public:
+  virtual ~Cost() = default;
+  // Running cost on control interval k (0-based) at time t.
+  virtual double running(double t, int k, const State& x, const Control& u, State* g_x,
+                         Control* g_u) const = 0;
+  // Terminal cost phi(x(T)).
+  virtual double terminal(const State& x, State* phi_x) const = 0;
+  // Called once before integrating over N intervals; throw std::invalid_argument if the
+  // cost cannot be used with that many.
+  virtual void validate(int /*N*/) const {}
+};
+
+// g = (x - r_k)^T Q (x - r_k) + u^T R u,  phi = (x - r_f)^T Qf (x - r_f).
+// The reference is one state (1 row), one per interval (N rows; r_f = r_{N-1}), or one
+// per interval plus the terminal one (N + 1 rows). Q, R, Qf are symmetrised, which leaves
+// the cost unchanged.
+class QuadraticCost : public Cost {
+ public:
+  using Matrix8 = Eigen::Matrix<double, kNx, kNx>;
+  using Matrix2 = Eigen::Matrix<double, kNu, kNu>;
+
+  QuadraticCost(const Matrix8& Q, const Matrix2& R, const Matrix8& Qf, const RowMatrixX8& x_ref)
+      : Q_(0.5 * (Q + Q.transpose())),
+        R_(0.5 * (R + R.transpose())),
+        Qf_(0.5 * (Qf + Qf.transpose())),
+        ref_(x_ref) {
+    if (!Q_.allFinite() || !R_.allFinite() || !Qf_.allFinite())
+      throw std::invalid_argument("QuadraticCost: Q, R and Qf must be finite");
+    if (ref_.rows() < 1 || !ref_.allFinite())
+      throw std::invalid_argument("QuadraticCost: x_ref must have at least one finite row");
+  }
+  QuadraticCost(const Matrix8& Q, const Matrix2& R, const Matrix8& Qf, const State& x_ref)
+      : QuadraticCost(Q, R, Qf, RowMatrixX8(x_ref.transpose())) {}
+
+  const Matrix8& Q() const { return Q_; }
+  const Matrix2& R() const { return R_; }
+  const Matrix8& Qf() const { return Qf_; }
+  const RowMatrixX8& xRef() const { return ref_; }
+
+  void validate(int N) const override {
+    const Eigen::Index n = ref_.rows();
+    if (n != 1 && n != N && n != N + 1)
+      throw std::invalid_argument("QuadraticCost: x_ref has " + std::to_string(n) +
+                                  " rows; expected 1, N = " + std::to_string(N) +
+                                  " or N + 1 = " + std::to_string(N + 1));
+  }
+
+  double running(double, int k, const State& x, const Control& u, State* g_x,
+                 Control* g_u) const override {
+    const State e = x - ref_.row(ref_.rows() == 1 ? 0 : k).transpose();
+    const State Qe = Q_ * e;
+    const Control Ru = R_ * u;
+    if (g_x) *g_x = 2.0 * Qe;
+    if (g_u) *g_u = 2.0 * Ru;
+    return e.dot(Qe) + u.dot(Ru);
+  }
+
+  double terminal(const State& x, State* phi_x) const override {
+    // the last row is r_f for every accepted shape (1, N or N + 1 rows)
+    const State e = x - ref_.row(ref_.rows() - 1).transpose();
+    const State Qe = Qf_ * e;
+    if (phi_x) *phi_x = 2.0 * Qe;
+    return e.dot(Qe);
+  }
+
+ private:
+  Matrix8 Q_;
+  Matrix2 R_;
+  Matrix8 Qf_;
+  RowMatrixX8 ref_;
+};
+
+}  // namespace crane3d
