@@ -7,8 +7,10 @@
 
 namespace {
 
+// fixed = false: SUNDIALS' own serial vectors and dense LU, for comparison
 void BM_transfer_J(benchmark::State& st) {
-  const crane3d::Scenario sc = crane3d::transferScenario();
+  crane3d::Scenario sc = crane3d::transferScenario();
+  sc.options.fixed_kernels = st.range(0) != 0;
   const crane3d::CraneModel model(sc.params);
   crane3d::CostResult r;
   for (auto _ : st) {
@@ -18,10 +20,11 @@ void BM_transfer_J(benchmark::State& st) {
   st.counters["steps"] = static_cast<double>(r.stats.steps);
   st.counters["rhs_evals"] = static_cast<double>(r.stats.rhs_evals);
 }
-BENCHMARK(BM_transfer_J)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_transfer_J)->ArgName("fixed")->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond);
 
 void BM_transfer_J_and_gradient(benchmark::State& st) {
-  const crane3d::Scenario sc = crane3d::transferScenario();
+  crane3d::Scenario sc = crane3d::transferScenario();
+  sc.options.fixed_kernels = st.range(0) != 0;
   const crane3d::CraneModel model(sc.params);
   crane3d::CostGradient g;
   for (auto _ : st) {
@@ -31,7 +34,11 @@ void BM_transfer_J_and_gradient(benchmark::State& st) {
   st.counters["fwd_steps"] = static_cast<double>(g.forward.steps);
   st.counters["bwd_steps"] = static_cast<double>(g.backward.steps);
 }
-BENCHMARK(BM_transfer_J_and_gradient)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_transfer_J_and_gradient)
+    ->ArgName("fixed")
+    ->Arg(1)
+    ->Arg(0)
+    ->Unit(benchmark::kMillisecond);
 
 // dJ/dU (200) and dJ/dx0 (8) by central differences of J: 416 evaluations of J.
 void BM_transfer_central_difference_gradient(benchmark::State& st) {

@@ -6,6 +6,7 @@
 #include <catch2/catch.hpp>
 #include <cstdio>
 #include <limits>
+#include <random>
 
 #include "crane3d/scenarios.hpp"
 #include "support.hpp"
@@ -354,4 +355,87 @@ TEST_CASE("An exception thrown by a user cost propagates through the solver with
                     "user cost failed");
   CHECK_THROWS_WITH(crane3d::costGradient(model, sc.x0, sc.t_grid, sc.U, throws),
                     "user cost failed");
+}
+
+TEST_CASE("Fixed-size SUNDIALS kernels equal the serial originals", "[cvodes]") {
+  SUNContext ctx = nullptr;
+  REQUIRE(SUNContext_Create(nullptr, &ctx) == 0);
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> U(-2, 2);
+  auto pair = [&](double lo) {
+    N_Vector s = N_VNew_Serial(8, ctx);
+    N_Vector f = crane3d::detail::newFixedVector<8>(ctx);
+    for (int i = 0; i < 8; ++i) NV_Ith_S(s, i) = NV_Ith_S(f, i) = lo + std::abs(U(rng));
+    return std::make_pair(s, f);
+  };
+  auto same = [](N_Vector a, N_Vector b) {
+    for (int i = 0; i < 8; ++i)
+      if (std::abs(NV_Ith_S(a, i) - NV_Ith_S(b, i)) > 1e-15 * (1 + std::abs(NV_Ith_S(a, i))))
+        return false;
+    return true;
+  };
+  for (int trial = 0; trial < 20; ++trial) {
+    auto [xs, xf] = pair(-1.0);
+    auto [ys, yf] = pair(0.1);
+    auto [zs, zf] = pair(0.0);
+    auto [ws, wf] = pair(0.5);
+    const double a = U(rng), b = U(rng);
+    N_VLinearSum(a, xs, b, ys, zs);
+    N_VLinearSum(a, xf, b, yf, zf);
+    CHECK(same(zs, zf));
+    N_VLinearSum(a, xs, b, ys, xs);  // aliasing
+    N_VLinearSum(a, xf, b, yf, xf);
+    CHECK(same(xs, xf));
+    N_VProd(xs, ys, zs);
+    N_VProd(xf, yf, zf);
+    CHECK(same(zs, zf));
+    N_VDiv(xs, ys, zs);
+    N_VDiv(xf, yf, zf);
+    CHECK(same(zs, zf));
+    N_VScale(a, xs, zs);
+    N_VScale(a, xf, zf);
+    CHECK(same(zs, zf));
+    N_VAbs(xs, zs);
+    N_VAbs(xf, zf);
+    CHECK(same(zs, zf));
+    N_VInv(ys, zs);
+    N_VInv(yf, zf);
+    CHECK(same(zs, zf));
+    N_VAddConst(xs, b, zs);
+    N_VAddConst(xf, b, zf);
+    CHECK(same(zs, zf));
+    N_VCompare(0.7, xs, zs);
+    N_VCompare(0.7, xf, zf);
+    CHECK(same(zs, zf));
+    CHECK(N_VDotProd(xs, ys) == Approx(N_VDotProd(xf, yf)).epsilon(1e-14));
+    CHECK(N_VMaxNorm(xs) == N_VMaxNorm(xf));
+    CHECK(N_VMin(xs) == N_VMin(xf));
+    CHECK(N_VL1Norm(xs) == Approx(N_VL1Norm(xf)).epsilon(1e-14));
+    CHECK(N_VWrmsNorm(xs, ws) == Approx(N_VWrmsNorm(xf, wf)).epsilon(1e-14));
+    CHECK(N_VWL2Norm(xs, ws) == Approx(N_VWL2Norm(xf, wf)).epsilon(1e-14));
+    N_VCompare(0.5, xs, zs);
+    N_VCompare(0.5, xf, zf);
+    CHECK(N_VWrmsNormMask(ys, ws, zs) == Approx(N_VWrmsNormMask(yf, wf, zf)).epsilon(1e-14));
+    // fused operations: the fixed ones against the serial fallbacks
+    double c[3] = {a, b, 0.3};
+    N_Vector Xs[3] = {xs, ys, ws}, Xf[3] = {xf, yf, wf};
+    N_VLinearCombination(3, c, Xs, zs);
+    N_VLinearCombination(3, c, Xf, zf);
+    CHECK(same(zs, zf));
+    N_Vector Zs[2] = {zs, ws}, Zf[2] = {zf, wf}, Ys[2] = {ys, ws}, Yf[2] = {yf, wf};
+    N_VScaleAddMulti(2, c, xs, Ys, Zs);
+    N_VScaleAddMulti(2, c, xf, Yf, Zf);
+    CHECK(same(zs, zf));
+    CHECK(same(ws, wf));
+    double ds[2], df[2];
+    N_VDotProdMulti(2, xs, Ys, ds);
+    N_VDotProdMulti(2, xf, Yf, df);
+    CHECK(ds[0] == Approx(df[0]).epsilon(1e-14));
+    N_Vector cf = N_VClone(xf);  // clones keep the kernels and the length
+    CHECK(N_VGetLength(cf) == 8);
+    CHECK(cf->ops == xf->ops);
+    N_VDestroy(cf);
+    for (N_Vector v : {xs, ys, zs, ws, xf, yf, zf, wf}) N_VDestroy(v);
+  }
+  SUNContext_Free(&ctx);
 }

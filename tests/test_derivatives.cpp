@@ -199,6 +199,29 @@ TEST_CASE("Adjoint RHS and control-gradient density are -grad_x H and grad_u H")
   }
 }
 
+TEST_CASE("The parameter gradient density equals dF/dp^T lam") {
+  // dF/dp is checked against AD above; the reverse-mode form must agree with its product.
+  for (const auto& set : parameterSets()) {
+    SECTION(set.name) {
+      const CraneModel model(set.p);
+      CraneData d;
+      Sampler sampler(19, set.max_angle);
+      double worst = 0;
+      for (int k = 0; k < 500; ++k) {
+        const Sample s = sampler.draw(model);
+        Vec8 lam;
+        for (int i = 0; i < 8; ++i) lam[i] = sampler.uni(-2, 2);
+        model.calc(d, s.x, s.u);
+        model.calcDiffParams(d, s.x, s.u);
+        const Eigen::Matrix<double, crane3d::kNp, 1> ref = d.df_dp.transpose() * lam;
+        worst = std::max(worst, relErr(model.paramGradientDensity(d, s.x, s.u, lam), ref));
+      }
+      INFO("worst relative error: " << worst);
+      CHECK(worst <= 1e-13);
+    }
+  }
+}
+
 TEST_CASE("A float instantiation compiles and agrees loosely with double") {
   for (const auto& set : parameterSets()) {
     SECTION(set.name) {

@@ -39,6 +39,7 @@
 
 #include "crane3d/cost.hpp"
 #include "crane3d/model.hpp"
+#include "crane3d/sundials_fixed.hpp"
 
 namespace crane3d {
 
@@ -59,6 +60,9 @@ struct SolverOptions {
   double h_max = 0.0;           // largest step (0: unlimited)
   long checkpoint_steps = 200;  // adjoint: steps between checkpoints
   bool param_gradient = true;   // compute dJ/dp (costs one dF/dp per quadrature eval)
+  // Fixed-size vector kernels and LU (sundials_fixed.hpp) instead of SUNDIALS' generic
+  // serial ones: same arithmetic, a fraction of the overhead. Off only for comparison.
+  bool fixed_kernels = true;
 };
 
 struct SolverStats {
@@ -179,10 +183,23 @@ inline ContextPtr makeContext() {
   return ContextPtr(ctx);
 }
 
-inline NVectorPtr makeVector(long n, SUNContext ctx) {
-  N_Vector v = N_VNew_Serial(n, ctx);
+template <int N>
+NVectorPtr makeVector(SUNContext ctx, bool fixed) {
+  N_Vector v = fixed ? newFixedVector<N>(ctx) : N_VNew_Serial(N, ctx);
   if (!v) throw std::bad_alloc();
   return NVectorPtr(v);
+}
+
+inline MatrixPtr makeMatrix(SUNContext ctx, bool fixed) {
+  SUNMatrix A = fixed ? newFixedMatrix<kNx>(ctx) : SUNDenseMatrix(kNx, kNx, ctx);
+  if (!A) throw std::bad_alloc();
+  return MatrixPtr(A);
+}
+
+inline LinSolPtr makeLinearSolver(N_Vector y, SUNMatrix A, SUNContext ctx, bool fixed) {
+  SUNLinearSolver s = fixed ? FixedLuSolver<kNx>::create(ctx) : SUNLinSol_Dense(y, A, ctx);
+  if (!s) throw std::bad_alloc();
+  return LinSolPtr(s);
 }
 
 template <int Rows>
@@ -324,8 +341,7 @@ inline int quadB(double t, N_Vector y, N_Vector yB, N_Vector qBdot, void* ud) {
     auto q = view<kNq>(qBdot);
     q.head<kNu>() = -c.model->controlGradientDensity(c.data, lam, g_u);
     if (c.param_gradient) {
-      c.model->calcDiffParams(c.data, x, c.u);
-      q.tail<kNp>().noalias() = -(c.data.df_dp.transpose() * lam);
+      q.tail<kNp>() = -c.model->paramGradientDensity(c.data, x, c.u, lam);
     } else {
       q.tail<kNp>().setZero();
     }
@@ -425,20 +441,19 @@ class Session {
     check(*p, CVodeInit(mem, &rhs, t0, y0), t0);
     check(*p, CVodeSetUserData(mem, &p->ctx), t0);
     if (opts_.atol_state) {
-      p->atol = makeVector(kNx, ctx());
+      p->atol = makeVector<kNx>(ctx(), opts_.fixed_kernels);
       view<kNx>(p->atol.get()) = *opts_.atol_state;
       check(*p, CVodeSVtolerances(mem, opts_.rtol, p->atol.get()), t0);
     } else {
       check(*p, CVodeSStolerances(mem, opts_.rtol, opts_.atol), t0);
     }
-    p->A.reset(SUNDenseMatrix(kNx, kNx, ctx()));
-    p->LS.reset(SUNLinSol_Dense(y0, p->A.get(), ctx()));
-    if (!p->A || !p->LS) throw std::bad_alloc();
+    p->A = makeMatrix(ctx(), opts_.fixed_kernels);
+    p->LS = makeLinearSolver(y0, p->A.get(), ctx(), opts_.fixed_kernels);
     check(*p, CVodeSetLinearSolver(mem, p->LS.get(), p->A.get()), t0);
     check(*p, CVodeSetJacFn(mem, &jac), t0);
     if (opts_.h_max > 0) check(*p, CVodeSetMaxStep(mem, opts_.h_max), t0);
     if (cost) {
-      p->q = makeVector(1, ctx());
+      p->q = makeVector<1>(ctx(), opts_.fixed_kernels);
       N_VConst(0.0, p->q.get());
       check(*p, CVodeQuadInit(mem, &quad, p->q.get()), t0);
       check(*p, CVodeQuadSStolerances(mem, opts_.rtol, opts_.atol), t0);
@@ -513,7 +528,7 @@ inline SolverStats forwardPass(const CraneModel& model, const State& x0,
                                RowMatrixX8* x_eval, double* J) {
   const int N = static_cast<int>(U.rows());
   Session s(model, opts);
-  NVectorPtr y = makeVector(kNx, s.ctx());
+  NVectorPtr y = makeVector<kNx>(s.ctx(), opts.fixed_kernels);
   view<kNx>(y.get()) = x0;
   x.resize(N + 1, kNx);
   x.row(0) = x0.transpose();
@@ -540,7 +555,7 @@ inline SolverStats forwardPass(const CraneModel& model, const State& x0,
           x_eval->row(next_eval) = view<kNx>(y.get()).transpose();
           continue;
         }
-        NVectorPtr ye = makeVector(kNx, s.ctx());
+        NVectorPtr ye = makeVector<kNx>(s.ctx(), opts.fixed_kernels);
         s.advance(*p, te, ye.get(), false);
         x_eval->row(next_eval) = view<kNx>(ye.get()).transpose();
       }
@@ -622,7 +637,7 @@ inline CostGradient costGradient(const CraneModel& model, const State& x0,
 
   // forward, one problem and one tape per interval
   std::vector<std::unique_ptr<ForwardProblem>> probs(N);
-  NVectorPtr y = makeVector(kNx, s.ctx());
+  NVectorPtr y = makeVector<kNx>(s.ctx(), opts.fixed_kernels);
   view<kNx>(y.get()) = x0;
   double h = opts.h_init, Jrun = 0;
   for (int k = 0; k < N; ++k) {
@@ -644,8 +659,8 @@ inline CostGradient costGradient(const CraneModel& model, const State& x0,
   out.J = Jrun + cost.terminal(out.x.row(N).transpose(), &lam);
 
   // backward, from the last interval to the first
-  NVectorPtr yB = makeVector(kNx, s.ctx());
-  NVectorPtr qB = makeVector(kNq, s.ctx());
+  NVectorPtr yB = makeVector<kNx>(s.ctx(), opts.fixed_kernels);
+  NVectorPtr qB = makeVector<kNq>(s.ctx(), opts.fixed_kernels);
   double hB = opts.h_init;
   const int lmm = opts.method == Method::bdf ? CV_BDF : CV_ADAMS;
   for (int k = N - 1; k >= 0; --k) {
@@ -663,9 +678,8 @@ inline CostGradient costGradient(const CraneModel& model, const State& x0,
     } else {
       s.check(p, CVodeSStolerancesB(mem, which, opts.rtol, opts.atol), t1);
     }
-    p.AB.reset(SUNDenseMatrix(kNx, kNx, s.ctx()));
-    p.LSB.reset(SUNLinSol_Dense(yB.get(), p.AB.get(), s.ctx()));
-    if (!p.AB || !p.LSB) throw std::bad_alloc();
+    p.AB = makeMatrix(s.ctx(), opts.fixed_kernels);
+    p.LSB = makeLinearSolver(yB.get(), p.AB.get(), s.ctx(), opts.fixed_kernels);
     s.check(p, CVodeSetLinearSolverB(mem, which, p.LSB.get(), p.AB.get()), t1);
     s.check(p, CVodeSetJacFnB(mem, which, &jacB), t1);
     s.check(p, CVodeQuadInitB(mem, which, &quadB, qB.get()), t1);

@@ -310,6 +310,53 @@ class CraneModelTpl {
     d.df_dp(7, kRopeLength) = (d.Y + d.s4 * d.G) * i8 / l;
   }
 
+  // (dF/dp)^T lam without forming dF/dp: the reverse-mode form of calcDiffParams, for the
+  // adjoint's parameter quadrature. Precondition: calc(d, x, u) ran last.
+  // lam^T F_p = lam5 dX + lam6 dY + lam7 df7 + lam8 df8 with df7 = -(dX + s3 S dR) / (l c3),
+  // dX = (e1 + B1 dR) / C1, dY = (e2 + B2 dR) / C2, dR = k1 e1 + k2 e2 (calcDiffParams),
+  // collapses to h1 e1 + h2 e2 plus the rope-length column.
+  template <class DX, class DU, class DL>
+  Eigen::Matrix<Scalar, kNp, 1> paramGradientDensity(const Data& d, const Eigen::MatrixBase<DX>& x,
+                                                     const Eigen::MatrixBase<DU>& u,
+                                                     const Eigen::MatrixBase<DL>& lam) const {
+    const Scalar zero(0);
+    const Scalar l = p_.rope_length;
+    const Scalar i7 = Scalar(1) / (l * d.c3), i8 = Scalar(1) / (l * d.c4);
+    const Scalar gX = lam[4] - lam[6] * i7, gY = lam[5] - lam[7] * i8;
+    const Scalar gR = -d.S * (lam[6] * i7 * d.s3 + lam[7] * i8 * d.s4);
+    const Scalar invQ = (d.sqrtN2 > zero) ? Scalar(Scalar(1) / d.sqrtN2) : zero;
+    const Scalar hR = gX * d.B1 / C1_ + gY * d.B2 / C2_ + gR;
+    const Scalar h1 = gX / C1_ + hR * C2_ * d.X * invQ;
+    const Scalar h2 = gY / C2_ + hR * C1_ * d.Y * invQ;
+    // e1 = dA1 + R dB1 - X dC1 and e2 likewise, column by column (see calcDiffParams)
+    Eigen::Matrix<Scalar, kNp, 1> g = Eigen::Matrix<Scalar, kNp, 1>::Zero();
+    const Scalar vx = x[4], vy = x[5];
+    g[kMCart] = -h1 * d.X - h2 * d.Y;
+    g[kMBridge] = -h1 * d.X;
+    g[kMLoad] =
+        h1 * (p_.g * d.s3 * d.T + d.R * d.s3 * d.S) + h2 * (p_.g * d.s4 * d.T + d.R * d.s4 * d.S);
+    if (p_.friction != FrictionKind::none) {
+      g[kCx] = -h1 * vx;
+      g[kCy] = -h2 * vy;
+    }
+    if (p_.friction == FrictionKind::coulomb_viscous) {
+      g[kFcx] = -h1 * d.th_x;
+      g[kFcy] = -h2 * d.th_y;
+    }
+    if (p_.actuator) {
+      g[kGainX] = h1 * u[0];
+      g[kGainY] = h2 * u[1];
+      g[kEmfX] = -h1 * vx;
+      g[kEmfY] = -h2 * vy;
+      g[kInertiaX] = -h1 * d.X;
+      g[kInertiaY] = -h2 * d.Y;
+      g[kRotorFcX] = -h1 * d.th_x;
+      g[kRotorFcY] = -h2 * d.th_y;
+    }
+    g[kRopeLength] = (lam[6] * (d.X + d.s3 * d.G) * i7 + lam[7] * (d.Y + d.s4 * d.G) * i8) / l;
+    return g;
+  }
+
   // ---------------------------------------------------------------------------------
   // Adjoint right-hand side for a running cost g(x, u):
   //   lam_dot = -(dF/dx)^T lam - (dg/dx)^T.
