@@ -12,6 +12,14 @@ option(CRANE3D_BUILD_TESTS "Build the Catch2 tests" ${CRANE3D_TOP_LEVEL})
 option(CRANE3D_BUILD_BENCH "Build the Google Benchmark suite" ${CRANE3D_TOP_LEVEL})
 option(CRANE3D_BUILD_APPS "Build the programs under src/" ${CRANE3D_TOP_LEVEL})
 option(CRANE3D_WITH_CVODES "Build and install the CVODES integration layer (crane3d::cvodes)" ON)
+option(CRANE3D_BUILD_PYTHON "Build the Python module crane3d._core (pip install . sets it)" OFF)
+# A wheel carries the Python package only, not the C++ headers and CMake files.
+if(SKBUILD)
+  set(_crane3d_install_default OFF)
+else()
+  set(_crane3d_install_default ON)
+endif()
+option(CRANE3D_INSTALL "Install the C++ headers and the CMake package" ${_crane3d_install_default})
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -47,23 +55,25 @@ add_library(crane3d_warnings INTERFACE)
 target_compile_options(crane3d_warnings INTERFACE
   $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion>)
 
-install(DIRECTORY include/crane3d DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-install(TARGETS crane3d EXPORT crane3dTargets)
-set(CRANE3D_CMAKE_DIR ${CMAKE_INSTALL_DATADIR}/cmake/crane3d)
-install(EXPORT crane3dTargets NAMESPACE crane3d:: DESTINATION ${CRANE3D_CMAKE_DIR})
-if(CRANE3D_WITH_CVODES)
-  install(TARGETS crane3d_cvodes EXPORT crane3dCvodesTargets)
-  install(EXPORT crane3dCvodesTargets NAMESPACE crane3d:: DESTINATION ${CRANE3D_CMAKE_DIR})
+if(CRANE3D_INSTALL)
+  install(DIRECTORY include/crane3d DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  install(TARGETS crane3d EXPORT crane3dTargets)
+  set(CRANE3D_CMAKE_DIR ${CMAKE_INSTALL_DATADIR}/cmake/crane3d)
+  install(EXPORT crane3dTargets NAMESPACE crane3d:: DESTINATION ${CRANE3D_CMAKE_DIR})
+  if(CRANE3D_WITH_CVODES)
+    install(TARGETS crane3d_cvodes EXPORT crane3dCvodesTargets)
+    install(EXPORT crane3dCvodesTargets NAMESPACE crane3d:: DESTINATION ${CRANE3D_CMAKE_DIR})
+  endif()
+  configure_package_config_file(cmake/crane3dConfig.cmake.in
+    ${CMAKE_CURRENT_BINARY_DIR}/crane3dConfig.cmake
+    INSTALL_DESTINATION ${CRANE3D_CMAKE_DIR})
+  write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/crane3dConfigVersion.cmake
+    COMPATIBILITY SameMinorVersion ARCH_INDEPENDENT)
+  install(FILES
+    ${CMAKE_CURRENT_BINARY_DIR}/crane3dConfig.cmake
+    ${CMAKE_CURRENT_BINARY_DIR}/crane3dConfigVersion.cmake
+    DESTINATION ${CRANE3D_CMAKE_DIR})
 endif()
-configure_package_config_file(cmake/crane3dConfig.cmake.in
-  ${CMAKE_CURRENT_BINARY_DIR}/crane3dConfig.cmake
-  INSTALL_DESTINATION ${CRANE3D_CMAKE_DIR})
-write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/crane3dConfigVersion.cmake
-  COMPATIBILITY SameMinorVersion ARCH_INDEPENDENT)
-install(FILES
-  ${CMAKE_CURRENT_BINARY_DIR}/crane3dConfig.cmake
-  ${CMAKE_CURRENT_BINARY_DIR}/crane3dConfigVersion.cmake
-  DESTINATION ${CRANE3D_CMAKE_DIR})
 
 if(CRANE3D_BUILD_APPS)
   add_subdirectory(src)
@@ -74,4 +84,7 @@ if(CRANE3D_BUILD_TESTS)
 endif()
 if(CRANE3D_BUILD_BENCH)
   add_subdirectory(bench)
+endif()
+if(CRANE3D_BUILD_PYTHON)
+  add_subdirectory(bindings)
 endif()

@@ -11,6 +11,7 @@ APT_PACKAGES=(
   libbenchmark-dev       # Google Benchmark
   clang-format
   valgrind               # leak check of the integration tests
+  python3-venv python3-dev  # the Python package is built into a venv
 )
 
 SUDO=""
@@ -25,3 +26,18 @@ if [ ${#missing[@]} -gt 0 ]; then
   $SUDO apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
+
+# Python: a venv in .venv with the build and test requirements, then crane3d itself
+# (editable, so a rebuild picks up C++ changes; build files reused from build/py-*).
+cd "$(dirname "$0")/.."
+PY=${PYTHON:-python3}
+if [ ! -x .venv/bin/python ]; then
+  echo "setup: creating .venv"
+  "$PY" -m venv .venv
+fi
+PIP_REQS=("pybind11>=2.12" "scikit-build-core>=0.10" numpy scipy matplotlib pillow pytest ruff)
+if ! .venv/bin/python -c "import pybind11, scikit_build_core, numpy, scipy, matplotlib, PIL, pytest" 2>/dev/null; then
+  echo "setup: installing Python packages ${PIP_REQS[*]}"
+  .venv/bin/pip install -q --disable-pip-version-check "${PIP_REQS[@]}"
+fi
+.venv/bin/pip install -q --disable-pip-version-check --no-build-isolation -e . >/dev/null

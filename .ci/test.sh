@@ -20,7 +20,12 @@ echo "== leak check of the integration layer (valgrind)"
 valgrind --quiet --leak-check=full --errors-for-leak-kinds=definite,indirect,possible \
   --error-exitcode=1 ./build/tests/crane3d_cvodes_tests "[memcheck]"
 
-echo "== formatting (clang-format)"
+echo "== Python tests (pytest)"
+.venv/bin/python -m pytest -q -p no:cacheprovider
+
+echo "== formatting (clang-format, ruff)"
 files=$(git ls-files '*.hpp' '*.cpp')
 clang-format --dry-run --Werror $files
+.venv/bin/ruff check -q python tests/python bench
+.venv/bin/ruff format -q --check python tests/python bench
 echo "all checks passed"

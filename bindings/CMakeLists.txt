@@ -1,0 +1,10 @@
+find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
+find_package(pybind11 2.12 CONFIG REQUIRED)
+
+pybind11_add_module(_core MODULE core.cpp)
+target_link_libraries(_core PRIVATE crane3d::cvodes crane3d_warnings)
+# pybind11 headers are third-party: keep our warning set off them
+target_compile_options(_core PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-Wno-conversion -Wno-shadow>)
+find_package(Threads REQUIRED)
+target_link_libraries(_core PRIVATE Threads::Threads)
+install(TARGETS _core LIBRARY DESTINATION crane3d)

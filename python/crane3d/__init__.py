@@ -1,0 +1,53 @@
+"""crane3d: the fast, verified dynamics core for 3D overhead (gantry) cranes.
+
+The model (state equations, analytic Jacobians, adjoint) and the CVODES integration are
+C++ (include/crane3d/); this package is their NumPy interface.
+
+    >>> import crane3d
+    >>> crane = crane3d.Crane()                       # lab crane
+    >>> crane.rhs([0, 0, 0.1, 0, 0, 0, 0, 0], [5, 0]).shape
+    (8,)
+"""
+
+from ._core import Crane, Params, SolverOptions, sensor_from_state, state_from_sensor
+from .errors import DomainError, IntegrationDomainError, ParameterError, SolverError
+from .gradcheck import GradientCheck, check_gradient
+from .integrate import (
+    GradientResult,
+    QuadraticCost,
+    Scenario,
+    SimulationResult,
+    cost_gradient,
+    evaluate_cost,
+    simulate,
+    solver_options,
+    transfer_scenario,
+)
+from .scipy_interface import ivp_functions, piecewise_constant
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Crane",
+    "Params",
+    "SolverOptions",
+    "sensor_from_state",
+    "state_from_sensor",
+    "DomainError",
+    "IntegrationDomainError",
+    "ParameterError",
+    "SolverError",
+    "GradientCheck",
+    "check_gradient",
+    "GradientResult",
+    "QuadraticCost",
+    "Scenario",
+    "SimulationResult",
+    "cost_gradient",
+    "evaluate_cost",
+    "simulate",
+    "solver_options",
+    "transfer_scenario",
+    "ivp_functions",
+    "piecewise_constant",
+]

@@ -1,0 +1,38 @@
+"""Exceptions raised by crane3d. Every one carries the data that explains it."""
+
+from __future__ import annotations
+
+
+class ParameterError(ValueError):
+    """A model parameter is invalid. Attributes: ``field``, ``value``."""
+
+    field: str
+    value: float
+
+
+class DomainError(ValueError):
+    """A state or control is outside the model's domain.
+
+    Attributes: ``condition`` (e.g. ``"angle_out_of_range"``, ``"rope_horizontal"``,
+    ``"degenerate_system"``, ``"non_finite_state"``), ``values`` (the offending numbers,
+    meaning per condition, see docs/model.md) and ``row`` (the batch row, or None).
+    """
+
+    condition: str
+    values: tuple
+    row: int | None
+
+
+class SolverError(RuntimeError):
+    """CVODES failed. Attributes: ``flag``, ``flag_name`` (e.g. ``"CV_TOO_MUCH_WORK"``),
+    ``time`` (reached when it stopped), ``solver_message``."""
+
+    flag: int
+    flag_name: str
+    time: float
+    solver_message: str
+
+
+class IntegrationDomainError(SolverError, DomainError):
+    """The state left the model's domain during integration: a SolverError with the
+    DomainError's ``condition`` and ``values``, at ``time``."""

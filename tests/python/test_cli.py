@@ -1,0 +1,87 @@
+"""The command line: help, the default scenario, config files, errors."""
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from crane3d.cli import main
+
+
+def test_help_lists_commands(capsys):
+    try:
+        main(["--help"])
+    except SystemExit as e:
+        assert e.code == 0
+    out = capsys.readouterr().out
+    assert "simulate" in out
+
+
+def test_simulate_writes_trajectory_and_plot(tmp_path, capsys):
+    assert main(["simulate", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "final cart position" in out
+    rows = list(csv.reader((tmp_path / "trajectory.csv").open()))
+    assert rows[0][:3] == ["t", "x_M", "y_M"] and len(rows) == 502
+    data = np.array(rows[1:], dtype=float)
+    assert data.shape[1] == 11 and np.all(np.isfinite(data))
+    png = (tmp_path / "trajectory.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10000
+
+
+def test_config_file_and_npz(tmp_path):
+    cfg = {
+        "T": 2.0,
+        "N": 20,
+        "params": {"m_load": 0.5},
+        "x0": [0, 0, 0.1, 0, 0, 0, 0, 0],
+        "U": [[1.0, -1.0]] * 20,
+    }
+    path = tmp_path / "scenario.json"
+    path.write_text(json.dumps(cfg))
+    assert (
+        main(
+            [
+                "simulate",
+                "--config",
+                str(path),
+                "--out",
+                str(tmp_path),
+                "--format",
+                "npz",
+                "--no-plot",
+            ]
+        )
+        == 0
+    )
+    z = np.load(tmp_path / "trajectory.npz")
+    assert z["x"].shape == (501, 8) and z["t"][-1] == 2.0 and z["x"][0, 2] == 0.1
+
+
+def test_bad_input_is_an_error_message(tmp_path, capsys):
+    assert main(["simulate", "--set", "m_load=-1", "--out", str(tmp_path)]) == 1
+    assert "m_load" in capsys.readouterr().err
+
+
+def test_module_entry_point(tmp_path):
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "crane3d",
+            "simulate",
+            "--out",
+            str(tmp_path),
+            "--no-plot",
+            "--T",
+            "1",
+            "--N",
+            "10",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "trajectory.csv").exists()
