@@ -192,14 +192,18 @@ struct Rows {
 };
 
 Rows rows(py::handle obj, py::ssize_t width, const char* name) {
-  py::array a = py::array::ensure(obj);
-  if (!a) throw py::type_error(std::string(name) + " must be an array of real numbers");
-  const char kind = a.dtype().kind();
-  if (kind != 'f' && kind != 'i' && kind != 'u' && kind != 'b')
-    throw py::type_error(std::string(name) + " must hold real numbers, got dtype " +
-                         std::string(py::str(a.dtype())));
-  if (!(a.dtype().is(py::dtype::of<double>()) && (a.flags() & py::array::c_style)))
+  py::array a;
+  if (py::isinstance<py::array_t<double, py::array::c_style>>(obj)) {
+    a = py::reinterpret_borrow<py::array>(obj);  // the common case: used in place
+  } else {
+    a = py::array::ensure(obj);
+    if (!a) throw py::type_error(std::string(name) + " must be an array of real numbers");
+    const char kind = a.dtype().kind();
+    if (kind != 'f' && kind != 'i' && kind != 'u' && kind != 'b')
+      throw py::type_error(std::string(name) + " must hold real numbers, got dtype " +
+                           std::string(py::str(a.dtype())));
     a = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(a);
+  }
   Rows r;
   if (a.ndim() == 1 && a.shape(0) == width) {
     r.single = true;
@@ -226,21 +230,43 @@ void matchRows(const Rows& x, const Rows& u, const char* xn, const char* un) {
                         " has " + std::to_string(x.n));
 }
 
-py::array_t<double> output(const Rows& x, std::vector<py::ssize_t> tail) {
+py::array_t<double> output(const Rows& x, std::vector<py::ssize_t> tail,
+                           py::handle out = py::none()) {
   std::vector<py::ssize_t> shape;
   if (!x.single) shape.push_back(x.n);
   shape.insert(shape.end(), tail.begin(), tail.end());
-  return py::array_t<double>(shape);
+  if (out.is_none()) return py::array_t<double>(shape);
+  // out=: NumPy's convention for writing into a caller's array (no allocation, no
+  // first-touch page faults on large batches). It must fit exactly.
+  if (!py::isinstance<py::array_t<double, py::array::c_style>>(out))
+    throw py::type_error("out must be a C-contiguous float64 array");
+  auto o = py::reinterpret_borrow<py::array_t<double>>(out);
+  bool ok = o.ndim() == static_cast<py::ssize_t>(shape.size()) && o.writeable();
+  for (std::size_t i = 0; ok && i < shape.size(); ++i)
+    ok = o.shape(static_cast<py::ssize_t>(i)) == shape[i];
+  if (!ok) throw py::value_error("out must be a writeable array of the result's shape");
+  return o;
 }
 
-// Runs body(row) for every row, on two threads for large batches (this is a 2-core
-// target; the per-row work is ~50-100 ns, so thread start-up pays from a few thousand
-// rows). Reports the first failing row.
+// Runs body(data, row) for every row with one workspace per thread. Batches of at least
+// kReleaseRows rows run without the GIL (below that, releasing and re-taking it costs more
+// than the work: one row is ~50-100 ns), and from kThreadRows rows on two threads (this
+// is a 2-core target; thread start-up pays from a few thousand rows). Reports the first
+// failing row.
+constexpr py::ssize_t kReleaseRows = 64;
+constexpr py::ssize_t kThreadRows = 8192;
+
+unsigned hardwareThreads() {
+  static const unsigned n = std::max(1u, std::thread::hardware_concurrency());
+  return n;
+}
+
 template <class Body>
 void forRows(py::ssize_t n, Body&& body) {
   auto run = [&](py::ssize_t begin, py::ssize_t end, long& bad, DomainStatus& st) {
+    CraneData d;
     for (py::ssize_t i = begin; i < end; ++i) {
-      const DomainStatus s = body(i);
+      const DomainStatus s = body(d, i);
       if (!s) {
         bad = static_cast<long>(i);
         st = s;
@@ -250,10 +276,11 @@ void forRows(py::ssize_t n, Body&& body) {
   };
   long bad0 = -1, bad1 = -1;
   DomainStatus st0, st1;
-  {
+  if (n < kReleaseRows) {
+    run(0, n, bad0, st0);
+  } else {
     py::gil_scoped_release release;
-    const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
-    if (n >= 8192 && hw > 1) {
+    if (n >= kThreadRows && hardwareThreads() > 1) {
       const py::ssize_t mid = n / 2;
       std::thread t([&] { run(mid, n, bad1, st1); });
       run(0, mid, bad0, st0);
@@ -281,17 +308,16 @@ class Crane {
 
   template <class Fill>
   py::array_t<double> map(py::handle xo, py::handle uo, std::vector<py::ssize_t> tail, bool diff,
-                          bool params, Fill&& fill) const {
+                          bool params, Fill&& fill, py::handle out_arg = py::none()) const {
     const Rows x = rows(xo, kNx, "x");
     const Rows u = rows(uo, kNu, "u");
     matchRows(x, u, "x", "u");
-    py::array_t<double> out = output(x, tail);
+    py::array_t<double> out = output(x, tail, out_arg);
     double* o = out.mutable_data();
     py::ssize_t stride = 1;
     for (auto t : tail) stride *= t;
     try {
-      forRows(x.n, [&](py::ssize_t i) {
-        CraneData d;
+      forRows(x.n, [&](CraneData& d, py::ssize_t i) {
         const MapState xi(x.data + kNx * i);
         const MapControl ui(u.data + (u.single ? 0 : kNu * i));
         DomainStatus st = diff ? model_.tryCalcDiff(d, xi, ui) : model_.tryCalc(d, xi, ui);
@@ -423,27 +449,30 @@ States outside the model's domain raise crane3d.DomainError naming the condition
                                     })
       .def(
           "rhs",
-          [](const Crane& c, py::handle x, py::handle u) {
-            return c.map(x, u, {kNx}, false, false,
-                         [](const CraneData& d, py::ssize_t, double* o) { store<kNx, 1>(d.f, o); });
+          [](const Crane& c, py::handle x, py::handle u, py::handle out) {
+            return c.map(
+                x, u, {kNx}, false, false,
+                [](const CraneData& d, py::ssize_t, double* o) { store<kNx, 1>(d.f, o); }, out);
           },
-          py::arg("x"), py::arg("u"), "F(x, u): (8,) or (N, 8)")
+          py::arg("x"), py::arg("u"), py::arg("out") = py::none(), "F(x, u): (8,) or (N, 8)")
       .def(
           "jacobian_x",
-          [](const Crane& c, py::handle x, py::handle u) {
+          [](const Crane& c, py::handle x, py::handle u, py::handle out) {
             return c.map(
                 x, u, {kNx, kNx}, true, false,
-                [](const CraneData& d, py::ssize_t, double* o) { store<kNx, kNx>(d.df_dx, o); });
+                [](const CraneData& d, py::ssize_t, double* o) { store<kNx, kNx>(d.df_dx, o); },
+                out);
           },
-          py::arg("x"), py::arg("u"), "dF/dx: (8, 8) or (N, 8, 8)")
+          py::arg("x"), py::arg("u"), py::arg("out") = py::none(), "dF/dx: (8, 8) or (N, 8, 8)")
       .def(
           "jacobian_u",
-          [](const Crane& c, py::handle x, py::handle u) {
+          [](const Crane& c, py::handle x, py::handle u, py::handle out) {
             return c.map(
                 x, u, {kNx, kNu}, true, false,
-                [](const CraneData& d, py::ssize_t, double* o) { store<kNx, kNu>(d.df_du, o); });
+                [](const CraneData& d, py::ssize_t, double* o) { store<kNx, kNu>(d.df_du, o); },
+                out);
           },
-          py::arg("x"), py::arg("u"), "dF/du: (8, 2) or (N, 8, 2)")
+          py::arg("x"), py::arg("u"), py::arg("out") = py::none(), "dF/du: (8, 2) or (N, 8, 2)")
       .def(
           "jacobian_p",
           [](const Crane& c, py::handle x, py::handle u) {
@@ -489,7 +518,7 @@ States outside the model's domain raise crane3d.DomainError naming the condition
             double* o = out.mutable_data();
             const double l = c.model().params().rope_length;
             try {
-              forRows(x.n, [&](py::ssize_t i) {
+              forRows(x.n, [&](CraneData&, py::ssize_t i) {
                 const MapState xi(x.data + kNx * i);
                 DomainStatus st = c.model().checkInputs(xi, Control::Zero());
                 if (st) store<3, 1>(payloadPosition(xi, l), o + 3 * i);
@@ -513,7 +542,7 @@ States outside the model's domain raise crane3d.DomainError naming the condition
         py::array_t<double> out = output(r, {2});
         double* o = out.mutable_data();
         try {
-          forRows(r.n, [&](py::ssize_t i) {
+          forRows(r.n, [&](CraneData&, py::ssize_t i) {
             try {
               store<2, 1>(sensorFromState(r.data[2 * i], r.data[2 * i + 1]), o + 2 * i);
             } catch (const DomainError& e) {
@@ -536,7 +565,7 @@ States outside the model's domain raise crane3d.DomainError naming the condition
         py::array_t<double> out = output(r, {2});
         double* o = out.mutable_data();
         try {
-          forRows(r.n, [&](py::ssize_t i) {
+          forRows(r.n, [&](CraneData&, py::ssize_t i) {
             try {
               store<2, 1>(stateFromSensor(r.data[2 * i], r.data[2 * i + 1]), o + 2 * i);
             } catch (const DomainError& e) {

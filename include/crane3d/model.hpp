@@ -33,6 +33,23 @@
 
 namespace crane3d {
 
+namespace detail {
+// sin and cos of one angle in one call where the platform has it. Without
+// -fno-math-errno compilers keep std::sin and std::cos as two calls, and they are a
+// fifth of the cost of F.
+template <typename Scalar>
+inline void sinCos(const Scalar& a, Scalar& s, Scalar& c) {
+  using std::cos;
+  using std::sin;
+  s = sin(a);
+  c = cos(a);
+}
+#if defined(__GNUC__) && !defined(__APPLE__)
+inline void sinCos(const double& a, double& s, double& c) { __builtin_sincos(a, &s, &c); }
+inline void sinCos(const float& a, float& s, float& c) { __builtin_sincosf(a, &s, &c); }
+#endif
+}  // namespace detail
+
 template <typename Scalar>
 using StateTpl = Eigen::Matrix<Scalar, kNx, 1>;
 template <typename Scalar>
@@ -114,13 +131,9 @@ class CraneModelTpl {
   void calc(Data& d, const Eigen::MatrixBase<DX>& x, const Eigen::MatrixBase<DU>& u) const {
     EIGEN_STATIC_ASSERT_VECTOR_SPECIFIC_SIZE(DX, kNx);
     EIGEN_STATIC_ASSERT_VECTOR_SPECIFIC_SIZE(DU, kNu);
-    using std::cos;
-    using std::sin;
     using std::sqrt;
-    d.s3 = sin(x[2]);
-    d.c3 = cos(x[2]);
-    d.s4 = sin(x[3]);
-    d.c4 = cos(x[3]);
+    detail::sinCos(Scalar(x[2]), d.s3, d.c3);
+    detail::sinCos(Scalar(x[3]), d.s4, d.c4);
     const Scalar ss = d.s3 * d.s3 + d.s4 * d.s4;
     d.S = sqrt(ss);              // (34), sin(alpha) by (5)
     d.T = sqrt(Scalar(1) - ss);  // (34), cos(alpha)
@@ -383,6 +396,18 @@ class CraneModelTpl {
   template <class DX, class DU>
   DomainStatus checkInputs(const Eigen::MatrixBase<DX>& x,
                            const Eigen::MatrixBase<DU>& u) const noexcept {
+    DomainStatus st = checkFiniteAndAngles(x, u);
+    if (!st) return st;
+    const double sx = std::sin(valueOf(x[2])), sy = std::sin(valueOf(x[3]));
+    const double ss = sx * sx + sy * sy;
+    if (!(ss < 1.0)) return fail(DomainCondition::rope_horizontal, ss, 0.0);
+    return st;
+  }
+
+  // The checks that need no evaluation: finite inputs, |alpha| < pi/2.
+  template <class DX, class DU>
+  DomainStatus checkFiniteAndAngles(const Eigen::MatrixBase<DX>& x,
+                                    const Eigen::MatrixBase<DU>& u) const noexcept {
     DomainStatus st;
     for (int i = 0; i < kNx; ++i) {
       const double v = valueOf(x[i]);
@@ -396,16 +421,16 @@ class CraneModelTpl {
     const double half_pi = 1.5707963267948966;
     if (!(std::abs(ax) < half_pi && std::abs(ay) < half_pi))
       return fail(DomainCondition::angle_out_of_range, ax, ay);
-    const double sx = std::sin(ax), sy = std::sin(ay);
-    const double ss = sx * sx + sy * sy;
-    if (!(ss < 1.0)) return fail(DomainCondition::rope_horizontal, ss, 0.0);
     return st;
   }
 
-  // Checks what only the evaluation can tell: N2 >= 0 (a real root), D < 0 (a unique
-  // non-negative root), a finite F. Overflow of the intermediates is reported as such
+  // Checks what the evaluation tells: sin^2 + sin^2 < 1 (from the sines calc computed),
+  // N2 >= 0 (a real root), D < 0 (a unique non-negative root), a finite F. Overflow of the intermediates is reported as such
   // rather than as the NaN comparison it would otherwise turn into.
   DomainStatus checkResult(const Data& d) const noexcept {
+    const double sx = valueOf(d.s3), sy = valueOf(d.s4);
+    const double ss = sx * sx + sy * sy;
+    if (!(ss < 1.0)) return fail(DomainCondition::rope_horizontal, ss, 0.0);
     const double N2 = valueOf(d.N2), D = valueOf(d.D);
     if (!std::isfinite(N2) || !std::isfinite(D))
       return fail(DomainCondition::non_finite_result, -1, std::isfinite(N2) ? D : N2);
@@ -420,7 +445,7 @@ class CraneModelTpl {
   template <class DX, class DU>
   DomainStatus tryCalc(Data& d, const Eigen::MatrixBase<DX>& x,
                        const Eigen::MatrixBase<DU>& u) const noexcept {
-    DomainStatus st = checkInputs(x, u);
+    DomainStatus st = checkFiniteAndAngles(x, u);
     if (!st) return st;
     calc(d, x, u);
     return checkResult(d);

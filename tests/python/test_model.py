@@ -175,3 +175,19 @@ def test_params_object():
     assert crane.params.rope_length == 1.0 and crane.params.m_load == 2.0
     with pytest.raises(crane3d.ParameterError):
         crane3d.Crane(m_bridge=-2)
+
+
+def test_out_argument_writes_in_place():
+    crane = crane3d.Crane()
+    x = np.zeros((3, 8))
+    out = np.empty((3, 8))
+    r = crane.rhs(x, [1.0, 0.0], out=out)
+    assert r is out or np.shares_memory(r, out)
+    assert np.array_equal(out, crane.rhs(x, [1.0, 0.0]))
+    J = np.empty((3, 8, 8))
+    crane.jacobian_x(x, [1.0, 0.0], out=J)
+    assert np.array_equal(J, crane.jacobian_x(x, [1.0, 0.0]))
+    with pytest.raises(ValueError, match="shape"):
+        crane.rhs(x, [1.0, 0.0], out=np.empty((3, 7)))
+    with pytest.raises(TypeError, match="float64"):
+        crane.rhs(x, [1.0, 0.0], out=np.empty((3, 8), dtype=np.float32))
