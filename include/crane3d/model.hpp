@@ -45,8 +45,12 @@ inline void sinCos(const Scalar& a, Scalar& s, Scalar& c) {
   c = cos(a);
 }
 #if defined(__GNUC__) && !defined(__APPLE__)
-inline void sinCos(const double& a, double& s, double& c) { __builtin_sincos(a, &s, &c); }
-inline void sinCos(const float& a, float& s, float& c) { __builtin_sincosf(a, &s, &c); }
+inline void sinCos(const double& a, double& s, double& c) {
+  __builtin_sincos(a, &s, &c);
+}
+inline void sinCos(const float& a, float& s, float& c) {
+  __builtin_sincosf(a, &s, &c);
+}
 #endif
 }  // namespace detail
 
@@ -425,8 +429,9 @@ class CraneModelTpl {
   }
 
   // Checks what the evaluation tells: sin^2 + sin^2 < 1 (from the sines calc computed),
-  // N2 >= 0 (a real root), D < 0 (a unique non-negative root), a finite F. Overflow of the intermediates is reported as such
-  // rather than as the NaN comparison it would otherwise turn into.
+  // N2 >= 0 (a real root), D < 0 (a unique non-negative root), a finite F. Overflow of the
+  // intermediates is reported as such rather than as the NaN comparison it would otherwise turn
+  // into.
   DomainStatus checkResult(const Data& d) const noexcept {
     const double sx = valueOf(d.s3), sy = valueOf(d.s4);
     const double ss = sx * sx + sy * sy;
