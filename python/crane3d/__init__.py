@@ -24,6 +24,14 @@ from .integrate import (
     transfer_scenario,
 )
 from .scipy_interface import ivp_functions, piecewise_constant
+from .transfer import (
+    TransferComparison,
+    TransferInfeasibleError,
+    TransferResult,
+    baseline_transfer,
+    compare_transfers,
+    optimize_transfer,
+)
 
 __version__ = "0.1.0"
 
@@ -50,4 +58,10 @@ __all__ = [
     "transfer_scenario",
     "ivp_functions",
     "piecewise_constant",
+    "TransferComparison",
+    "TransferInfeasibleError",
+    "TransferResult",
+    "baseline_transfer",
+    "compare_transfers",
+    "optimize_transfer",
 ]

@@ -151,6 +151,57 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_transfer(args) -> int:
+    from .transfer import compare_transfers, default_u_max
+
+    params = {**_core.Params().to_dict(), **_parse_set(args.set)}
+    crane = _core.Crane(**params)
+    u_max = args.u_max if args.u_max is not None else default_u_max(crane)
+    N = args.N if args.N is not None else max(2, int(round(args.T * 10)))
+    print(
+        f"crane3d transfer: ({args.start[0]:g}, {args.start[1]:g}) m -> "
+        f"({args.target[0]:g}, {args.target[1]:g}) m in T = {args.T:g} s, N = {N}, "
+        f"|u| <= {u_max:g}, settling window {args.settle:g} s"
+    )
+    t0 = time.perf_counter()
+    cmp = compare_transfers(
+        crane,
+        args.start,
+        args.target,
+        args.T,
+        N,
+        u_max,
+        settle=args.settle,
+        progress=not args.quiet,
+    )
+    print()
+    print(cmp.table())
+    opt = cmp.results["optimal (L-BFGS-B)"]
+    print(
+        f"\noptimiser: {opt.iterations} iterations, {opt.function_evals} cost+gradient "
+        f"evaluations, {opt.wall_time:.2f} s; {opt.message}"
+    )
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if not args.no_plot:
+        from .plots import animate_transfer, plot_trajectory
+
+        runs = {}
+        for label, r in cmp.results.items():
+            runs[label] = r.run
+        png = out_dir / "transfer.png"
+        plot_trajectory(runs, png, title=f"transfer in T = {args.T:g} s, |u| <= {u_max:g}")
+        print(f"wrote {png}")
+        if not args.no_animation:
+            pick = {
+                k: cmp.results[k] for k in ("bang-coast-bang", "ZV shaped", "optimal (L-BFGS-B)")
+            }
+            gif = animate_transfer(pick, crane, out_dir / "transfer.gif")
+            print(f"wrote {gif}")
+    print(f"total {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="crane3d",
@@ -186,6 +237,56 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--format", choices=["csv", "npz"], default="csv", help="trajectory file")
     s.add_argument("--no-plot", action="store_true", help="do not write the PNG plot")
     s.set_defaults(func=cmd_simulate)
+
+    tr = sub.add_parser(
+        "transfer",
+        help="optimal anti-sway transfer compared with bang-coast-bang and input shaping",
+        description=(
+            "Move the load from START to TARGET in T seconds and leave it hanging still: the "
+            "optimum over piecewise-constant controls (L-BFGS-B with adjoint gradients) "
+            "next to an unshaped bang-coast-bang move and its ZV / ZVD-shaped versions, all "
+            "with the same T and bound, measured on the full model including a free "
+            "settling window after T. Prints the table, writes transfer.png and an "
+            "animation transfer.gif."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    tr.add_argument(
+        "--start",
+        type=float,
+        nargs=2,
+        default=(0.0, 0.0),
+        metavar=("X", "Y"),
+        help="start cart position [m]",
+    )
+    tr.add_argument(
+        "--target",
+        type=float,
+        nargs=2,
+        default=(1.0, 0.5),
+        metavar=("X", "Y"),
+        help="target cart position [m]",
+    )
+    tr.add_argument("--T", type=float, default=5.0, help="transfer time [s]")
+    tr.add_argument("--N", type=int, help="control intervals (default: 10 per second)")
+    tr.add_argument(
+        "--u-max",
+        type=float,
+        dest="u_max",
+        help="bound on |u| per axis (default 30 N, or 1.0 for actuator signals)",
+    )
+    tr.add_argument("--settle", type=float, default=5.0, help="free settling window [s]")
+    tr.add_argument(
+        "--set",
+        action="append",
+        metavar="NAME=VALUE",
+        help="override a crane parameter (repeatable), e.g. --set actuator=true",
+    )
+    tr.add_argument("--out", default="crane3d-out", help="output directory")
+    tr.add_argument("--no-plot", action="store_true", help="write no pictures")
+    tr.add_argument("--no-animation", action="store_true", help="skip the GIF")
+    tr.add_argument("--quiet", action="store_true", help="no progress lines")
+    tr.set_defaults(func=cmd_transfer)
     return p
 
 

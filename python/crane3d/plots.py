@@ -48,3 +48,69 @@ def plot_trajectory(runs, path=None, title: str = "crane3d"):
         fig.savefig(path, dpi=110)
         plt.close(fig)
     return fig
+
+
+def animate_transfer(results: dict, crane, path, fps: int = 10, duration=None):
+    """A 3D animation of the crane for each result (side by side): bridge, cart, rope and
+    payload, with the payload's trail. GIF through Pillow (or MP4 when the path ends in
+    .mp4 and ffmpeg is present). results: {label: TransferResult}."""
+    plt = _pyplot()
+    from matplotlib import animation
+
+    labels = list(results)
+    runs = [results[k] for k in labels]
+    # one time axis: the move, then the free settling window
+    tracks = []
+    for r in runs:
+        t = np.concatenate([r.run.t_eval, r.settle.t_eval[1:]])
+        x = np.vstack([r.run.x_eval, r.settle.x_eval[1:]])
+        tracks.append((t, x, crane.payload_position(x)))
+    t_end = min(tr[0][-1] for tr in tracks) if duration is None else duration
+    frames = np.arange(0.0, t_end, 1.0 / fps)
+    rope = crane.params.rope_length
+    lo = min(min(x[:, 0].min(), x[:, 1].min()) for _, x, _ in tracks) - 0.3
+    hi = max(max(x[:, 0].max(), x[:, 1].max()) for _, x, _ in tracks) + 0.3
+    fig = plt.figure(figsize=(4.2 * len(runs), 4.4))
+    axes, artists = [], []
+    for i, label in enumerate(labels):
+        ax = fig.add_subplot(1, len(runs), i + 1, projection="3d")
+        ax.set_xlim(lo, hi)
+        ax.set_ylim(lo, hi)
+        ax.set_zlim(-rope * 1.3, 0.15)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_title(label, fontsize=9)
+        tgt = runs[i].target
+        ax.scatter([tgt[0]], [tgt[1]], [-rope], marker="x", color="k", s=30)
+        (bridge,) = ax.plot([], [], [], color="0.4", lw=3)
+        (rope_line,) = ax.plot([], [], [], color="k", lw=1)
+        (cart,) = ax.plot([], [], [], "s", color="C0", ms=6)
+        (load,) = ax.plot([], [], [], "o", color="C3", ms=7)
+        (trail,) = ax.plot([], [], [], color="C3", lw=0.8, alpha=0.5)
+        text = ax.text2D(0.02, 0.95, "", transform=ax.transAxes, fontsize=8)
+        axes.append(ax)
+        artists.append((bridge, rope_line, cart, load, trail, text))
+
+    def draw(tf):
+        out = []
+        for (t, x, load_xyz), (bridge, rope_line, cart, load, trail, text) in zip(tracks, artists):
+            k = min(np.searchsorted(t, tf), len(t) - 1)
+            xc, yc = x[k, 0], x[k, 1]
+            px, py, pz = load_xyz[: k + 1].T
+            bridge.set_data_3d([xc, xc], [lo, hi], [0, 0])
+            cart.set_data_3d([xc], [yc], [0])
+            rope_line.set_data_3d([xc, px[-1]], [yc, py[-1]], [0, pz[-1]])
+            load.set_data_3d([px[-1]], [py[-1]], [pz[-1]])
+            trail.set_data_3d(px, py, pz)
+            text.set_text(f"t = {tf:4.1f} s")
+            out += [bridge, rope_line, cart, load, trail, text]
+        return out
+
+    anim = animation.FuncAnimation(fig, draw, frames=frames, blit=False)
+    path = str(path)
+    if path.endswith(".mp4") and animation.writers.is_available("ffmpeg"):
+        anim.save(path, writer=animation.FFMpegWriter(fps=fps))
+    else:
+        anim.save(path, writer=animation.PillowWriter(fps=fps))
+    plt.close(fig)
+    return path

@@ -85,3 +85,18 @@ def test_module_entry_point(tmp_path):
     )
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "trajectory.csv").exists()
+
+
+def test_transfer_prints_the_table_and_writes_pictures(tmp_path, capsys):
+    assert main(["transfer", "--out", str(tmp_path), "--settle", "1", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    for name in ("bang-coast-bang", "ZV shaped", "ZVD shaped", "optimal (L-BFGS-B)"):
+        assert name in out
+    assert (tmp_path / "transfer.png").read_bytes()[:4] == b"\x89PNG"
+    gif = (tmp_path / "transfer.gif").read_bytes()
+    assert gif[:6] in (b"GIF89a", b"GIF87a")
+
+
+def test_transfer_infeasible_is_an_error_message(tmp_path, capsys):
+    assert main(["transfer", "--T", "0.5", "--out", str(tmp_path), "--no-plot", "--quiet"]) == 1
+    assert "not possible" in capsys.readouterr().err

@@ -1,0 +1,399 @@
+"""Anti-sway transfer: move the load from A to B in a set time and leave it hanging still.
+
+optimize_transfer minimises a terminal-state cost over bounded piecewise-constant
+controls with SciPy's L-BFGS-B and the adjoint gradient (cost_gradient). The baselines
+are what industry does without a model: a rest-to-rest bang-coast-bang move, unshaped or
+convolved with a ZV / ZVD input shaper tuned to the pendulum frequency sqrt(g / l), turned
+into forces by feedforward of the cart's own dynamics. Every number a result reports is
+measured by simulating the full model, including a free-motion settling window after T.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import minimize
+
+from ._core import Crane
+from .errors import DomainError, SolverError
+from .integrate import QuadraticCost, SimulationResult, cost_gradient, simulate
+
+__all__ = [
+    "TransferInfeasibleError",
+    "TransferResult",
+    "TransferComparison",
+    "optimize_transfer",
+    "baseline_transfer",
+    "compare_transfers",
+    "default_u_max",
+]
+
+
+class TransferInfeasibleError(ValueError):
+    """The requested transfer cannot be met: bad bounds, or a target that no admissible
+    control reaches in time T."""
+
+
+def default_u_max(crane: Crane) -> float:
+    """30 N for force inputs; 1.0 for normalised actuator signals."""
+    return 1.0 if crane.params.actuator else 30.0
+
+
+@dataclass
+class TransferResult:
+    """One transfer, measured on the full model.
+
+    U: (N, 2) controls on t_grid; run: the simulation over [0, T] with dense output;
+    settle: the free motion (u = 0) after T; final_error: |cart position(T) - target| [m];
+    residual_sway: max rope angle from the vertical during the settling window [deg];
+    max_sway: the same over the whole move [deg]; J: the optimiser's cost (None for
+    baselines) and J_initial (its value at the starting controls); iterations,
+    function_evals, wall_time [s]; message: the optimiser's or the baseline's note."""
+
+    method: str
+    t_grid: np.ndarray
+    U: np.ndarray
+    run: SimulationResult
+    settle: SimulationResult
+    final_error: float
+    residual_sway: float
+    max_sway: float
+    J: float | None = None
+    J_initial: float | None = None
+    iterations: int = 0
+    function_evals: int = 0
+    wall_time: float = 0.0
+    message: str = ""
+    target: np.ndarray = field(default_factory=lambda: np.zeros(2))
+
+
+@dataclass
+class TransferComparison:
+    """The optimum next to the baselines, same T and force bound."""
+
+    results: dict
+
+    def table(self) -> str:
+        head = (
+            f"{'method':<22} {'final error [cm]':>16} {'residual sway [deg]':>20} "
+            f"{'max sway [deg]':>15} {'max |u|':>8} {'iters':>6} {'time [s]':>9}"
+        )
+        lines = [head, "-" * len(head)]
+        for r in self.results.values():
+            lines.append(
+                f"{r.method:<22} {100 * r.final_error:>16.3f} {r.residual_sway:>20.3f} "
+                f"{r.max_sway:>15.3f} {np.abs(r.U).max():>8.2f} {r.iterations:>6d} "
+                f"{r.wall_time:>9.2f}"
+            )
+        return "\n".join(lines)
+
+
+def _rope_angle_deg(x: np.ndarray) -> np.ndarray:
+    s2 = np.sin(x[:, 2]) ** 2 + np.sin(x[:, 3]) ** 2  # eq. (5)
+    return np.degrees(np.arcsin(np.sqrt(np.clip(s2, 0.0, 1.0))))
+
+
+def _bounds(crane: Crane, u_max) -> np.ndarray:
+    b = default_u_max(crane) if u_max is None else u_max
+    b = np.broadcast_to(np.asarray(b, dtype=float), (2,)).copy()
+    if not np.all(np.isfinite(b)) or np.any(b <= 0):
+        raise TransferInfeasibleError(f"u_max must be finite and > 0 per axis, got {u_max!r}")
+    return b
+
+
+def _check_request(crane: Crane, start, target, T: float, N: int, u_max: np.ndarray):
+    if not (np.isfinite(T) and T > 0):
+        raise TransferInfeasibleError(f"T must be finite and > 0, got {T!r}")
+    if int(N) != N or N < 2:
+        raise TransferInfeasibleError(f"N must be an integer >= 2, got {N!r}")
+    start = np.asarray(start, dtype=float)
+    target = np.asarray(target, dtype=float)
+    if start.shape != (2,) or target.shape != (2,) or not np.all(np.isfinite([start, target])):
+        raise TransferInfeasibleError("start and target must be finite (x, y) pairs in metres")
+    # Reachability: the distance covered from rest with the full bound along each axis
+    # (the other axis idle) over T, simulated on the full model, bounds what any
+    # admissible control can do.
+    d = target - start
+    for axis in range(2):
+        if d[axis] == 0:
+            continue
+        U = np.zeros((1, 2))
+        U[0, axis] = np.sign(d[axis]) * u_max[axis]
+        x0 = np.zeros(8)
+        r = simulate(crane, x0, [0.0, T], U)
+        reach = abs(r.x[-1, axis])
+        if abs(d[axis]) > reach:
+            name = "xy"[axis]
+            raise TransferInfeasibleError(
+                f"a move of {abs(d[axis]):.3g} m along {name} in T = {T:g} s is not possible "
+                f"with |u_{name}| <= {u_max[axis]:g}: full force reaches {reach:.3g} m; "
+                f"raise T or u_max"
+            )
+    return start, target
+
+
+def _measure(crane, method, start, target, t_grid, U, settle: float, **info) -> TransferResult:
+    T = t_grid[-1]
+    x0 = np.zeros(8)
+    x0[:2] = start
+    per = max(4, int(np.ceil(400 / len(U))))
+    te = np.linspace(0.0, T, len(U) * per + 1)
+    run = simulate(crane, x0, t_grid, U, t_eval=te)
+    n_settle = max(1, int(np.ceil(settle / 0.1)))
+    ts = np.linspace(T, T + settle, n_settle + 1)
+    free = simulate(
+        crane,
+        run.x[-1],
+        ts,
+        np.zeros((n_settle, 2)),
+        t_eval=np.linspace(T, T + settle, 20 * n_settle + 1),
+    )
+    return TransferResult(
+        method=method,
+        t_grid=np.asarray(t_grid, dtype=float),
+        U=U,
+        run=run,
+        settle=free,
+        final_error=float(np.hypot(*(run.x[-1, :2] - target))),
+        residual_sway=float(_rope_angle_deg(free.x_eval).max()),
+        max_sway=float(max(_rope_angle_deg(run.x_eval).max(), _rope_angle_deg(free.x_eval).max())),
+        target=np.asarray(target, dtype=float),
+        **info,
+    )
+
+
+# ---- baselines ---------------------------------------------------------------------------
+def _shaper(kind: str | None, omega: float):
+    half = np.pi / omega
+    if kind is None or kind == "none":
+        return np.array([1.0]), np.array([0.0])
+    if kind == "zv":
+        return np.array([0.5, 0.5]), np.array([0.0, half])
+    if kind == "zvd":
+        return np.array([0.25, 0.5, 0.25]), np.array([0.0, half, 2 * half])
+    raise ValueError(f"shaper must be None, 'zv' or 'zvd', got {kind!r}")
+
+
+def _trapezoid(t: np.ndarray, dist: float, D: float, ta: float):
+    """Rest-to-rest bang-coast-bang: acceleration +a on [0, ta], 0, -a on [D - ta, D]."""
+    vc = dist / (D - ta)
+    a = vc / ta
+    acc = np.where(t < ta, a, 0.0) - np.where((t >= D - ta) & (t < D), a, 0.0)
+    acc = np.where((t < 0) | (t >= D), 0.0, acc)
+    vel = np.clip(t, 0, ta) * a - np.clip(t - (D - ta), 0, ta) * a
+    vel = np.where(t < 0, 0.0, vel)
+    return acc, vel
+
+
+def baseline_transfer(
+    crane: Crane,
+    start=(0.0, 0.0),
+    target=(1.0, 0.5),
+    T: float = 5.0,
+    N: int = 50,
+    u_max=None,
+    shaper: str | None = None,
+    settle: float = 5.0,
+) -> TransferResult:
+    """A bang-coast-bang move (shaper=None) or its ZV / ZVD-shaped version.
+
+    The reference is planned per axis as a rest-to-rest trapezoid lasting T minus the
+    shaper's duration, convolved with the shaper's impulses (tuned to sqrt(g / l)), and
+    turned into controls by feedforward through the model with the rope vertical: there
+    the cart acceleration is affine in u, so u = (a_ref - X(v_ref, u=0)) / (dX/du). The
+    acceleration phase is the shortest (of 2% to 50% of the move) whose controls fit the
+    bound; what cannot fit is clipped (and said in .message)."""
+    u_max = _bounds(crane, u_max)
+    start, target = _check_request(crane, start, target, T, N, u_max)
+    t0 = time.perf_counter()
+    p = crane.params
+    omega = np.sqrt(p.g / p.rope_length)
+    amps, delays = _shaper(shaper, omega)
+    D = T - delays[-1]
+    if D <= 0:
+        raise TransferInfeasibleError(
+            f"T = {T:g} s is shorter than the shaper ({delays[-1]:.3g} s)"
+        )
+    t_grid = np.linspace(0.0, T, N + 1)
+    sub = 16
+    ts = (t_grid[:-1, None] + (np.arange(sub) + 0.5)[None, :] * (T / N / sub)).ravel()
+    d = target - start
+    best = None
+    # "bang": the shortest acceleration phase whose feedforward fits the bound
+    for frac in (0.02, 0.03, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5):
+        ta = frac * D
+        acc = np.zeros((ts.size, 2))
+        vel = np.zeros((ts.size, 2))
+        for axis in range(2):
+            if d[axis] == 0:
+                continue
+            for A, tau in zip(amps, delays):
+                a_i, v_i = _trapezoid(ts - tau, d[axis], D, ta)
+                acc[:, axis] += A * a_i
+                vel[:, axis] += A * v_i
+        xs = np.zeros((ts.size, 8))
+        xs[:, 4:6] = vel
+        free = crane.rhs(xs, np.zeros(2))[:, 4:6]  # X, Y with u = 0
+        gain = np.einsum("nii->ni", crane.jacobian_u(xs, np.zeros(2))[:, 4:6, :])
+        u = (acc - free) / gain
+        U = u.reshape(N, sub, 2).mean(axis=1)
+        peak = np.max(np.abs(U) / u_max)
+        if best is None or peak < best[0]:
+            best = (peak, U, frac)
+        if peak <= 1.0:
+            break
+    peak, U, frac = best
+    note = f"accel. phase {frac:.2f} of the move"
+    if peak > 1.0:
+        U = np.clip(U, -u_max, u_max)
+        note += f"; feedforward clipped to the bound (needed {peak:.2f} x u_max)"
+    name = "bang-coast-bang" if shaper in (None, "none") else f"{shaper.upper()} shaped"
+    return _measure(
+        crane,
+        name,
+        start,
+        target,
+        t_grid,
+        U,
+        settle,
+        wall_time=time.perf_counter() - t0,
+        message=note,
+    )
+
+
+# ---- the optimum ---------------------------------------------------------------------------
+def optimize_transfer(
+    crane: Crane,
+    start=(0.0, 0.0),
+    target=(1.0, 0.5),
+    T: float = 5.0,
+    N: int = 50,
+    u_max=None,
+    settle: float = 5.0,
+    initial: np.ndarray | None = None,
+    max_iter: int = 400,
+    tol: float = 1e-10,
+    effort_weight: float = 1e-4,
+    progress: bool = False,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+) -> TransferResult:
+    """Optimal anti-sway transfer over N piecewise-constant controls within |u| <= u_max.
+
+    Minimises J = sum_i ((x_i(T) - x_target_i) / s_i)^2 + effort_weight * int |u / u_max|^2 dt
+    with s = (1 mm, 1 mm, 1 mrad, 1 mrad, 1 mm/s, 1 mm/s, 5 mrad/s, 5 mrad/s): a load at
+    rest over the target at T, so it stays still afterwards. L-BFGS-B on U / u_max with
+    the adjoint gradient; starts from the unshaped baseline unless `initial` is given.
+    progress=True prints one line per iteration to stderr."""
+    u_max = _bounds(crane, u_max)
+    start, target = _check_request(crane, start, target, T, N, u_max)
+    t_grid = np.linspace(0.0, T, N + 1)
+    x0 = np.zeros(8)
+    x0[:2] = start
+    x_ref = np.zeros(8)
+    x_ref[:2] = target
+    scale = np.array([1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 5e-3, 5e-3])
+    cost = QuadraticCost(np.zeros(8), effort_weight / u_max**2, 1.0 / scale**2, x_ref)
+    if initial is None:
+        initial = baseline_transfer(crane, start, target, T, N, u_max, settle=0.1).U
+    z0 = np.clip(np.asarray(initial, dtype=float) / u_max, -1.0, 1.0).ravel()
+    t_start = time.perf_counter()
+    evals = [0]
+    best = [np.inf]
+    first = [None]
+
+    def fun(z):
+        evals[0] += 1
+        try:
+            g = cost_gradient(
+                crane,
+                x0,
+                t_grid,
+                z.reshape(N, 2) * u_max,
+                cost,
+                rtol=rtol,
+                atol=atol,
+                param_gradient=False,
+                max_steps=200_000,
+            )
+        except (SolverError, DomainError):
+            # A trial point of the line search that flings the load towards the horizontal
+            # (the model's domain edge): report it as far worse than anything seen, so the
+            # line search backs off; the flat gradient keeps it out of the curvature pairs.
+            return 1e3 * (1.0 + best[0]), np.zeros_like(z)
+        best[0] = min(best[0], g.J)
+        if first[0] is None:
+            first[0] = g.J
+        return g.J, (g.dJ_dU * u_max).ravel()
+
+    iteration = [0]
+
+    def report(intermediate_result):
+        iteration[0] += 1
+        if progress:
+            print(
+                f"  transfer: iteration {iteration[0]:4d}  J = {intermediate_result.fun:.6g}  "
+                f"({time.perf_counter() - t_start:.1f} s)",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    res = minimize(
+        fun,
+        z0,
+        jac=True,
+        method="L-BFGS-B",
+        bounds=[(-1.0, 1.0)] * z0.size,
+        callback=report,
+        options={"maxiter": max_iter, "ftol": tol, "gtol": 1e-9},
+    )
+    U = res.x.reshape(N, 2) * u_max
+    wall = time.perf_counter() - t_start
+    return _measure(
+        crane,
+        "optimal (L-BFGS-B)",
+        start,
+        target,
+        t_grid,
+        U,
+        settle,
+        J=float(res.fun),
+        J_initial=first[0],
+        iterations=int(res.nit),
+        function_evals=evals[0],
+        wall_time=wall,
+        message=str(res.message),
+    )
+
+
+def compare_transfers(
+    crane: Crane,
+    start=(0.0, 0.0),
+    target=(1.0, 0.5),
+    T: float = 5.0,
+    N: int = 50,
+    u_max=None,
+    settle: float = 5.0,
+    progress: bool = False,
+) -> TransferComparison:
+    """The optimum and the baselines (unshaped, ZV, ZVD) for the same request."""
+    out = {}
+    for shaper in (None, "zv", "zvd"):
+        r = baseline_transfer(crane, start, target, T, N, u_max, shaper=shaper, settle=settle)
+        out[r.method] = r
+    opt = optimize_transfer(
+        crane,
+        start,
+        target,
+        T,
+        N,
+        u_max,
+        settle=settle,
+        initial=out["bang-coast-bang"].U,
+        progress=progress,
+    )
+    out[opt.method] = opt
+    return TransferComparison(results=out)

@@ -1,0 +1,63 @@
+"""The anti-sway transfer: the optimum against the baselines on the full model."""
+
+import numpy as np
+import pytest
+
+import crane3d
+
+
+@pytest.fixture(scope="module")
+def comparison():
+    return crane3d.compare_transfers(crane3d.Crane())  # defaults: (0,0) -> (1, 0.5) in 5 s
+
+
+def test_optimum_meets_the_targets_and_beats_the_baselines(comparison):
+    res = comparison.results
+    opt = res["optimal (L-BFGS-B)"]
+    assert opt.J < opt.J_initial
+    assert opt.residual_sway <= 0.5
+    assert opt.final_error <= 0.01
+    for name in ("bang-coast-bang", "ZV shaped", "ZVD shaped"):
+        assert opt.residual_sway < res[name].residual_sway, name
+    # the unshaped move really does swing: the comparison is not against a strawman at rest
+    assert res["bang-coast-bang"].residual_sway > 1.0
+    for r in res.values():
+        assert np.all(np.abs(r.U) <= 30.0 + 1e-9), r.method
+        assert r.U.shape == (50, 2)
+    assert opt.iterations > 0 and opt.function_evals >= opt.iterations and opt.wall_time > 0
+    text = comparison.table()
+    assert "residual sway" in text and "ZV shaped" in text
+
+
+def test_measurements_come_from_the_simulated_motion(comparison):
+    opt = comparison.results["optimal (L-BFGS-B)"]
+    # the settling window starts where the move ends, with the controls off
+    assert np.allclose(opt.settle.x[0], opt.run.x[-1])
+    assert np.all(opt.settle.U == 0)
+    x = opt.settle.x_eval
+    sway = np.degrees(np.arcsin(np.sqrt(np.sin(x[:, 2]) ** 2 + np.sin(x[:, 3]) ** 2)))
+    assert sway.max() == pytest.approx(opt.residual_sway)
+    assert np.hypot(*(opt.run.x[-1, :2] - [1.0, 0.5])) == pytest.approx(opt.final_error)
+
+
+def test_actuator_signals_are_bounded():
+    crane = crane3d.Crane(actuator=True)
+    opt = crane3d.optimize_transfer(crane, target=(0.6, 0.3), T=5.0, N=50, u_max=0.8)
+    assert np.all(np.abs(opt.U) <= 0.8 + 1e-12)
+    assert opt.residual_sway <= 0.5 and opt.final_error <= 0.01
+
+
+def test_infeasible_requests_are_explained():
+    crane = crane3d.Crane()
+    with pytest.raises(crane3d.TransferInfeasibleError, match="not possible") as e:
+        crane3d.optimize_transfer(crane, T=0.5, N=5)
+    assert "raise T or u_max" in str(e.value)
+    assert isinstance(e.value, ValueError)
+    with pytest.raises(crane3d.TransferInfeasibleError, match="u_max"):
+        crane3d.optimize_transfer(crane, u_max=-1.0)
+    with pytest.raises(crane3d.TransferInfeasibleError, match="u_max"):
+        crane3d.baseline_transfer(crane, u_max=float("nan"))
+    with pytest.raises(crane3d.TransferInfeasibleError, match="N must be"):
+        crane3d.optimize_transfer(crane, N=1)
+    with pytest.raises(crane3d.TransferInfeasibleError, match="shorter than the shaper"):
+        crane3d.baseline_transfer(crane, target=(0.001, 0.0), T=1.0, N=10, shaper="zvd")
