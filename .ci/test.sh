@@ -16,6 +16,12 @@ cmake --build build/consumer >/dev/null
 ./build/consumer/crane3d_consumer
 ./build/consumer/crane3d_consumer_gradient
 
+echo "== the closed-loop example src/lqr_transfer, against the installed package"
+rm -rf build/lqr
+cmake -S src/lqr_transfer -B build/lqr -G Ninja -DCMAKE_PREFIX_PATH="$PWD/build/prefix" >/dev/null
+cmake --build build/lqr >/dev/null
+./build/lqr/lqr_transfer
+
 echo "== leak check of the integration layer (valgrind)"
 valgrind --quiet --leak-check=full --errors-for-leak-kinds=definite,indirect,possible \
   --error-exitcode=1 ./build/tests/crane3d_cvodes_tests "[memcheck]"
