@@ -70,6 +70,36 @@ void BM_transfer_central_difference_gradient(benchmark::State& st) {
 }
 BENCHMARK(BM_transfer_central_difference_gradient)->Unit(benchmark::kMillisecond)->Iterations(1);
 
+// Scaling of J and J + gradient with the number of intervals at a fixed horizon and with
+// the horizon at a fixed 50 ms interval. Args: N, horizon in tenths of a second, gradient.
+void BM_scaling(benchmark::State& st) {
+  const int N = static_cast<int>(st.range(0));
+  const double T = static_cast<double>(st.range(1)) / 10.0;
+  const bool grad = st.range(2) != 0;
+  const crane3d::Scenario sc = crane3d::transferScenario(N, T);
+  const crane3d::CraneModel model(sc.params);
+  long steps = 0;
+  for (auto _ : st) {
+    if (grad) {
+      const auto g = crane3d::costGradient(model, sc.x0, sc.t_grid, sc.U, sc.cost, sc.options);
+      benchmark::DoNotOptimize(g.J);
+      steps = g.forward.steps + g.backward.steps;
+    } else {
+      const auto r = crane3d::evaluateCost(model, sc.x0, sc.t_grid, sc.U, sc.cost, sc.options);
+      benchmark::DoNotOptimize(r.J);
+      steps = r.stats.steps;
+    }
+  }
+  st.counters["steps"] = static_cast<double>(steps);
+}
+BENCHMARK(BM_scaling)
+    ->ArgNames({"N", "T10", "grad"})
+    ->ArgsProduct({{10, 100, 1000}, {50}, {0, 1}})
+    ->ArgsProduct({{50}, {25}, {0, 1}})
+    ->ArgsProduct({{200}, {100}, {0, 1}})
+    ->ArgsProduct({{400}, {200}, {0, 1}})
+    ->Unit(benchmark::kMillisecond);
+
 }  // namespace
 
 BENCHMARK_MAIN();

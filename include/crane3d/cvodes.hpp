@@ -58,7 +58,7 @@ struct SolverOptions {
   bool carry_step = false;
   double h_init = 0.0;          // first step on interval 0 (0: the solver's estimate)
   double h_max = 0.0;           // largest step (0: unlimited)
-  long checkpoint_steps = 200;  // adjoint: steps between checkpoints
+  long checkpoint_steps = 0;  // adjoint: steps between checkpoints; 0: adaptive
   bool param_gradient = true;   // compute dJ/dp (costs one dF/dp per quadrature eval)
   // Fixed-size vector kernels and LU (sundials_fixed.hpp) instead of SUNDIALS' generic
   // serial ones: same arithmetic, a fraction of the overhead. Off only for comparison.
@@ -385,7 +385,7 @@ inline void validateProblem(const CraneModel& model, const State& x0,
   if (!(o.h_init >= 0) || !std::isfinite(o.h_init))
     throw std::invalid_argument("h_init must be >= 0");
   if (!(o.h_max >= 0) || !std::isfinite(o.h_max)) throw std::invalid_argument("h_max must be >= 0");
-  if (o.checkpoint_steps < 1) throw std::invalid_argument("checkpoint_steps must be >= 1");
+  if (o.checkpoint_steps < 0) throw std::invalid_argument("checkpoint_steps must be >= 0");
   if (o.method != Method::bdf && o.method != Method::adams)
     throw std::invalid_argument("method must be bdf or adams");
   CraneData d;
@@ -640,18 +640,27 @@ inline CostGradient costGradient(const CraneModel& model, const State& x0,
   NVectorPtr y = makeVector<kNx>(s.ctx(), opts.fixed_kernels);
   view<kNx>(y.get()) = x0;
   double h = opts.h_init, Jrun = 0;
+  long last_steps = 0;
   for (int k = 0; k < N; ++k) {
     const double t0 = t_grid[k], t1 = t_grid[k + 1];
     probs[k] = s.create(t0, y.get(), &cost, k, U.row(k).transpose());
     ForwardProblem& p = *probs[k];
-    s.check(p, CVodeAdjInit(p.mem.get(), opts.checkpoint_steps, CV_HERMITE), t0);
+    // CVODES allocates the Hermite data of a whole checkpoint up front (two vectors per
+    // step), so an interval's tape is sized from the previous interval's step count; one
+    // that takes more steps just gets a second checkpoint (recomputed in the backward pass).
+    const long nd = opts.checkpoint_steps > 0 ? opts.checkpoint_steps
+                    : k == 0                  ? 200
+                                              : std::clamp(3 * last_steps / 2 + 20, 20L, 1000L);
+    s.check(p, CVodeAdjInit(p.mem.get(), nd, CV_HERMITE), t0);
     s.prepare(p, t0, t1, out.forward.steps, h);
     s.advance(p, t1, y.get(), true);
     out.x.row(k + 1) = view<kNx>(y.get()).transpose();
     double tq = 0;
     s.check(p, CVodeGetQuad(p.mem.get(), &tq, p.q.get()), t1);
     Jrun += N_VGetArrayPointer(p.q.get())[0];
-    out.forward += readStats(p.mem.get());
+    const SolverStats st = readStats(p.mem.get());
+    last_steps = st.steps;
+    out.forward += st;
     h = s.lastStep(p);
   }
   out.forward.restarts = N;
