@@ -71,15 +71,15 @@ struct CraneDataTpl {
   Eigen::Matrix<Scalar, kNx, kNp> df_dp;  // dF/dp (calcDiffParams)
 
   // Intermediates, named as in the seed.
-  Scalar s3, c3, s4, c4, tan3, tan4;  // sin, cos, tan of the rope angles
+  Scalar s3, c3, s4, c4, tan3, tan4;  // sin, cos (calc), tan (calcDiff) of the rope angles
   Scalar S, T;                        // (34)
   Scalar A1, A2, B1, B2;              // (34)
   Scalar N1, N2, sqrtN2, D, K;        // (48), K: constant term of (23) times C1^2 C2^2
   Scalar R, X, Y;                     // (28), (29)
   Scalar G;                           // g T + S R, the bracket of (33)
   Scalar th_x, th_y;                  // tanh(v / v_eps) per axis (0 when unused)
-  Scalar dfx_dv, dfy_dv;              // d(u_force + b)/dv per axis
-  Scalar dfx_du, dfy_du;              // d(u_force)/du per axis (1 without actuator)
+  Scalar dfx_dv, dfy_dv;              // d(u_force + b)/dv per axis (calcDiff)
+  Scalar dfx_du, dfy_du;              // d(u_force)/du per axis, 1 without actuator (calcDiff)
 
   CraneDataTpl() {
     // The structural part of the Jacobians never changes: calcDiff writes only the rest.
@@ -116,6 +116,9 @@ class CraneModelTpl {
       C2_ += p_.inertia_y;
     }
     mg_ = p_.m_load * p_.g;
+    iC1_ = Scalar(1) / C1_;
+    iC2_ = Scalar(1) / C2_;
+    inv_v_eps_ = Scalar(1) / p_.v_eps;
   }
 
   template <typename NewScalar>
@@ -141,13 +144,10 @@ class CraneModelTpl {
     const Scalar ss = d.s3 * d.s3 + d.s4 * d.s4;
     d.S = sqrt(ss);              // (34), sin(alpha) by (5)
     d.T = sqrt(Scalar(1) - ss);  // (34), cos(alpha)
-    d.tan3 = d.s3 / d.c3;
-    d.tan4 = d.s4 / d.c4;
-
-    const Scalar fx = axisForce(x[4], u[0], p_.c_x, p_.fc_x, p_.gain_x, p_.emf_x, p_.rotor_fc_x,
-                                d.th_x, d.dfx_dv, d.dfx_du);
-    const Scalar fy = axisForce(x[5], u[1], p_.c_y, p_.fc_y, p_.gain_y, p_.emf_y, p_.rotor_fc_y,
-                                d.th_y, d.dfy_dv, d.dfy_du);
+    const Scalar fx =
+        axisForce(x[4], u[0], p_.c_x, p_.fc_x, p_.gain_x, p_.emf_x, p_.rotor_fc_x, d.th_x);
+    const Scalar fy =
+        axisForce(x[5], u[1], p_.c_y, p_.fc_y, p_.gain_y, p_.emf_y, p_.rotor_fc_y, d.th_y);
     d.A1 = fx + mg_ * d.s3 * d.T;
     d.A2 = fy + mg_ * d.s4 * d.T;
     d.B1 = p_.m_load * d.s3 * d.S;
@@ -164,8 +164,8 @@ class CraneModelTpl {
     // Both branches are the same root (their product form is Vieta's); each is the one
     // that adds numbers of equal sign, so neither cancels.
     d.R = (d.N1 <= Scalar(0)) ? Scalar((d.N1 - q) / d.D) : Scalar(d.K / (d.N1 + q));
-    d.X = (d.A1 + d.B1 * d.R) / C1_;  // (29)
-    d.Y = (d.A2 + d.B2 * d.R) / C2_;
+    d.X = (d.A1 + d.B1 * d.R) * iC1_;  // (29)
+    d.Y = (d.A2 + d.B2 * d.R) * iC2_;
     d.G = p_.g * d.T + d.S * d.R;
 
     const Scalar l = p_.rope_length;
@@ -198,6 +198,10 @@ class CraneModelTpl {
     const Scalar m = p_.m_load;
     const Scalar l = p_.rope_length;
     const Scalar zero(0);
+    d.tan3 = d.s3 / d.c3;
+    d.tan4 = d.s4 / d.c4;
+    axisSlopes(p_.c_x, p_.fc_x, p_.gain_x, p_.emf_x, p_.rotor_fc_x, d.th_x, d.dfx_dv, d.dfx_du);
+    axisSlopes(p_.c_y, p_.fc_y, p_.gain_y, p_.emf_y, p_.rotor_fc_y, d.th_y, d.dfy_dv, d.dfy_du);
     // (43), (44)
     const Scalar invS = (d.S > zero) ? Scalar(Scalar(1) / d.S) : zero;
     const Scalar S_3 = d.s3 * d.c3 * invS, S_4 = d.s4 * d.c4 * invS;
@@ -217,7 +221,7 @@ class CraneModelTpl {
     const Scalar R_5 = k1 * d.dfx_dv, R_6 = k2 * d.dfy_dv;
     const Scalar R_u1 = k1 * d.dfx_du, R_u2 = k2 * d.dfy_du;
     // (36)
-    const Scalar iC1 = Scalar(1) / C1_, iC2 = Scalar(1) / C2_;
+    const Scalar iC1 = iC1_, iC2 = iC2_;
     const Scalar X_3 = (A1_3 + R * B1_3 + d.B1 * R_3) * iC1;
     const Scalar X_4 = (A1_4 + R * B1_4 + d.B1 * R_4) * iC1;
     const Scalar X_5 = (d.dfx_dv + d.B1 * R_5) * iC1;
@@ -496,35 +500,36 @@ class CraneModelTpl {
   }
 
   // Input force plus resistance along one axis, u + b(v) of eq. (1), with the actuator
-  // (params.hpp) when enabled. Leaves tanh(v / v_eps) and the partials in v and u.
+  // (params.hpp) when enabled. Leaves tanh(v / v_eps) for the derivatives.
   Scalar axisForce(const Scalar& v, const Scalar& u, const Scalar& c, const Scalar& fc,
-                   const Scalar& gain, const Scalar& emf, const Scalar& rotor_fc, Scalar& th,
-                   Scalar& df_dv, Scalar& df_du) const {
+                   const Scalar& gain, const Scalar& emf, const Scalar& rotor_fc,
+                   Scalar& th) const {
     using std::tanh;
     const bool coulomb = p_.friction == FrictionKind::coulomb_viscous;
-    th = (coulomb || p_.actuator) ? Scalar(tanh(v / p_.v_eps)) : Scalar(0);
-    const Scalar dth = (Scalar(1) - th * th) / p_.v_eps;
-    Scalar f = u, dv(0);
+    th = (coulomb || p_.actuator) ? Scalar(tanh(v * inv_v_eps_)) : Scalar(0);
+    Scalar f = p_.actuator ? Scalar(gain * u - emf * v - rotor_fc * th) : u;
+    if (p_.friction != FrictionKind::none) f -= c * v;
+    if (coulomb) f -= fc * th;
+    return f;
+  }
+
+  // d(axisForce)/dv and d(axisForce)/du, from the tanh that calc left.
+  void axisSlopes(const Scalar& c, const Scalar& fc, const Scalar& gain, const Scalar& emf,
+                  const Scalar& rotor_fc, const Scalar& th, Scalar& df_dv, Scalar& df_du) const {
+    const Scalar dth = (Scalar(1) - th * th) * inv_v_eps_;
+    Scalar dv(0);
+    if (p_.friction != FrictionKind::none) dv -= c;
+    if (p_.friction == FrictionKind::coulomb_viscous) dv -= fc * dth;
     df_du = Scalar(1);
-    if (p_.friction != FrictionKind::none) {
-      f -= c * v;
-      dv -= c;
-    }
-    if (coulomb) {
-      f -= fc * th;
-      dv -= fc * dth;
-    }
     if (p_.actuator) {
-      f = gain * u + (f - u) - emf * v - rotor_fc * th;
       dv -= emf + rotor_fc * dth;
       df_du = gain;
     }
     df_dv = dv;
-    return f;
   }
 
   Params p_;
-  Scalar C1_, C2_, mg_;
+  Scalar C1_, C2_, iC1_, iC2_, mg_, inv_v_eps_;
 };
 
 using CraneModel = CraneModelTpl<double>;
