@@ -60,8 +60,15 @@ def scipy_J(sc, method: str, rtol: float, atol: float):
     z = np.concatenate([sc.x0, [0.0]])
     nfev = 0
     for k in range(len(sc.U)):
-        sol = solve_ivp(rhs, (sc.t_grid[k], sc.t_grid[k + 1]), z, method=method, rtol=rtol,
-                        atol=atol, args=(sc.U[k],))
+        sol = solve_ivp(
+            rhs,
+            (sc.t_grid[k], sc.t_grid[k + 1]),
+            z,
+            method=method,
+            rtol=rtol,
+            atol=atol,
+            args=(sc.U[k],),
+        )
         if not sol.success:
             raise RuntimeError(f"solve_ivp {method} failed: {sol.message}")
         nfev += sol.nfev
@@ -88,18 +95,37 @@ def run(quick: bool = False) -> list:
     sc = crane3d.transfer_scenario()
     crane = sc.crane
     rep = 1 if quick else 3
-    t_ref, J_ref = timed(lambda: crane3d.evaluate_cost(crane, sc.x0, sc.t_grid, sc.U, sc.cost),
-                         5 if quick else 9)
-    t_grad, g = timed(lambda: crane3d.cost_gradient(crane, sc.x0, sc.t_grid, sc.U, sc.cost),
-                      5 if quick else 9)
-    rows = [{"name": "crane3d J (CVODES BDF, C++)", "kind": "J", "time_s": t_ref,
-             **agreement(J_ref, J_ref)},
-            {"name": "crane3d J + gradient (adjoint)", "kind": "J+grad", "time_s": t_grad,
-             **agreement(g.J, J_ref)}]
+    t_ref, J_ref = timed(
+        lambda: crane3d.evaluate_cost(crane, sc.x0, sc.t_grid, sc.U, sc.cost), 5 if quick else 9
+    )
+    t_grad, g = timed(
+        lambda: crane3d.cost_gradient(crane, sc.x0, sc.t_grid, sc.U, sc.cost), 5 if quick else 9
+    )
+    rows = [
+        {
+            "name": "crane3d J (CVODES BDF, C++)",
+            "kind": "J",
+            "time_s": t_ref,
+            **agreement(J_ref, J_ref),
+        },
+        {
+            "name": "crane3d J + gradient (adjoint)",
+            "kind": "J+grad",
+            "time_s": t_grad,
+            **agreement(g.J, J_ref),
+        },
+    ]
     for method in ("LSODA", "DOP853", "BDF"):
         t, (J, nfev) = timed(lambda m=method: scipy_J(sc, m, sc.rtol, sc.atol), rep)
-        rows.append({"name": f"SciPy solve_ivp {method}, NumPy F", "kind": "J", "time_s": t,
-                     "rhs_evals": nfev, **agreement(J, J_ref)})
+        rows.append(
+            {
+                "name": f"SciPy solve_ivp {method}, NumPy F",
+                "kind": "J",
+                "time_s": t,
+                "rhs_evals": nfev,
+                **agreement(J, J_ref),
+            }
+        )
     # central differences of J over all of U and x0: 2 (2N + 8) evaluations; in quick mode
     # 12 of them are timed and the rest extrapolated (said in the row)
     comps = [(k, j) for k in range(len(sc.U)) for j in range(2)]
@@ -113,10 +139,16 @@ def run(quick: bool = False) -> list:
             U[k, j] += sign * 1e-4
             crane3d.evaluate_cost(crane, sc.x0, sc.t_grid, U, sc.cost)
     t_fd = (time.perf_counter() - t0) * n_total / n_timed
-    rows.append({"name": "central-difference gradient of crane3d J", "kind": "J+grad",
-                 "time_s": t_fd, "evaluations": n_total,
-                 "note": "" if n_timed == n_total else f"extrapolated from {n_timed} evaluations",
-                 **agreement(J_ref, J_ref)})
+    rows.append(
+        {
+            "name": "central-difference gradient of crane3d J",
+            "kind": "J+grad",
+            "time_s": t_fd,
+            "evaluations": n_total,
+            "note": "" if n_timed == n_total else f"extrapolated from {n_timed} evaluations",
+            **agreement(J_ref, J_ref),
+        }
+    )
     rows += casadi_rows(sc, J_ref, quick)
     return rows
 
@@ -126,8 +158,13 @@ def casadi_rows(sc, J_ref: float, quick: bool) -> list:
     try:
         import casadi as ca
     except ImportError:
-        return [{"name": "CasADi", "kind": "skipped", "note": "casadi not installed "
-                 "(pip install 'crane3d[bench]' or pip install casadi)"}]
+        return [
+            {
+                "name": "CasADi",
+                "kind": "skipped",
+                "note": "casadi not installed (pip install 'crane3d[bench]' or pip install casadi)",
+            }
+        ]
     p = sc.params.to_dict()
     x = ca.SX.sym("x", 8)
     u = ca.SX.sym("u", 2)
@@ -158,10 +195,12 @@ def casadi_rows(sc, J_ref: float, quick: bool) -> list:
     us = np.array([3.0, -2.0])
     n = 2000
     t, _ = timed(lambda: [Ffun(xs, us) for _ in range(n)], 3)
-    rows.append({"name": "CasADi Function F, one call from Python", "kind": "call",
-                 "time_s": t / n})
-    rows += casadi_codegen_rows(ca, Ffun, ca.Function("FJ", [x, u], [f, ca.jacobian(f, x),
-                                                                      ca.jacobian(f, u)]))
+    rows.append(
+        {"name": "CasADi Function F, one call from Python", "kind": "call", "time_s": t / n}
+    )
+    rows += casadi_codegen_rows(
+        ca, Ffun, ca.Function("FJ", [x, u], [f, ca.jacobian(f, x), ca.jacobian(f, u)])
+    )
     # CVODES integrator over the grid with the running cost as quadrature
     Q, Rw, Qf = sc.cost.Q, sc.cost.R, sc.cost.Qf
     ref = sc.cost.x_ref[0]
@@ -182,11 +221,24 @@ def casadi_rows(sc, J_ref: float, quick: bool) -> list:
     Gfun = ca.Function("G", [Uc], [Jsym, ca.gradient(Jsym, Uc)])
     Uval = sc.U.T
     t_J, Jv = timed(lambda: float(Jfun(Uval)), 1 if quick else 3)
-    rows.append({"name": "CasADi CVODES integrator J", "kind": "J", "time_s": t_J,
-                 "note": "sqrt guards, see the code", **agreement(Jv, J_ref)})
+    rows.append(
+        {
+            "name": "CasADi CVODES integrator J",
+            "kind": "J",
+            "time_s": t_J,
+            "note": "sqrt guards, see the code",
+            **agreement(Jv, J_ref),
+        }
+    )
     t_G, (Jg, _) = timed(lambda: Gfun(Uval), 1 if quick else 3)
-    rows.append({"name": "CasADi CVODES J + reverse-mode gradient", "kind": "J+grad",
-                 "time_s": t_G, **agreement(float(Jg), J_ref)})
+    rows.append(
+        {
+            "name": "CasADi CVODES J + reverse-mode gradient",
+            "kind": "J+grad",
+            "time_s": t_G,
+            **agreement(float(Jg), J_ref),
+        }
+    )
     return rows
 
 
@@ -267,14 +319,22 @@ def casadi_codegen_rows(ca, F, FJ) -> list:
         cg.generate(tmp + "/")
         Path(tmp, "harness.c").write_text(_HARNESS)
         exe = str(Path(tmp, "harness"))
-        subprocess.run([cc, "-O3", "-DNDEBUG", "-c", "generated.c"], cwd=tmp, check=True,
-                       capture_output=True)
-        subprocess.run([cc, "-O3", "-DNDEBUG", "harness.c", "generated.o", "-o", exe, "-lm"],
-                       cwd=tmp, check=True, capture_output=True)
+        subprocess.run(
+            [cc, "-O3", "-DNDEBUG", "-c", "generated.c"], cwd=tmp, check=True, capture_output=True
+        )
+        subprocess.run(
+            [cc, "-O3", "-DNDEBUG", "harness.c", "generated.o", "-o", exe, "-lm"],
+            cwd=tmp,
+            check=True,
+            capture_output=True,
+        )
         out = subprocess.run([exe], capture_output=True, text=True, check=True).stdout.split()
     ns = dict(zip(out[::2], map(float, out[1::2])))
     return [
         {"name": "CasADi generated C: F", "kind": "kernel", "time_s": ns["F"] * 1e-9},
-        {"name": "CasADi generated C: F + dF/dx + dF/du", "kind": "kernel",
-         "time_s": ns["FJ"] * 1e-9},
+        {
+            "name": "CasADi generated C: F + dF/dx + dF/du",
+            "kind": "kernel",
+            "time_s": ns["FJ"] * 1e-9,
+        },
     ]

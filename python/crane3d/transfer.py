@@ -78,14 +78,14 @@ class TransferComparison:
 
     def table(self) -> str:
         head = (
-            f"{'method':<22} {'final error [cm]':>16} {'residual sway [deg]':>20} "
+            f"{'method':<22} {'final error [mm]':>16} {'residual sway [deg]':>20} "
             f"{'max sway [deg]':>15} {'max |u|':>8} {'iters':>6} {'time [s]':>9}"
         )
         lines = [head, "-" * len(head)]
         for r in self.results.values():
             lines.append(
-                f"{r.method:<22} {100 * r.final_error:>16.3f} {r.residual_sway:>20.3f} "
-                f"{r.max_sway:>15.3f} {np.abs(r.U).max():>8.2f} {r.iterations:>6d} "
+                f"{r.method:<22} {1000 * r.final_error:>16.3g} {r.residual_sway:>20.3g} "
+                f"{r.max_sway:>15.3g} {np.abs(r.U).max():>8.3g} {r.iterations:>6d} "
                 f"{r.wall_time:>9.2f}"
             )
         return "\n".join(lines)
