@@ -351,6 +351,9 @@ def plot_scaling(scaling: list, path: Path) -> None:
                 xytext=(4, 6),
                 fontsize=8,
             )
+        ax.set_xticks(xs)
+        ax.set_xticklabels([f"{v:g}" for v in xs])
+        ax.minorticks_off()
         ax.set_xlabel(label)
         ax.set_ylabel("time [ms]")
         ax.grid(True, which="both", alpha=0.3)
