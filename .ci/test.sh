@@ -29,6 +29,12 @@ valgrind --quiet --leak-check=full --errors-for-leak-kinds=definite,indirect,pos
 echo "== Python tests (pytest)"
 .venv/bin/python -m pytest -q -p no:cacheprovider
 
+echo "== pip install . into a fresh venv, then the README's examples"
+rm -rf build/venv-fresh
+"${PYTHON:-python3}" -m venv build/venv-fresh
+build/venv-fresh/bin/pip install -q --disable-pip-version-check . >/dev/null
+(cd build && venv-fresh/bin/python ../tests/python/readme_examples.py)
+
 echo "== formatting (clang-format, ruff)"
 files=$(git ls-files '*.hpp' '*.cpp')
 clang-format --dry-run --Werror $files

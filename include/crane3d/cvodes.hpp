@@ -56,10 +56,10 @@ struct SolverOptions {
   // restart is limited by the order ramp-up through the velocity transient, not by the
   // first step (10,134 steps carried vs 10,037 not), so it is off by default.
   bool carry_step = false;
-  double h_init = 0.0;          // first step on interval 0 (0: the solver's estimate)
-  double h_max = 0.0;           // largest step (0: unlimited)
-  long checkpoint_steps = 0;  // adjoint: steps between checkpoints; 0: adaptive
-  bool param_gradient = true;   // compute dJ/dp (costs one dF/dp per quadrature eval)
+  double h_init = 0.0;         // first step on interval 0 (0: the solver's estimate)
+  double h_max = 0.0;          // largest step (0: unlimited)
+  long checkpoint_steps = 0;   // adjoint: steps between checkpoints; 0: adaptive
+  bool param_gradient = true;  // compute dJ/dp (costs one dF/dp per quadrature eval)
   // Fixed-size vector kernels and LU (sundials_fixed.hpp) instead of SUNDIALS' generic
   // serial ones: same arithmetic, a fraction of the overhead. Off only for comparison.
   bool fixed_kernels = true;
