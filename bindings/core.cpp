@@ -342,6 +342,28 @@ void store(const Eigen::Matrix<double, R, C>& m, double* o) {
   dst = m;
 }
 
+// Rows of angle pairs through one of the sensors.hpp conversions (which throw DomainError).
+template <class Convert>
+py::array_t<double> angleMap(py::handle obj, const char* name, Convert&& convert) {
+  const Rows r = rows(obj, 2, name);
+  py::array_t<double> out = output(r, {2});
+  double* o = out.mutable_data();
+  try {
+    forRows(r.n, [&](CraneData&, py::ssize_t i) {
+      try {
+        store<2, 1>(convert(r.data[2 * i], r.data[2 * i + 1]), o + 2 * i);
+      } catch (const DomainError& e) {
+        return e.status();
+      }
+      return DomainStatus{};
+    });
+  } catch (BatchDomainError& e) {
+    e.row = rowIndex(r, e.row);
+    throw;
+  }
+  return out;
+}
+
 Params paramsOrDefault(const py::object& params, const py::kwargs& kw) {
   Params p = params.is_none() ? Params() : params.cast<Params>();
   return paramsFromKwargs(p, kw);
@@ -538,46 +560,14 @@ States outside the model's domain raise crane3d.DomainError naming the condition
   m.def(
       "sensor_from_state",
       [](py::handle a) {
-        const Rows r = rows(a, 2, "alpha");
-        py::array_t<double> out = output(r, {2});
-        double* o = out.mutable_data();
-        try {
-          forRows(r.n, [&](CraneData&, py::ssize_t i) {
-            try {
-              store<2, 1>(sensorFromState(r.data[2 * i], r.data[2 * i + 1]), o + 2 * i);
-            } catch (const DomainError& e) {
-              return e.status();
-            }
-            return DomainStatus{};
-          });
-        } catch (BatchDomainError& e) {
-          e.row = rowIndex(r, e.row);
-          throw;
-        }
-        return out;
+        return angleMap(a, "alpha", [](double ax, double ay) { return sensorFromState(ax, ay); });
       },
       py::arg("alpha"),
       "rope angles (alpha_x, alpha_y) -> encoder angles (beta_x, beta_y), eq. (4)");
   m.def(
       "state_from_sensor",
       [](py::handle b) {
-        const Rows r = rows(b, 2, "beta");
-        py::array_t<double> out = output(r, {2});
-        double* o = out.mutable_data();
-        try {
-          forRows(r.n, [&](CraneData&, py::ssize_t i) {
-            try {
-              store<2, 1>(stateFromSensor(r.data[2 * i], r.data[2 * i + 1]), o + 2 * i);
-            } catch (const DomainError& e) {
-              return e.status();
-            }
-            return DomainStatus{};
-          });
-        } catch (BatchDomainError& e) {
-          e.row = rowIndex(r, e.row);
-          throw;
-        }
-        return out;
+        return angleMap(b, "beta", [](double bx, double by) { return stateFromSensor(bx, by); });
       },
       py::arg("beta"),
       "encoder angles (beta_x, beta_y) -> rope angles (alpha_x, alpha_y), eq. (4)");
