@@ -36,7 +36,8 @@ if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi
 PIP_REQS=("pybind11>=2.12" "scikit-build-core>=0.10" numpy scipy matplotlib pillow pytest ruff)
-if ! .venv/bin/python -c "import pybind11, scikit_build_core, numpy, scipy, matplotlib, PIL, pytest" 2>/dev/null; then
+if ! .venv/bin/python -c "import pybind11, scikit_build_core, numpy, scipy, matplotlib, PIL, pytest" 2>/dev/null ||
+  [ ! -x .venv/bin/ruff ]; then
   echo "setup: installing Python packages ${PIP_REQS[*]}"
   .venv/bin/pip install -q --disable-pip-version-check "${PIP_REQS[@]}"
 fi
