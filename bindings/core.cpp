@@ -553,6 +553,9 @@ States outside the model's domain raise crane3d.DomainError naming the condition
             return out;
           },
           py::arg("x"), "payload position in world coordinates [m]: (3,) or (N, 3)")
+      .def(py::pickle(
+          [](const Crane& c) { return toDict(c.model().params()); },
+          [](const py::dict& d) { return Crane(paramsFromKwargs(Params(), py::kwargs(d))); }))
       .def("__repr__", [](const Crane& c) {
         return "Crane(" + std::string(py::repr(py::cast(c.model().params()))) + ")";
       });

@@ -191,3 +191,14 @@ def test_out_argument_writes_in_place():
         crane.rhs(x, [1.0, 0.0], out=np.empty((3, 7)))
     with pytest.raises(TypeError, match="float64"):
         crane.rhs(x, [1.0, 0.0], out=np.empty((3, 8), dtype=np.float32))
+
+
+def test_crane_and_cost_pickle():
+    crane = crane3d.Crane(m_load=2.0, friction="viscous")
+    back = pickle.loads(pickle.dumps(crane))
+    assert back.params == crane.params
+    x = np.array([0.1, 0.2, 0.05, -0.03, 0.1, -0.2, 0.3, 0.1])
+    assert np.array_equal(back.rhs(x, [1.0, 2.0]), crane.rhs(x, [1.0, 2.0]))
+    cost = crane3d.QuadraticCost(np.arange(1.0, 9.0), 1e-3, 100.0, np.ones(8))
+    c2 = pickle.loads(pickle.dumps(cost))
+    assert isinstance(c2, crane3d.QuadraticCost) and np.array_equal(c2.Q, cost.Q)
