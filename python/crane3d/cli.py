@@ -196,8 +196,15 @@ def cmd_transfer(args) -> int:
             pick = {
                 k: cmp.results[k] for k in ("bang-coast-bang", "ZV shaped", "optimal (L-BFGS-B)")
             }
-            gif = animate_transfer(pick, crane, out_dir / "transfer.gif")
-            print(f"wrote {gif}")
+            from matplotlib import animation
+
+            path = out_dir / "transfer.gif"
+            if args.animation == "mp4":
+                if animation.writers.is_available("ffmpeg"):
+                    path = out_dir / "transfer.mp4"
+                else:
+                    print("no MP4 writer (ffmpeg) found: writing a GIF instead")
+            print(f"wrote {animate_transfer(pick, crane, path)}")
     print(f"total {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -284,7 +291,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tr.add_argument("--out", default="crane3d-out", help="output directory")
     tr.add_argument("--no-plot", action="store_true", help="write no pictures")
-    tr.add_argument("--no-animation", action="store_true", help="skip the GIF")
+    tr.add_argument(
+        "--animation",
+        choices=["gif", "mp4"],
+        default="gif",
+        help="animation format (MP4 needs ffmpeg; GIF uses Pillow)",
+    )
+    tr.add_argument("--no-animation", action="store_true", help="skip the animation")
     tr.add_argument("--quiet", action="store_true", help="no progress lines")
     tr.set_defaults(func=cmd_transfer)
     return p
