@@ -36,16 +36,33 @@ const Inputs& inputs() {
   return in;
 }
 
+// Calls body(i) once per timed iteration, i cycling through the ring of inputs.
+template <class Body>
+void overRing(benchmark::State& st, Body&& body) {
+  std::size_t i = 0;
+  for (auto _ : st) {
+    body(i);
+    i = (i + 1) & 255;
+  }
+}
+
+// One Data per input, each with calc done: for the kernels that assume calc ran.
+std::vector<crane3d::CraneData, Eigen::aligned_allocator<crane3d::CraneData>> afterCalc(
+    const crane3d::CraneModel& model) {
+  const Inputs& in = inputs();
+  std::vector<crane3d::CraneData, Eigen::aligned_allocator<crane3d::CraneData>> ds(256);
+  for (std::size_t k = 0; k < 256; ++k) model.calc(ds[k], in.x[k], in.u[k]);
+  return ds;
+}
+
 void BM_F(benchmark::State& st) {
   const crane3d::CraneModel model;
   crane3d::CraneData d;
   const Inputs& in = inputs();
-  std::size_t i = 0;
-  for (auto _ : st) {
+  overRing(st, [&](std::size_t i) {
     model.calc(d, in.x[i], in.u[i]);
     benchmark::DoNotOptimize(d.f);
-    i = (i + 1) & 255;
-  }
+  });
 }
 BENCHMARK(BM_F);
 
@@ -53,12 +70,10 @@ void BM_F_checked(benchmark::State& st) {
   const crane3d::CraneModel model;
   crane3d::CraneData d;
   const Inputs& in = inputs();
-  std::size_t i = 0;
-  for (auto _ : st) {
+  overRing(st, [&](std::size_t i) {
     benchmark::DoNotOptimize(model.tryCalc(d, in.x[i], in.u[i]));
     benchmark::DoNotOptimize(d.f);
-    i = (i + 1) & 255;
-  }
+  });
 }
 BENCHMARK(BM_F_checked);
 
@@ -66,15 +81,13 @@ void BM_F_dFdx_dFdu_fused(benchmark::State& st) {
   const crane3d::CraneModel model;
   crane3d::CraneData d;
   const Inputs& in = inputs();
-  std::size_t i = 0;
-  for (auto _ : st) {
+  overRing(st, [&](std::size_t i) {
     model.calc(d, in.x[i], in.u[i]);
     model.calcDiff(d, in.x[i], in.u[i]);
     benchmark::DoNotOptimize(d.f);
     benchmark::DoNotOptimize(d.df_dx);
     benchmark::DoNotOptimize(d.df_du);
-    i = (i + 1) & 255;
-  }
+  });
 }
 BENCHMARK(BM_F_dFdx_dFdu_fused);
 
@@ -82,28 +95,22 @@ BENCHMARK(BM_F_dFdx_dFdu_fused);
 void BM_dFdx_dFdu_after_calc(benchmark::State& st) {
   const crane3d::CraneModel model;
   const Inputs& in = inputs();
-  std::vector<crane3d::CraneData, Eigen::aligned_allocator<crane3d::CraneData>> ds(256);
-  for (std::size_t k = 0; k < 256; ++k) model.calc(ds[k], in.x[k], in.u[k]);
-  std::size_t i = 0;
-  for (auto _ : st) {
+  auto ds = afterCalc(model);
+  overRing(st, [&](std::size_t i) {
     model.calcDiff(ds[i], in.x[i], in.u[i]);
     benchmark::DoNotOptimize(ds[i].df_dx);
-    i = (i + 1) & 255;
-  }
+  });
 }
 BENCHMARK(BM_dFdx_dFdu_after_calc);
 
 void BM_dFdp_after_calc(benchmark::State& st) {
   const crane3d::CraneModel model;
   const Inputs& in = inputs();
-  std::vector<crane3d::CraneData, Eigen::aligned_allocator<crane3d::CraneData>> ds(256);
-  for (std::size_t k = 0; k < 256; ++k) model.calc(ds[k], in.x[k], in.u[k]);
-  std::size_t i = 0;
-  for (auto _ : st) {
+  auto ds = afterCalc(model);
+  overRing(st, [&](std::size_t i) {
     model.calcDiffParams(ds[i], in.x[i], in.u[i]);
     benchmark::DoNotOptimize(ds[i].df_dp);
-    i = (i + 1) & 255;
-  }
+  });
 }
 BENCHMARK(BM_dFdp_after_calc);
 
@@ -114,14 +121,12 @@ void BM_adjoint_rhs(benchmark::State& st) {
   const Inputs& in = inputs();
   crane3d::State out;
   const crane3d::State dg = crane3d::State::Constant(0.1);
-  std::size_t i = 0;
-  for (auto _ : st) {
+  overRing(st, [&](std::size_t i) {
     model.calc(d, in.x[i], in.u[i]);
     model.calcDiff(d, in.x[i], in.u[i]);
     model.adjointRhs(d, in.lam[i], dg, out);
     benchmark::DoNotOptimize(out);
-    i = (i + 1) & 255;
-  }
+  });
 }
 BENCHMARK(BM_adjoint_rhs);
 
@@ -132,8 +137,7 @@ void BM_central_difference_jacobian(benchmark::State& st) {
   crane3d::CraneData d;
   const Inputs& in = inputs();
   Eigen::Matrix<double, 8, 10> J;
-  std::size_t i = 0;
-  for (auto _ : st) {
+  overRing(st, [&](std::size_t i) {
     crane3d::State x = in.x[i];
     crane3d::Control u = in.u[i];
     for (int j = 0; j < 10; ++j) {
@@ -148,8 +152,7 @@ void BM_central_difference_jacobian(benchmark::State& st) {
       z = z0;
     }
     benchmark::DoNotOptimize(J);
-    i = (i + 1) & 255;
-  }
+  });
 }
 BENCHMARK(BM_central_difference_jacobian);
 

@@ -62,15 +62,9 @@ Eigen::Matrix<Scalar, 2, 1> stateFromSensor(const Scalar& bx, const Scalar& by,
   using std::asin;
   using std::cos;
   using std::sin;
-  const double half_pi = 1.5707963267948966;
-  const double vx = valueOf(bx), vy = valueOf(by);
-  if (!std::isfinite(vx) || !std::isfinite(vy) || !(std::abs(vx) < half_pi) ||
-      !(std::abs(vy) < half_pi)) {
-    DomainStatus st;
-    st.condition = DomainCondition::angle_out_of_range;
-    st.values = {{vx, vy}};
-    throw DomainError(st);
-  }
+  // only the range of the encoder angles can fail: (4) maps them into the domain
+  const DomainStatus st = detail::anglesStatus(valueOf(bx), valueOf(by), 0.0);
+  if (!st) throw DomainError(st);
   const Scalar sx = sin(bx), cx = cos(bx), sy = sin(by), cy = cos(by);
   const Scalar s3 = cy * sx;
   const Scalar ax = asin(s3);
