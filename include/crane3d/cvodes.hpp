@@ -511,8 +511,6 @@ class Session {
     throw SolverError(flag, name, tcur, p.sink.last);
   }
 
-  const SolverOptions& opts() const { return opts_; }
-
  private:
   const CraneModel& model_;
   const SolverOptions& opts_;
