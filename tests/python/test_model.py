@@ -202,3 +202,22 @@ def test_crane_and_cost_pickle():
     cost = crane3d.QuadraticCost(np.arange(1.0, 9.0), 1e-3, 100.0, np.ones(8))
     c2 = pickle.loads(pickle.dumps(cost))
     assert isinstance(c2, crane3d.QuadraticCost) and np.array_equal(c2.Q, cost.Q)
+
+
+def test_c_contiguous_float64_batches_are_not_copied():
+    import tracemalloc
+
+    crane = crane3d.Crane()
+    X = np.zeros((100_000, 8))
+    U = np.zeros((100_000, 2))
+    out = np.empty((100_000, 8))
+
+    def peak(x):
+        tracemalloc.start()
+        crane.rhs(x, U, out=out)
+        _, p = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        return p
+
+    assert peak(X) < X.nbytes / 10  # used in place
+    assert peak(np.asfortranarray(X)) >= X.nbytes  # the check can tell: this one is copied
