@@ -91,9 +91,12 @@ class TransferComparison:
         return "\n".join(lines)
 
 
-def _rope_angle_deg(x: np.ndarray) -> np.ndarray:
-    s2 = np.sin(x[:, 2]) ** 2 + np.sin(x[:, 3]) ** 2  # eq. (5)
-    return np.degrees(np.arcsin(np.sqrt(np.clip(s2, 0.0, 1.0))))
+def _rope_angle_deg(crane: Crane, x: np.ndarray) -> np.ndarray:
+    """The rope's angle from the vertical: sin(alpha) = horizontal load offset / l, the
+    offset from the model's payload position (precise near 0, unlike arccos of the depth)."""
+    offset = crane.payload_position(x)[:, :2] - x[:, :2]
+    s = np.hypot(offset[:, 0], offset[:, 1]) / crane.params.rope_length
+    return np.degrees(np.arcsin(np.clip(s, 0.0, 1.0)))
 
 
 def _bounds(crane: Crane, u_max) -> np.ndarray:
@@ -158,8 +161,10 @@ def _measure(crane, method, start, target, t_grid, U, settle: float, **info) -> 
         run=run,
         settle=free,
         final_error=float(np.hypot(*(run.x[-1, :2] - target))),
-        residual_sway=float(_rope_angle_deg(free.x_eval).max()),
-        max_sway=float(max(_rope_angle_deg(run.x_eval).max(), _rope_angle_deg(free.x_eval).max())),
+        residual_sway=float(_rope_angle_deg(crane, free.x_eval).max()),
+        max_sway=float(
+            max(_rope_angle_deg(crane, run.x_eval).max(), _rope_angle_deg(crane, free.x_eval).max())
+        ),
         target=np.asarray(target, dtype=float),
         **info,
     )
