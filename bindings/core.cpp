@@ -160,6 +160,14 @@ void setField(Params& p, const std::string& name, py::handle v) {
   throw py::type_error("unknown parameter '" + name + "'");
 }
 
+// The identified parameters in ParamIndex order: the columns of jacobian_p and the keys
+// of cost_gradient's dJ_dp.
+py::tuple paramNameTuple() {
+  py::tuple t(kNp);
+  for (int i = 0; i < kNp; ++i) t[i] = paramNames()[i];
+  return t;
+}
+
 Params paramsFromKwargs(Params p, const py::kwargs& kw) {
   for (auto item : kw) setField(p, item.first.cast<std::string>(), item.second);
   validateParams(p);
@@ -306,10 +314,10 @@ class Crane {
   explicit Crane(const Params& p) : model_(p) {}
   const CraneModel& model() const { return model_; }
 
+  // x: already converted rows, so callers that need x's shape convert it once.
   template <class Fill>
-  py::array_t<double> map(py::handle xo, py::handle uo, std::vector<py::ssize_t> tail, bool diff,
+  py::array_t<double> map(const Rows& x, py::handle uo, std::vector<py::ssize_t> tail, bool diff,
                           bool params, Fill&& fill, py::handle out_arg = py::none()) const {
-    const Rows x = rows(xo, kNx, "x");
     const Rows u = rows(uo, kNu, "u");
     matchRows(x, u, "x", "u");
     py::array_t<double> out = output(x, tail, out_arg);
@@ -428,11 +436,7 @@ controls normalised motor signals (see docs/model.md).)doc")
       .def("copy", [](const Params& p) { return p; })
       .def(py::pickle([](const Params& p) { return toDict(p); },
                       [](const py::dict& d) { return paramsFromKwargs(Params(), py::kwargs(d)); }))
-      .def_property_readonly_static("param_names", [](py::object) {
-        py::tuple t(kNp);
-        for (int i = 0; i < kNp; ++i) t[i] = paramNames()[i];
-        return t;
-      });
+      .def_property_readonly_static("param_names", [](py::object) { return paramNameTuple(); });
   auto params_cls = m.attr("Params");
   for (const Field& f : fields()) {
     double Params::*member = f.member;
@@ -463,17 +467,12 @@ States outside the model's domain raise crane3d.DomainError naming the condition
            py::arg("params") = py::none())
       .def_property_readonly(
           "params", [](const Crane& c) { return c.model().params(); }, "a copy of the parameters")
-      .def_property_readonly_static("param_names",
-                                    [](py::object) {
-                                      py::tuple t(kNp);
-                                      for (int i = 0; i < kNp; ++i) t[i] = paramNames()[i];
-                                      return t;
-                                    })
+      .def_property_readonly_static("param_names", [](py::object) { return paramNameTuple(); })
       .def(
           "rhs",
           [](const Crane& c, py::handle x, py::handle u, py::handle out) {
             return c.map(
-                x, u, {kNx}, false, false,
+                rows(x, kNx, "x"), u, {kNx}, false, false,
                 [](const CraneData& d, py::ssize_t, double* o) { store<kNx, 1>(d.f, o); }, out);
           },
           py::arg("x"), py::arg("u"), py::arg("out") = py::none(), "F(x, u): (8,) or (N, 8)")
@@ -481,7 +480,7 @@ States outside the model's domain raise crane3d.DomainError naming the condition
           "jacobian_x",
           [](const Crane& c, py::handle x, py::handle u, py::handle out) {
             return c.map(
-                x, u, {kNx, kNx}, true, false,
+                rows(x, kNx, "x"), u, {kNx, kNx}, true, false,
                 [](const CraneData& d, py::ssize_t, double* o) { store<kNx, kNx>(d.df_dx, o); },
                 out);
           },
@@ -490,7 +489,7 @@ States outside the model's domain raise crane3d.DomainError naming the condition
           "jacobian_u",
           [](const Crane& c, py::handle x, py::handle u, py::handle out) {
             return c.map(
-                x, u, {kNx, kNu}, true, false,
+                rows(x, kNx, "x"), u, {kNx, kNu}, true, false,
                 [](const CraneData& d, py::ssize_t, double* o) { store<kNx, kNu>(d.df_du, o); },
                 out);
           },
@@ -499,7 +498,7 @@ States outside the model's domain raise crane3d.DomainError naming the condition
           "jacobian_p",
           [](const Crane& c, py::handle x, py::handle u) {
             return c.map(
-                x, u, {kNx, kNp}, false, true,
+                rows(x, kNx, "x"), u, {kNx, kNp}, false, true,
                 [](const CraneData& d, py::ssize_t, double* o) { store<kNx, kNp>(d.df_dp, o); });
           },
           py::arg("x"), py::arg("u"), "dF/dp: (8, 16) or (N, 8, 16), columns Crane.param_names")
@@ -510,7 +509,7 @@ States outside the model's domain raise crane3d.DomainError naming the condition
             const Rows xr = rows(x, kNx, "x");
             if (l.single != xr.single || l.n != xr.n)
               throw py::value_error("lam must have the shape of x");
-            return c.map(x, u, {kNx}, true, false,
+            return c.map(xr, u, {kNx}, true, false,
                          [&](const CraneData& d, py::ssize_t i, double* o) {
                            Eigen::Map<State> out(o);
                            c.model().adjointRhs(d, MapState(l.data + kNx * i), State::Zero(), out);
@@ -523,7 +522,7 @@ States outside the model's domain raise crane3d.DomainError naming the condition
             const Rows xr = rows(x, kNx, "x");
             py::array_t<double> B = output(xr, {kNx, kNu});
             double* b = B.mutable_data();
-            py::array_t<double> A = c.map(x, u, {kNx, kNx}, true, false,
+            py::array_t<double> A = c.map(xr, u, {kNx, kNx}, true, false,
                                           [&](const CraneData& d, py::ssize_t i, double* o) {
                                             store<kNx, kNx>(d.df_dx, o);
                                             store<kNx, kNu>(d.df_du, b + kNx * kNu * i);
