@@ -473,7 +473,8 @@ class Session {
     void* mem = p.mem.get();
     check(p, CVodeSetStopTime(mem, t1), t0);
     check(p, CVodeSetMaxNumSteps(mem, std::max(1L, opts_.max_steps - steps_used)), t0);
-    if (h > 0) check(p, CVodeSetInitStep(mem, std::min(h, t1 - t0)), t0);
+    // always set: CVODES keeps the last value across CVodeReInit, and 0 asks for its estimate
+    check(p, CVodeSetInitStep(mem, std::min(h, t1 - t0)), t0);
   }
 
   // Integrates to tout (<= stop time). Throws on failure.
@@ -490,7 +491,7 @@ class Session {
   double lastStep(ForwardProblem& p) const {
     double h = 0;
     CVodeGetCurrentStep(p.mem.get(), &h);
-    return opts_.carry_step ? std::abs(h) : opts_.h_init;
+    return opts_.carry_step ? std::abs(h) : 0.0;  // h_init is for interval 0 only
   }
 
   void check(ForwardProblem& p, int flag, double t) {
@@ -534,6 +535,7 @@ inline SolverStats forwardPass(const CraneModel& model, const State& x0,
   SolverStats total;
   double h = opts.h_init, Jrun = 0;
   Eigen::Index next_eval = 0;
+  NVectorPtr ye;  // dense output, allocated once
   for (int k = 0; k < N; ++k) {
     const double t0 = t_grid[k], t1 = t_grid[k + 1];
     if (k > 0) {
@@ -547,13 +549,13 @@ inline SolverStats forwardPass(const CraneModel& model, const State& x0,
     }
     s.prepare(*p, t0, t1, total.steps, h);
     if (t_eval && x_eval) {
+      if (!ye) ye = makeVector<kNx>(s.ctx(), opts.fixed_kernels);
       for (; next_eval < t_eval->size() && (*t_eval)[next_eval] < t1; ++next_eval) {
         const double te = (*t_eval)[next_eval];
         if (te <= t0) {
           x_eval->row(next_eval) = view<kNx>(y.get()).transpose();
           continue;
         }
-        NVectorPtr ye = makeVector<kNx>(s.ctx(), opts.fixed_kernels);
         s.advance(*p, te, ye.get(), false);
         x_eval->row(next_eval) = view<kNx>(ye.get()).transpose();
       }
@@ -668,7 +670,7 @@ inline CostGradient costGradient(const CraneModel& model, const State& x0,
   // backward, from the last interval to the first
   NVectorPtr yB = makeVector<kNx>(s.ctx(), opts.fixed_kernels);
   NVectorPtr qB = makeVector<kNq>(s.ctx(), opts.fixed_kernels);
-  double hB = opts.h_init;
+  double hB = 0.0;  // the backward pass starts from the solver's estimate
   const int lmm = opts.method == Method::bdf ? CV_BDF : CV_ADAMS;
   for (int k = N - 1; k >= 0; --k) {
     const double t0 = t_grid[k], t1 = t_grid[k + 1];
@@ -713,7 +715,7 @@ inline CostGradient costGradient(const CraneModel& model, const State& x0,
     out.backward += readStats(memB);
     double hcur = 0;
     CVodeGetCurrentStep(memB, &hcur);
-    hB = opts.carry_step ? std::abs(hcur) : opts.h_init;
+    hB = opts.carry_step ? std::abs(hcur) : 0.0;
     probs[k].reset();  // this interval's tape is no longer needed
   }
   out.backward.restarts = N;
