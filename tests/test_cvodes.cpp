@@ -439,3 +439,82 @@ TEST_CASE("Fixed-size SUNDIALS kernels equal the serial originals", "[cvodes]") 
   }
   SUNContext_Free(&ctx);
 }
+
+TEST_CASE("CVODES gradient under a memory limit: tapes rebuilt block by block", "[cvodes]") {
+  const crane3d::Scenario sc = crane3d::transferScenario(200, 2.0);
+  const CraneModel model(sc.params);
+  SolverOptions o = sc.options;
+  const crane3d::CostGradient full =
+      crane3d::costGradient(model, sc.x0, sc.t_grid, sc.U, sc.cost, o);
+  CHECK(full.forward.recomputed_steps == 0);
+  // room for the outputs and about 40 intervals' tapes: five blocks
+  o.memory_limit = crane3d::detail::baseGradientBytes(200) + 40 * 100.0 * 1024;
+  const crane3d::CostGradient blocked =
+      crane3d::costGradient(model, sc.x0, sc.t_grid, sc.U, sc.cost, o);
+  CHECK(blocked.forward.recomputed_steps > 0);
+  // the rebuilt tapes repeat the first pass to the solver's tolerance, not bit for bit
+  CHECK(std::abs(blocked.J - full.J) <= 1e-9 * full.J);
+  CHECK((blocked.dJ_dU - full.dJ_dU).norm() <= 1e-6 * full.dJ_dU.norm());
+  CHECK((blocked.dJ_dx0 - full.dJ_dx0).norm() <= 1e-6 * full.dJ_dx0.norm());
+  CHECK((blocked.dJ_dp - full.dJ_dp).norm() <= 1e-6 * full.dJ_dp.norm());
+}
+
+TEST_CASE("Checkpoint sizes and memory limits are refused before integrating",
+          "[cvodes][memcheck]") {
+  // checkpoint_steps = 2^62 overflowed inside CVodeAdjInit, 2^31 took the machine's
+  // memory, 1e8 hung: each is now a MemoryLimitError (a std::bad_alloc) up front
+  const crane3d::Scenario sc = crane3d::transferScenario(10, 0.5);
+  const CraneModel model(sc.params);
+  for (long n : {1L << 62, 1L << 31, 100000000L}) {
+    SolverOptions o = sc.options;
+    o.checkpoint_steps = n;
+    CHECK_THROWS_AS(crane3d::costGradient(model, sc.x0, sc.t_grid, sc.U, sc.cost, o),
+                    crane3d::MemoryLimitError);
+    CHECK_THROWS_WITH(crane3d::costGradient(model, sc.x0, sc.t_grid, sc.U, sc.cost, o),
+                      Catch::Contains("checkpoint_steps") && Catch::Contains("memory_limit"));
+  }
+  SolverOptions o = sc.options;
+  o.memory_limit = 100.0;
+  CHECK_THROWS_AS(crane3d::costGradient(model, sc.x0, sc.t_grid, sc.U, sc.cost, o), std::bad_alloc);
+  o.memory_limit = -1;
+  CHECK_THROWS_WITH(crane3d::costGradient(model, sc.x0, sc.t_grid, sc.U, sc.cost, o),
+                    Catch::Contains("memory_limit"));
+}
+
+namespace {
+// A cost whose state gradient turns NaN before t_bad: only the backward pass asks for it.
+class NanGradientCost : public crane3d::Cost {
+ public:
+  NanGradientCost(const crane3d::QuadraticCost& base, double t_bad) : base_(base), t_bad_(t_bad) {}
+  double running(double t, int k, const crane3d::State& x, const crane3d::Control& u,
+                 crane3d::State* g_x, crane3d::Control* g_u) const override {
+    const double g = base_.running(t, k, x, u, g_x, g_u);
+    if (g_x && t < t_bad_) g_x->setConstant(std::numeric_limits<double>::quiet_NaN());
+    return g;
+  }
+  double terminal(const crane3d::State& x, crane3d::State* phi_x) const override {
+    return base_.terminal(x, phi_x);
+  }
+
+ private:
+  const crane3d::QuadraticCost& base_;
+  double t_bad_;
+};
+}  // namespace
+
+TEST_CASE("A failure in the backward pass reports the backward problem's time", "[cvodes]") {
+  // the backward problem of the last interval fails near t_bad inside (t_9, t_10); the
+  // forward memory, which the error used to read, would say t_10
+  const crane3d::Scenario sc = crane3d::transferScenario(10, 0.5);
+  const CraneModel model(sc.params);
+  const double t_bad = 0.5 * (sc.t_grid[9] + sc.t_grid[10]);
+  const NanGradientCost cost(sc.cost, t_bad);
+  try {
+    crane3d::costGradient(model, sc.x0, sc.t_grid, sc.U, cost, sc.options);
+    FAIL("no backward failure");
+  } catch (const crane3d::SolverError& e) {
+    INFO(e.what());
+    CHECK(e.time() < sc.t_grid[10]);
+    CHECK(e.time() >= sc.t_grid[9]);
+  }
+}

@@ -67,8 +67,10 @@ class QuadraticCost : public Cost {
   double running(double, int k, const State& x, const Control& u, State* g_x,
                  Control* g_u) const override {
     const State e = x - ref_.row(ref_.rows() == 1 ? 0 : k).transpose();
-    const State Qe = Q_ * e;
-    const Control Ru = R_ * u;
+    // lazyProduct: an unrolled 8x8 product; Eigen's default sends it through GEMV, which
+    // cost a tenth of an explicit integration step (callgrind)
+    const State Qe = Q_.lazyProduct(e);
+    const Control Ru = R_.lazyProduct(u);
     if (g_x) *g_x = 2.0 * Qe;
     if (g_u) *g_u = 2.0 * Ru;
     return e.dot(Qe) + u.dot(Ru);
@@ -77,7 +79,7 @@ class QuadraticCost : public Cost {
   double terminal(const State& x, State* phi_x) const override {
     // the last row is r_f for every accepted shape (1, N or N + 1 rows)
     const State e = x - ref_.row(ref_.rows() - 1).transpose();
-    const State Qe = Qf_ * e;
+    const State Qe = Qf_.lazyProduct(e);
     if (phi_x) *phi_x = 2.0 * Qe;
     return e.dot(Qe);
   }

@@ -77,8 +77,14 @@ struct DomainStatus {
                       values[0], values[1]);
         break;
       case DomainCondition::rope_horizontal:
-        std::snprintf(buf, sizeof buf,
-                      "sin^2(alpha_x) + sin^2(alpha_y) = %.17g must be < 1 (eq. 5)", values[0]);
+        if (values[1] > 0)  // an integrator's margin (SolverOptions::horizontal_margin)
+          std::snprintf(buf, sizeof buf,
+                        "sin^2(alpha_x) + sin^2(alpha_y) = %.17g is within horizontal_margin = "
+                        "%g of 1, the horizontal rope where the angles are singular (eq. 5)",
+                        values[0], values[1]);
+        else
+          std::snprintf(buf, sizeof buf,
+                        "sin^2(alpha_x) + sin^2(alpha_y) = %.17g must be < 1 (eq. 5)", values[0]);
         break;
       case DomainCondition::degenerate_system:
         std::snprintf(buf, sizeof buf,

@@ -1,0 +1,79 @@
+// crane3d: integration of x' = F(x, u) under piecewise-constant controls U_k on
+// [t_k, t_{k+1}), the Bolza cost J and its gradient dJ/dU, dJ/dx0, dJ/dp, on the back end
+// that SolverOptions::method names:
+//   bdf, adams      CVODES (integration/cvodes_integrator.hpp): implicit multistep with
+//                   the analytic Jacobian; the robust choice, and the fast one when the
+//                   friction is stiff (large fc / v_eps).
+//   dop853, dopri5  explicit embedded Runge-Kutta (integration/erk.hpp) with a discrete
+//                   adjoint; restarts for free at every control jump, so several times
+//                   faster on the lab crane (see docs/integration.md).
+// A back end provides simulate / evaluateCost / costGradient on the types of
+// integration/types.hpp; adding one means a Method value and a case below.
+//
+// Every function throws std::invalid_argument (bad grid, controls, options),
+// DomainError (x0 outside the model's domain), IntegrationDomainError (the state left
+// it), SolverError (the solver failed) and MemoryLimitError (a std::bad_alloc: the
+// request exceeds SolverOptions::memory_limit). Nothing is printed; nothing leaks.
+#pragma once
+
+#include "crane3d/integration/cvodes_integrator.hpp"
+#include "crane3d/integration/erk.hpp"
+#include "crane3d/integration/types.hpp"
+
+namespace crane3d {
+
+// Integrates from x0 over t_grid (N + 1 points) with U (N x 2); t_eval (non-decreasing,
+// within [t_0, t_N]) adds dense output.
+inline Trajectory simulate(const CraneModel& model, const State& x0,
+                           const Eigen::Ref<const Eigen::VectorXd>& t_grid,
+                           const Eigen::Ref<const RowMatrixX2>& U,
+                           const SolverOptions& opts = SolverOptions(),
+                           const Eigen::VectorXd& t_eval = Eigen::VectorXd()) {
+  detail::validateProblem(model, x0, t_grid, U, opts);
+  detail::validateTimes(t_grid, t_eval);
+  switch (opts.method) {
+    case Method::dop853:
+      return erk::simulate<erk::Dop853Tableau>(model, x0, t_grid, U, opts, t_eval);
+    case Method::dopri5:
+      return erk::simulate<erk::Dopri5Tableau>(model, x0, t_grid, U, opts, t_eval);
+    default:
+      return cvodes::simulate(model, x0, t_grid, U, opts, t_eval);
+  }
+}
+
+// J alone: one forward pass with the running cost as a quadrature.
+inline CostResult evaluateCost(const CraneModel& model, const State& x0,
+                               const Eigen::Ref<const Eigen::VectorXd>& t_grid,
+                               const Eigen::Ref<const RowMatrixX2>& U, const Cost& cost,
+                               const SolverOptions& opts = SolverOptions()) {
+  detail::validateProblem(model, x0, t_grid, U, opts);
+  cost.validate(static_cast<int>(U.rows()));
+  switch (opts.method) {
+    case Method::dop853:
+      return erk::evaluateCost<erk::Dop853Tableau>(model, x0, t_grid, U, cost, opts);
+    case Method::dopri5:
+      return erk::evaluateCost<erk::Dopri5Tableau>(model, x0, t_grid, U, cost, opts);
+    default:
+      return cvodes::evaluateCost(model, x0, t_grid, U, cost, opts);
+  }
+}
+
+// J and its gradient: the CVODES adjoint (bdf, adams) or the discrete adjoint of the
+// Runge-Kutta scheme (dop853, dopri5).
+inline CostGradient costGradient(const CraneModel& model, const State& x0,
+                                 const Eigen::Ref<const Eigen::VectorXd>& t_grid,
+                                 const Eigen::Ref<const RowMatrixX2>& U, const Cost& cost,
+                                 const SolverOptions& opts = SolverOptions()) {
+  detail::validateProblem(model, x0, t_grid, U, opts);
+  cost.validate(static_cast<int>(U.rows()));
+  switch (opts.method) {
+    case Method::dop853:
+      return erk::costGradient<erk::Dop853Tableau>(model, x0, t_grid, U, cost, opts);
+    case Method::dopri5:
+      return erk::costGradient<erk::Dopri5Tableau>(model, x0, t_grid, U, cost, opts);
+    default:
+      return cvodes::costGradient(model, x0, t_grid, U, cost, opts);
+  }
+}
+
+}  // namespace crane3d

@@ -1,0 +1,609 @@
+// crane3d: explicit embedded Runge-Kutta back end (DOP853, DOPRI5) with a discrete
+// adjoint. Header-only, needs only the core (no SUNDIALS).
+//
+// Forward: each control interval [t_k, t_{k+1}) is integrated with adaptive steps that
+// end exactly on t_{k+1}; the controller's step is carried into the next interval,
+// scaled by SolverOptions::restart_factor (a one-step method restarts for free, unlike
+// BDF, which starts again at order 1). The running cost is a quadrature state
+// q' = g(x, u, t) under the same error control, so J = q(T) + phi(x(T)).
+//
+// Gradient (discrete adjoint): with the accepted steps (t_n, h_n) frozen, J is a
+// composition of the steps x_{n+1} = x_n + h sum_i b_i K_i, K_i = F(Y_i, u),
+// Y_i = x_n + h sum_{j<i} a_ij K_j, q_{n+1} = q_n + h sum_i b_i g(Y_i). Going back from
+// lambda_N = phi_x(x_N), per step and stage i = s-1..0:
+//   Kbar_i = h b_i lambda_{n+1} + h sum_{j>i} a_ji Ybar_j,
+//   Ybar_i = F_x(Y_i)^T Kbar_i + h b_i g_x(Y_i)^T,
+//   dJ/dU_k += F_u(Y_i)^T Kbar_i + h b_i g_u(Y_i)^T,   dJ/dp += F_p(Y_i)^T Kbar_i,
+// and lambda_n = lambda_{n+1} + sum_i Ybar_i. The gradient is therefore the exact
+// derivative of the J the forward pass computed (to rounding), not an approximation of
+// the continuous adjoint. The stages are recomputed from a tape of (t_n, h_n, x_n),
+// 80 bytes a step; under SolverOptions::memory_limit the forward pass keeps only the
+// interval starts and the backward pass rebuilds the tape block by block.
+//
+// Errors are the back-end-neutral ones of integration/types.hpp: a stage outside the
+// model's domain rejects the step (h / 4); when that cannot be avoided the pass ends
+// with IntegrationDomainError. The step budget ends with SolverError, which says when
+// the steps were limited by stability (a stiff problem: use BDF).
+#pragma once
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "crane3d/integration/erk_tableaus.hpp"
+#include "crane3d/integration/types.hpp"
+
+namespace crane3d {
+
+// A request whose fixed part (interval starts, outputs) exceeds SolverOptions::memory_limit.
+class MemoryLimitError : public std::bad_alloc {
+ public:
+  explicit MemoryLimitError(std::string msg) : msg_(std::move(msg)) {}
+  const char* what() const noexcept override { return msg_.c_str(); }
+
+ private:
+  std::string msg_;
+};
+
+namespace detail {
+inline void checkMemory(double bytes, const SolverOptions& o, const char* what) {
+  if (bytes > o.memory_limit) {
+    char buf[256];
+    std::snprintf(buf, sizeof buf, "%s needs at least %.0f MB, more than memory_limit = %.0f MB",
+                  what, bytes / 1048576.0, o.memory_limit / 1048576.0);
+    throw MemoryLimitError(buf);
+  }
+}
+}  // namespace detail
+
+namespace erk {
+
+// The accepted step n: it starts at t with state x and has length h.
+struct StepRecord {
+  double t, h;
+  State x;
+};
+
+// Controller state at the start of an interval: enough to repeat the interval exactly.
+struct Checkpoint {
+  State x;
+  double q = 0.0;  // running-cost quadrature so far
+  double h = 0.0;  // first trial step
+  double err_old = 1e-4;
+};
+
+template <class Tab, class Model = CraneModel>
+class Integrator {
+ public:
+  static constexpr int S = Tab::kStages;
+  using Data = typename Model::Data;
+
+  Integrator(const Model& model, const SolverOptions& o, const Cost* cost)
+      : model_(model), o_(o), cost_(cost), n_(cost ? kNx + 1 : kNx) {
+    if (o.atol_state) {
+      atol_ = *o.atol_state;
+    } else {
+      atol_.setConstant(o.atol);
+    }
+  }
+
+  SolverStats stats;
+  long step_budget = std::numeric_limits<long>::max();
+
+  // Hairer's starting step estimate (Solving ODEs I, II.4) at interval 0 when h_init = 0.
+  double initialStep(double t0, double t1, const State& x0, const Control& u, int k) {
+    double f0q = 0;
+    State f0;
+    if (!eval(t0, k, x0, u, f0, f0q)) domainFail(t0);
+    double dnf = 0, dny = 0;
+    for (int i = 0; i < kNx; ++i) {
+      const double sk = atol_[i] + o_.rtol * std::abs(x0[i]);
+      dnf += (f0[i] / sk) * (f0[i] / sk);
+      dny += (x0[i] / sk) * (x0[i] / sk);
+    }
+    double h = (dnf <= 1e-10 || dny <= 1e-10) ? 1e-6 : std::sqrt(dny / dnf) * 0.01;
+    h = std::min(h, hmax(t1 - t0));
+    State f1;
+    double f1q = 0;
+    const State x1 = x0 + h * f0;
+    if (!eval(t0 + h, k, x1, u, f1, f1q)) return h;
+    double der2 = 0;
+    for (int i = 0; i < kNx; ++i) {
+      const double sk = atol_[i] + o_.rtol * std::abs(x0[i]);
+      der2 += ((f1[i] - f0[i]) / sk) * ((f1[i] - f0[i]) / sk);
+    }
+    der2 = std::sqrt(der2) / h;
+    const double der12 = std::max(std::abs(der2), std::sqrt(dnf));
+    const double h1 =
+        der12 <= 1e-15 ? std::max(1e-6, h * 1e-3) : std::pow(0.01 / der12, 1.0 / Tab::kOrder);
+    return std::min({100 * h, h1, hmax(t1 - t0)});
+  }
+
+  // Integrates interval k from (t0, x, q) to t1 with control u; cp holds the controller
+  // state on entry and on exit. tape (optional) receives every accepted step, dense(t_old,
+  // h, this) is called after each one so that interpolate() can serve output times.
+  template <class Dense>
+  void interval(int k, double t0, double t1, const Control& u, State& x, double& q, Checkpoint& cp,
+                std::vector<StepRecord>* tape, Dense&& dense) {
+    double t = t0;
+    double h = std::min(cp.h, hmax(t1 - t0));
+    if (!eval(t, k, x, u, K_[0], G_[0])) domainFail(t);
+    bool rejected = false;
+    int domain_rejects = 0;
+    const double span = t1 - t0;
+    while (true) {
+      bool last = false;
+      if (t + h >= t1 - 1e-12 * span) {
+        h = t1 - t;
+        last = true;
+      }
+      if (stats.steps + stats.err_test_fails >= step_budget) budgetFail(t);
+      // stages 1..S-1 and the candidate x_new = Y_S, with F(x_new) (first same as last)
+      if (!forwardStages(t, h, k, x, u, std::make_integer_sequence<int, S>())) {
+        // outside the domain: a smaller step may stay inside (a trial state overshot)
+        ++stats.err_test_fails;
+        if (++domain_rejects > 40 || h < minStep(t)) domainFail(t);
+        h *= 0.25;
+        rejected = true;
+        last = false;
+        continue;
+      }
+      double qn = q;
+      if (cost_) qn = q + h * combineScalar<RowA<S>>(G_, std::make_integer_sequence<int, S>());
+      const double err = errorNorm(x, Y_[S], q, qn, h);
+      if (!(err <= 1.0)) {
+        ++stats.err_test_fails;
+        const double fac11 = std::isfinite(err) ? std::pow(err, Tab::kExponent) : 1e10;
+        h /= std::min(1.0 / Tab::kFacMin, fac11 / Tab::kSafety);
+        rejected = true;
+        if (h < minStep(t)) stepFail(t, h);
+        continue;
+      }
+      // accepted
+      ++stats.steps;
+      domain_rejects = 0;
+      if (stiffAtStep(h)) ++stats.stiff_steps;
+      const double fac11 = std::pow(err, Tab::kExponent);
+      double fac = fac11 / std::pow(cp.err_old, Tab::kBeta);
+      fac = std::max(1.0 / Tab::kFacMax, std::min(1.0 / Tab::kFacMin, fac / Tab::kSafety));
+      double hnew = h / fac;
+      cp.err_old = std::max(err, 1e-4);
+      if (rejected) hnew = std::min(hnew, h);
+      rejected = false;
+      if (tape) tape->push_back(StepRecord{t, h, x});
+      const double t_old = t;
+      x_old_ = x;
+      x = Y_[S];
+      q = qn;
+      t = last ? t1 : t + h;
+      dense_ready_ = false;
+      dense_t_ = t_old;
+      dense_h_ = h;
+      dense(t_old, t, *this);
+      K_[0] = K_[S];  // first same as last
+      G_[0] = G_[S];
+      h = std::min(hnew, hmax(span));
+      if (last) break;
+    }
+    cp.h = h * o_.restart_factor;
+  }
+
+  // The state at t_old + theta h of the last accepted step (continuous extension).
+  State interpolate(double theta, const Control& u, int k) {
+    if (!dense_ready_) prepareDense(u, k);
+    const State& x0 = x_old_;
+    const double s = theta, s1 = 1.0 - theta;
+    if constexpr (Tab::kDenseExtra == 0) {
+      return x0 + s * (r_[0] + s1 * (r_[1] + s * (r_[2] + s1 * r_[3])));
+    } else {
+      return x0 + s * (r_[0] +
+                       s1 * (r_[1] +
+                             s * (r_[2] + s1 * (r_[3] + s * (r_[4] + s1 * (r_[5] + s * r_[6]))))));
+    }
+  }
+
+  // The discrete adjoint of one recorded step (see the header comment): lam is
+  // lambda_{n+1} on entry and lambda_n on exit; dU and dp accumulate.
+  void adjointStep(const StepRecord& r, int k, const Control& u, State& lam, Control& dU,
+                   Eigen::Matrix<double, kNp, 1>& dp, bool param_gradient) {
+    const double h = r.h;
+    backwardStages(r.x, h, u, std::make_integer_sequence<int, S>());
+    stats.rhs_evals += S;
+    stats.jac_evals += S;
+    State lam_sum = State::Zero();
+    for (int i = S - 1; i >= 0; --i) {
+      const double hb = h * Tab::a[S][i];
+      const State Kbar = hb * lam + h * acc_[i];
+      State gx = State::Zero();
+      Control gu = Control::Zero();
+      if (cost_ && hb != 0.0) {
+        cost_->running(r.t + Tab::c[i] * h, k, Y_[i], u, &gx, &gu);
+        gx *= hb;
+        gu *= hb;
+      }
+      // Ybar_i = F_x^T Kbar_i + h b_i g_x^T: adjointRhs is its negative
+      State Ybar;
+      model_.adjointRhs(data_[i], Kbar, gx, Ybar);
+      Ybar = -Ybar;
+      dU += model_.controlGradientDensity(data_[i], Kbar, gu);
+      if (param_gradient) dp += model_.paramGradientDensity(data_[i], Y_[i], u, Kbar);
+      for (int j = 0; j < i; ++j)
+        if (Tab::a[i][j] != 0.0) acc_[j] += Tab::a[i][j] * Ybar;
+      lam_sum += Ybar;
+    }
+    lam += lam_sum;
+    ++stats.steps;
+  }
+
+ private:
+  // Linear combinations with the tableau's coefficients unrolled at compile time, zero
+  // coefficients dropped (a runtime loop over the table spent more than F itself).
+  template <int I>
+  struct RowA {
+    template <int J>
+    static constexpr double at() {
+      return Tab::a[I][J];
+    }
+  };
+  template <class Row, int... J>
+  static State combine(const State* K, std::integer_sequence<int, J...>) {
+    State s = State::Zero();
+    ((Row::template at<J>() != 0.0 ? (void)(s += Row::template at<J>() * K[J]) : (void)0), ...);
+    return s;
+  }
+  template <class Row, int... J>
+  static double combineScalar(const double* G, std::integer_sequence<int, J...>) {
+    double s = 0;
+    ((s += Row::template at<J>() * G[J]), ...);
+    return s;
+  }
+
+  // Y_I = x + h sum_{j<I} a_Ij K_j: one function for the forward pass and the adjoint,
+  // so that both see bit-identical stage states.
+  template <int I>
+  void stageState(const State& x, double h) {
+    Y_[I] = x + h * combine<RowA<I>>(K_, std::make_integer_sequence<int, I>());
+  }
+
+  template <int... I>
+  bool forwardStages(double t, double h, int k, const State& x, const Control& u,
+                     std::integer_sequence<int, I...>) {
+    return ((stageState<I + 1>(x, h),
+             eval(t + Tab::c[I + 1] * h, k, Y_[I + 1], u, K_[I + 1], G_[I + 1])) &&
+            ...);
+  }
+
+  template <int... I>
+  void backwardStages(const State& x, double h, const Control& u,
+                      std::integer_sequence<int, I...>) {
+    ((stageState<I>(x, h), model_.calc(data_[I], Y_[I], u), model_.calcDiff(data_[I], Y_[I], u),
+      K_[I] = data_[I].f, acc_[I].setZero()),
+     ...);
+  }
+
+  bool eval(double t, int k, const State& y, const Control& u, State& f, double& g) {
+    ++stats.rhs_evals;
+    DomainStatus st = model_.tryCalc(d_, y, u);
+    if (!st) {
+      last_failure_ = st;
+      return false;
+    }
+    // inside the horizontal margin: stop at once, since retrying with smaller steps is
+    // what creeps towards the singular rope
+    st = detail::horizontalMargin(d_, o_.horizontal_margin);
+    if (!st) {
+      last_failure_ = st;
+      domainFail(t);
+    }
+    f = d_.f;
+    if (cost_) {
+      g = cost_->running(t, k, y, u, nullptr, nullptr);
+      if (!std::isfinite(g)) {
+        last_failure_.condition = DomainCondition::non_finite_result;
+        last_failure_.values = {{-1.0, g}};
+        return false;
+      }
+    }
+    return true;
+  }
+
+  struct RowE {
+    template <int J>
+    static constexpr double at() {
+      if constexpr (Tab::kDenseExtra == 0) {
+        return Tab::e[J];
+      } else {
+        return Tab::e5[J];
+      }
+    }
+  };
+  struct RowE3 {
+    template <int J>
+    static constexpr double at() {
+      if constexpr (Tab::kDenseExtra == 0) {
+        return 0.0;
+      } else {
+        return Tab::e3[J];
+      }
+    }
+  };
+
+  // Hairer's norms: RMS over the states (and the quadrature) scaled by atol + rtol |x|;
+  // DOP853 blends its order-5 and order-3 estimates.
+  double errorNorm(const State& x0, const State& x1, double q0, double q1, double h) const {
+    constexpr auto all = std::make_integer_sequence<int, S + 1>();
+    const State sk = (atol_.array() + o_.rtol * x0.cwiseAbs().cwiseMax(x1.cwiseAbs()).array());
+    const double qs = o_.atol + o_.rtol * std::max(std::abs(q0), std::abs(q1));
+    const double e_q = cost_ ? combineScalar<RowE>(G_, all) / qs : 0.0;
+    const double s_main = combine<RowE>(K_, all).cwiseQuotient(sk).squaredNorm() + e_q * e_q;
+    if constexpr (Tab::kDenseExtra == 0) {
+      return std::abs(h) * std::sqrt(s_main / n_);
+    } else {
+      const double e3_q = cost_ ? combineScalar<RowE3>(G_, all) / qs : 0.0;
+      const double s3 = combine<RowE3>(K_, all).cwiseQuotient(sk).squaredNorm() + e3_q * e3_q;
+      double deno = s_main + 0.01 * s3;
+      if (!(deno > 0)) deno = 1.0;
+      return std::abs(h) * s_main / std::sqrt(deno * n_);
+    }
+  }
+
+  // Hairer's stiffness test: h |lambda| ~ h |K_S - K_{S-1}| / |x_new - Y_{S-1}| against the
+  // boundary of the method's stability region (both tableaus have c_{S-1} = c_S = 1).
+  bool stiffAtStep(double h) const {
+    const double num = (K_[S] - K_[S - 1]).squaredNorm();
+    const double den = (Y_[S] - Y_[S - 1]).squaredNorm();
+    return den > 0 && h * std::sqrt(num / den) > Tab::kStiffLimit;
+  }
+
+  void prepareDense(const Control& u, int k) {
+    const double h = dense_h_;
+    const State dx = Y_[S] - x_old_;
+    r_[0] = dx;
+    r_[1] = h * K_[0] - dx;
+    r_[2] = dx - h * K_[S] - r_[1];
+    if constexpr (Tab::kDenseExtra == 0) {
+      State s = State::Zero();
+      for (int j = 0; j <= S; ++j) s += Tab::d[j] * K_[j];
+      r_[3] = h * s;
+    } else {
+      // three extra stages, then the four highest coefficients
+      for (int i = S + 1; i <= S + Tab::kDenseExtra; ++i) {
+        State s = State::Zero();
+        for (int j = 0; j < i; ++j)
+          if (Tab::a[i][j] != 0.0) s += Tab::a[i][j] * K_[j];
+        double g = 0;
+        const State y = x_old_ + h * s;
+        if (!eval(dense_t_ + Tab::c[i] * h, k, y, u, K_[i], g)) domainFail(dense_t_);
+      }
+      for (int r = 0; r < 4; ++r) {
+        State s = State::Zero();
+        for (int j = 0; j <= S + Tab::kDenseExtra; ++j)
+          if (Tab::d[r][j] != 0.0) s += Tab::d[r][j] * K_[j];
+        r_[3 + r] = h * s;
+      }
+    }
+    dense_ready_ = true;
+  }
+
+  double hmax(double span) const { return o_.h_max > 0 ? std::min(o_.h_max, span) : span; }
+  static double minStep(double t) {
+    return 16 * std::numeric_limits<double>::epsilon() * std::max(1.0, std::abs(t));
+  }
+
+  [[noreturn]] void domainFail(double t) const {
+    throw IntegrationDomainError(-10, "ERK_DOMAIN_FAIL", t, last_failure_);
+  }
+  [[noreturn]] void stepFail(double t, double h) const {
+    throw SolverError(-3, "ERK_STEP_TOO_SMALL", t,
+                      std::string(Tab::kName) + ": the step size fell to " + fmtNumber(h) +
+                          " in the error test" + stiffHint());
+  }
+  [[noreturn]] void budgetFail(double t) const {
+    throw SolverError(-1, "ERK_TOO_MUCH_WORK", t,
+                      std::string(Tab::kName) + ": max_steps = " + std::to_string(o_.max_steps) +
+                          " steps taken before the end of the horizon" + stiffHint());
+  }
+  std::string stiffHint() const {
+    const long n = std::max(1L, stats.steps);
+    if (stats.stiff_steps * 4 < n) return "";
+    return "; the problem looks stiff (" + std::to_string(stats.stiff_steps) + " of " +
+           std::to_string(stats.steps) +
+           " steps were limited by the method's stability, not its accuracy): use "
+           "method 'bdf'";
+  }
+  static std::string fmtNumber(double v) {
+    char buf[40];
+    std::snprintf(buf, sizeof buf, "%.6g", v);
+    return buf;
+  }
+
+  const Model& model_;
+  const SolverOptions& o_;
+  const Cost* cost_;
+  int n_;
+  State atol_;
+  Data d_;
+  DomainStatus last_failure_;
+  State K_[S + 1 + Tab::kDenseExtra];
+  double G_[S + 1 + Tab::kDenseExtra] = {};
+  State Y_[S + 1];
+  State acc_[S];
+  Data data_[S];
+  State x_old_ = State::Zero();
+  State r_[Tab::kDenseExtra == 0 ? 4 : 7];
+  double dense_t_ = 0, dense_h_ = 0;
+  bool dense_ready_ = false;
+};
+
+struct NoDense {
+  template <class I>
+  void operator()(double, double, I&) const {}
+};
+
+// The forward pass over the grid (the one interval loop of simulate, evaluateCost and
+// costGradient). Fills x(t_k), optional dense output at t_eval, J if a cost is given,
+// the interval starts (checkpoints) and, while it fits in tape_budget bytes, the tape.
+template <class Tab, class Model>
+struct Pass {
+  Integrator<Tab, Model> in;
+  std::vector<Checkpoint> checkpoints;  // one per interval, if wanted
+  std::vector<StepRecord> tape;
+  std::vector<long> steps_per_interval;
+  bool tape_complete = true;
+
+  Pass(const Model& model, const SolverOptions& o, const Cost* cost) : in(model, o, cost) {}
+
+  double run(const Eigen::Ref<const Eigen::VectorXd>& t_grid,
+             const Eigen::Ref<const RowMatrixX2>& U, const SolverOptions& o, const State& x0,
+             RowMatrixX8& x, const Eigen::VectorXd* t_eval, RowMatrixX8* x_eval, bool record,
+             double tape_budget) {
+    const int N = static_cast<int>(U.rows());
+    in.step_budget = o.max_steps;
+    x.resize(N + 1, kNx);
+    x.row(0) = x0.transpose();
+    State xs = x0;
+    double q = 0;
+    Checkpoint cp;
+    cp.h =
+        o.h_init > 0 ? o.h_init : in.initialStep(t_grid[0], t_grid[1], x0, U.row(0).transpose(), 0);
+    Eigen::Index e = 0;
+    if (t_eval && x_eval)
+      for (; e < t_eval->size() && (*t_eval)[e] <= t_grid[0]; ++e) x_eval->row(e) = x0.transpose();
+    const auto tape_cap = static_cast<std::size_t>(tape_budget / sizeof(StepRecord));
+    if (record) {
+      checkpoints.reserve(static_cast<std::size_t>(N));
+      steps_per_interval.reserve(static_cast<std::size_t>(N));
+      tape.reserve(std::min(tape_cap, static_cast<std::size_t>(N) * 8));
+    }
+    for (int k = 0; k < N; ++k) {
+      const Control u = U.row(k).transpose();
+      if (record) {
+        checkpoints.push_back(Checkpoint{xs, q, cp.h, cp.err_old});
+        if (tape_complete && tape.size() + 1000 > tape_cap) {
+          // the rest would not fit: keep the interval starts only, rebuild later
+          tape_complete = false;
+          std::vector<StepRecord>().swap(tape);
+        }
+      }
+      const long before = in.stats.steps;
+      auto dense = [&](double t_old, double t_new, Integrator<Tab, Model>& I) {
+        if (!(t_eval && x_eval)) return;
+        for (; e < t_eval->size() && (*t_eval)[e] <= t_new; ++e) {
+          const double theta = ((*t_eval)[e] - t_old) / (t_new - t_old);
+          x_eval->row(e) = I.interpolate(std::min(1.0, std::max(0.0, theta)), u, k).transpose();
+        }
+      };
+      in.interval(k, t_grid[k], t_grid[k + 1], u, xs, q, cp,
+                  record && tape_complete ? &tape : nullptr, dense);
+      if (record) steps_per_interval.push_back(in.stats.steps - before);
+      x.row(k + 1) = xs.transpose();
+    }
+    if (t_eval && x_eval)
+      for (; e < t_eval->size(); ++e) x_eval->row(e) = x.row(N);
+    in.stats.restarts = N;
+    return q;
+  }
+};
+
+// J and the tape-based gradient.
+template <class Tab, class Model>
+CostGradient costGradient(const Model& model, const State& x0,
+                          const Eigen::Ref<const Eigen::VectorXd>& t_grid,
+                          const Eigen::Ref<const RowMatrixX2>& U, const Cost& cost,
+                          const SolverOptions& o) {
+  const int N = static_cast<int>(U.rows());
+  const double fixed_bytes =
+      detail::baseGradientBytes(N) + static_cast<double>(N) * (sizeof(Checkpoint) + sizeof(long));
+  detail::checkMemory(fixed_bytes, o, "the gradient's interval starts and outputs");
+  Pass<Tab, Model> pass(model, o, &cost);
+  CostGradient out;
+  const double q =
+      pass.run(t_grid, U, o, x0, out.x, nullptr, nullptr, true, o.memory_limit - fixed_bytes);
+  out.forward = pass.in.stats;
+  State lam;
+  out.J = q + cost.terminal(out.x.row(N).transpose(), &lam);
+  out.dJ_dU.setZero(N, kNu);
+
+  Integrator<Tab, Model> back(model, o, &cost);
+  auto sweep = [&](const std::vector<StepRecord>& tape, int k_begin, int k_end) {
+    // intervals k_end-1 .. k_begin, whose steps are all of tape, in order
+    std::size_t end = tape.size();
+    for (int k = k_end - 1; k >= k_begin; --k) {
+      const Control u = U.row(k).transpose();
+      Control dU = Control::Zero();
+      const auto n = static_cast<std::size_t>(pass.steps_per_interval[static_cast<std::size_t>(k)]);
+      for (std::size_t s = end; s-- > end - n;)
+        back.adjointStep(tape[s], k, u, lam, dU, out.dJ_dp, o.param_gradient);
+      end -= n;
+      out.dJ_dU.row(k) = dU.transpose();
+    }
+  };
+  if (pass.tape_complete) {
+    sweep(pass.tape, 0, N);
+  } else {
+    // blocks of intervals whose tapes fit the budget, from the last one back
+    const auto cap = static_cast<long>((o.memory_limit - fixed_bytes) / sizeof(StepRecord));
+    std::vector<StepRecord> tape;
+    int k_end = N;
+    while (k_end > 0) {
+      int k_begin = k_end;
+      long steps = 0;
+      while (k_begin > 0 &&
+             (k_begin == k_end ||
+              steps + pass.steps_per_interval[static_cast<std::size_t>(k_begin - 1)] <= cap)) {
+        steps += pass.steps_per_interval[static_cast<std::size_t>(--k_begin)];
+      }
+      tape.clear();
+      tape.reserve(static_cast<std::size_t>(steps));
+      Integrator<Tab, Model> re(model, o, &cost);
+      Checkpoint cp = pass.checkpoints[static_cast<std::size_t>(k_begin)];
+      State xs = cp.x;
+      double qs = cp.q;
+      for (int k = k_begin; k < k_end; ++k)
+        re.interval(k, t_grid[k], t_grid[k + 1], U.row(k).transpose(), xs, qs, cp, &tape,
+                    NoDense{});
+      out.forward.recomputed_steps += re.stats.steps;
+      sweep(tape, k_begin, k_end);
+      k_end = k_begin;
+    }
+  }
+  out.backward = back.stats;
+  out.backward.restarts = N;
+  out.dJ_dx0 = lam;
+  return out;
+}
+
+template <class Tab, class Model>
+Trajectory simulate(const Model& model, const State& x0,
+                    const Eigen::Ref<const Eigen::VectorXd>& t_grid,
+                    const Eigen::Ref<const RowMatrixX2>& U, const SolverOptions& o,
+                    const Eigen::VectorXd& t_eval) {
+  Trajectory out;
+  out.t = t_grid;
+  out.t_eval = t_eval;
+  out.x_eval.resize(t_eval.size(), kNx);
+  Pass<Tab, Model> pass(model, o, nullptr);
+  pass.run(t_grid, U, o, x0, out.x, &t_eval, &out.x_eval, false, 0.0);
+  out.stats = pass.in.stats;
+  return out;
+}
+
+template <class Tab, class Model>
+CostResult evaluateCost(const Model& model, const State& x0,
+                        const Eigen::Ref<const Eigen::VectorXd>& t_grid,
+                        const Eigen::Ref<const RowMatrixX2>& U, const Cost& cost,
+                        const SolverOptions& o) {
+  CostResult r;
+  Pass<Tab, Model> pass(model, o, &cost);
+  const double q = pass.run(t_grid, U, o, x0, r.x, nullptr, nullptr, false, 0.0);
+  r.J = q + cost.terminal(r.x.row(U.rows()).transpose(), nullptr);
+  r.stats = pass.in.stats;
+  return r;
+}
+
+}  // namespace erk
+}  // namespace crane3d
