@@ -387,6 +387,8 @@ py::dict statsDict(const SolverStats& s) {
   d["nonlin_iters"] = s.nonlin_iters;
   d["nonlin_conv_fails"] = s.nonlin_conv_fails;
   d["restarts"] = s.restarts;
+  d["stiff_steps"] = s.stiff_steps;
+  d["recomputed_steps"] = s.recomputed_steps;
   return d;
 }
 
@@ -577,16 +579,9 @@ States outside the model's domain raise crane3d.DomainError naming the condition
   py::class_<SolverOptions>(m, "SolverOptions")
       .def(py::init<>())
       .def_property(
-          "method",
-          [](const SolverOptions& o) { return o.method == Method::bdf ? "bdf" : "adams"; },
-          [](SolverOptions& o, const std::string& s) {
-            if (s == "bdf")
-              o.method = Method::bdf;
-            else if (s == "adams")
-              o.method = Method::adams;
-            else
-              throw py::value_error("method must be 'bdf' or 'adams', got '" + s + "'");
-          })
+          "method", [](const SolverOptions& o) { return methodName(o.method); },
+          [](SolverOptions& o, const std::string& s) { o.method = methodFromName(s); },
+          "'bdf', 'adams' (CVODES) or 'dop853', 'dopri5' (explicit Runge-Kutta)")
       .def_readwrite("rtol", &SolverOptions::rtol)
       .def_readwrite("atol", &SolverOptions::atol)
       .def_readwrite("atol_state", &SolverOptions::atol_state)
@@ -594,6 +589,9 @@ States outside the model's domain raise crane3d.DomainError naming the condition
       .def_readwrite("carry_step", &SolverOptions::carry_step)
       .def_readwrite("h_init", &SolverOptions::h_init)
       .def_readwrite("h_max", &SolverOptions::h_max)
+      .def_readwrite("restart_factor", &SolverOptions::restart_factor)
+      .def_readwrite("horizontal_margin", &SolverOptions::horizontal_margin)
+      .def_readwrite("memory_limit", &SolverOptions::memory_limit)
       .def_readwrite("checkpoint_steps", &SolverOptions::checkpoint_steps)
       .def_readwrite("param_gradient", &SolverOptions::param_gradient)
       .def_readwrite("fixed_kernels", &SolverOptions::fixed_kernels);

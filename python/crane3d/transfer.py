@@ -285,6 +285,7 @@ def optimize_transfer(
     progress: bool = False,
     rtol: float = 1e-8,
     atol: float = 1e-10,
+    method: str = "dop853",
 ) -> TransferResult:
     """Optimal anti-sway transfer over N piecewise-constant controls within |u| <= u_max.
 
@@ -292,7 +293,10 @@ def optimize_transfer(
     with s = (1 mm, 1 mm, 1 mrad, 1 mrad, 1 mm/s, 1 mm/s, 5 mrad/s, 5 mrad/s): a load at
     rest over the target at T, so it stays still afterwards. L-BFGS-B on U / u_max with
     the adjoint gradient; starts from the unshaped baseline unless `initial` is given.
-    progress=True prints one line per iteration to stderr."""
+    progress=True prints one line per iteration to stderr. `method` integrates J and its
+    gradient: DOP853 with its discrete adjoint by default (the fastest that meets rtol on
+    the lab crane, see docs/integration.md); the result is measured with BDF, a second,
+    independent integrator."""
     u_max = _bounds(crane, u_max)
     start, target = _check_request(crane, start, target, T, N, u_max)
     t_grid = np.linspace(0.0, T, N + 1)
@@ -319,6 +323,7 @@ def optimize_transfer(
                 t_grid,
                 z.reshape(N, 2) * u_max,
                 cost,
+                method=method,
                 rtol=rtol,
                 atol=atol,
                 param_gradient=False,

@@ -369,7 +369,7 @@ inline CostGradient costGradient(const CraneModel& model, const State& x0,
   const double point_bytes = kCheckpointPointBytes;
   if (opts.checkpoint_steps > 0)
     checkMemory(static_cast<double>(opts.checkpoint_steps) * point_bytes + kIntervalBytes, opts,
-                "one interval's checkpoint (checkpoint_steps)");
+                "the checkpoints of one interval (checkpoint_steps)");
   const double per_interval =
       kIntervalBytes +
       point_bytes * static_cast<double>(opts.checkpoint_steps > 0 ? opts.checkpoint_steps : 200);

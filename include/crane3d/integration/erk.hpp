@@ -50,13 +50,22 @@ class MemoryLimitError : public std::bad_alloc {
 };
 
 namespace detail {
-inline void checkMemory(double bytes, const SolverOptions& o, const char* what) {
-  if (bytes > o.memory_limit) {
-    char buf[256];
-    std::snprintf(buf, sizeof buf, "%s needs at least %.0f MB, more than memory_limit = %.0f MB",
-                  what, bytes / 1048576.0, o.memory_limit / 1048576.0);
-    throw MemoryLimitError(buf);
+inline std::string formatBytes(double b) {
+  char buf[48];
+  if (b >= 1048576.0) {
+    std::snprintf(buf, sizeof buf, "%.1f MB", b / 1048576.0);
+  } else if (b >= 1024.0) {
+    std::snprintf(buf, sizeof buf, "%.1f KB", b / 1024.0);
+  } else {
+    std::snprintf(buf, sizeof buf, "%.0f bytes", b);
   }
+  return buf;
+}
+
+inline void checkMemory(double bytes, const SolverOptions& o, const char* what) {
+  if (bytes > o.memory_limit)
+    throw MemoryLimitError(std::string(what) + " need at least " + formatBytes(bytes) +
+                           ", more than memory_limit = " + formatBytes(o.memory_limit));
 }
 }  // namespace detail
 

@@ -1,0 +1,124 @@
+"""The integration back ends from Python: every method on the same problem, against BDF
+at tight tolerance (an independent algorithm), with the adjoint checked against central
+differences, and the errors the back ends raise."""
+
+import numpy as np
+import pytest
+
+import crane3d
+
+METHODS = ("bdf", "adams", "dop853", "dopri5")
+
+
+@pytest.fixture(scope="module")
+def transfer():
+    return crane3d.transfer_scenario()
+
+
+@pytest.fixture(scope="module")
+def reference(transfer):
+    sc = transfer
+    return crane3d.cost_gradient(sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost, rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_every_method_agrees_with_tight_bdf(transfer, reference, method):
+    sc = transfer
+    g = crane3d.cost_gradient(
+        sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost, method=method, rtol=1e-10, atol=1e-12
+    )
+    assert abs(g.J - reference.J) <= 1e-8 * reference.J
+    assert np.linalg.norm(g.dJ_dU - reference.dJ_dU) <= 1e-6 * np.linalg.norm(reference.dJ_dU)
+    assert np.linalg.norm(g.dJ_dx0 - reference.dJ_dx0) <= 1e-6 * np.linalg.norm(reference.dJ_dx0)
+    J = crane3d.evaluate_cost(sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost, method=method)
+    assert abs(J - reference.J) <= 1e-7 * reference.J
+    r = crane3d.simulate(sc.crane, sc.x0, sc.t_grid, sc.U, t_eval=[0.0, 1.234, 5.0], method=method)
+    assert r.x_eval.shape == (3, 8)
+    assert np.array_equal(r.x_eval[0], sc.x0)
+    np.testing.assert_allclose(r.x_eval[2], r.x[-1], atol=1e-12)
+    for key in ("steps", "rhs_evals", "err_test_fails", "restarts", "stiff_steps"):
+        assert key in g.stats["forward"] and key in g.stats["backward"]
+    assert g.stats["forward"]["restarts"] == len(sc.U)
+
+
+@pytest.mark.parametrize("method", ("dop853", "dopri5"))
+def test_explicit_gradient_matches_central_differences(transfer, method):
+    sc = crane3d.transfer_scenario(20, 1.0)
+    chk = crane3d.check_gradient(
+        sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost, method=method, rtol=1e-11, atol=1e-13
+    )
+    assert chk.passed, str(chk)
+
+
+def test_explicit_methods_are_cheaper_in_steps_on_transfer(transfer):
+    # the reason they exist: a one-step method restarts for free at every control jump
+    sc = transfer
+    bdf = crane3d.evaluate_cost(sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost)
+    res = crane3d.cost_gradient(sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost, method="dop853")
+    res_bdf = crane3d.cost_gradient(sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost)
+    assert res.stats["forward"]["steps"] * 4 < res_bdf.stats["forward"]["steps"]
+    assert abs(res.J - bdf) < 1e-7 * bdf
+
+
+@pytest.mark.parametrize(
+    "options, field",
+    [
+        ({"method": "rk4"}, "method"),
+        ({"method": "dop853", "rtol": 0.0}, "rtol"),
+        ({"method": "dopri5", "atol": -1.0}, "atol"),
+        ({"method": "dop853", "max_steps": 0}, "max_steps"),
+        ({"method": "dop853", "restart_factor": 2.0}, "restart_factor"),
+        ({"method": "dop853", "horizontal_margin": 1.5}, "horizontal_margin"),
+        ({"method": "bdf", "memory_limit": -5.0}, "memory_limit"),
+    ],
+)
+def test_bad_options_name_the_field(transfer, options, field):
+    sc = transfer
+    with pytest.raises(ValueError, match=field):
+        crane3d.cost_gradient(sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost, **options)
+
+
+def test_stiff_problem_says_so_and_names_bdf():
+    sc = crane3d.transfer_scenario(10, 0.5)
+    stiff = crane3d.Crane(sc.params, v_eps=1e-5)
+    with pytest.raises(crane3d.SolverError, match="stiff.*bdf") as e:
+        crane3d.simulate(stiff, sc.x0, sc.t_grid, sc.U, method="dop853", max_steps=3000)
+    assert e.value.flag_name == "ERK_TOO_MUCH_WORK"
+    r = crane3d.simulate(stiff, sc.x0, sc.t_grid, sc.U, method="bdf", max_steps=3000)
+    assert np.isfinite(r.x).all()
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_swing_up_stops_at_the_margin(method):
+    sc = crane3d.transfer_scenario(10, 0.5)
+    U = sc.U.copy()
+    U[:, 1] = 400.0
+    with pytest.raises(crane3d.IntegrationDomainError) as e:
+        crane3d.cost_gradient(sc.crane, sc.x0, sc.t_grid, U, sc.cost, method=method)
+    assert e.value.condition == "rope_horizontal"
+    assert "horizontal_margin" in str(e.value)
+
+
+@pytest.mark.parametrize("method", ("bdf", "dop853"))
+def test_memory_limit_is_a_memory_error_before_integrating(transfer, method):
+    sc = transfer
+    with pytest.raises(MemoryError, match="memory_limit"):
+        crane3d.cost_gradient(
+            sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost, method=method, memory_limit=1000.0
+        )
+    with pytest.raises(MemoryError, match="checkpoint_steps"):
+        crane3d.cost_gradient(sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost, checkpoint_steps=2**62)
+
+
+def test_large_n_gradient_stays_inside_its_memory_limit():
+    # N = 20,000 intervals with a 6.5 MB limit (5.5 MB go to the interval starts and the
+    # outputs, the whole tape would take 3 MB more): the tape is rebuilt in blocks and the
+    # gradient equals the unlimited one
+    sc = crane3d.transfer_scenario(20000, 5.0)
+    kw = dict(method="dop853", param_gradient=False)
+    full = crane3d.cost_gradient(sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost, **kw)
+    small = crane3d.cost_gradient(
+        sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost, memory_limit=6.5 * 2**20, **kw
+    )
+    assert small.stats["forward"]["recomputed_steps"] > 0
+    assert np.array_equal(small.dJ_dU, full.dJ_dU) and small.J == full.J
