@@ -101,6 +101,14 @@ def run(quick: bool = False) -> list:
     t_grad, g = timed(
         lambda: crane3d.cost_gradient(crane, sc.x0, sc.t_grid, sc.U, sc.cost), 5 if quick else 9
     )
+    t_erk, J_erk = timed(
+        lambda: crane3d.evaluate_cost(crane, sc.x0, sc.t_grid, sc.U, sc.cost, method="dop853"),
+        5 if quick else 9,
+    )
+    t_erk_grad, g_erk = timed(
+        lambda: crane3d.cost_gradient(crane, sc.x0, sc.t_grid, sc.U, sc.cost, method="dop853"),
+        5 if quick else 9,
+    )
     rows = [
         {
             "name": "crane3d J (CVODES BDF, C++)",
@@ -109,10 +117,22 @@ def run(quick: bool = False) -> list:
             **agreement(J_ref, J_ref),
         },
         {
-            "name": "crane3d J + gradient (adjoint)",
+            "name": "crane3d J + gradient (CVODES adjoint)",
             "kind": "J+grad",
             "time_s": t_grad,
             **agreement(g.J, J_ref),
+        },
+        {
+            "name": "crane3d J (DOP853, C++)",
+            "kind": "J",
+            "time_s": t_erk,
+            **agreement(J_erk, J_ref),
+        },
+        {
+            "name": "crane3d J + gradient (DOP853 discrete adjoint)",
+            "kind": "J+grad",
+            "time_s": t_erk_grad,
+            **agreement(g_erk.J, J_ref),
         },
     ]
     for method in ("LSODA", "DOP853", "BDF"):

@@ -32,13 +32,13 @@ def median_time(stmt, number: int, repeat: int) -> float:
 
 def cpp_transfer_times(repeat: int) -> dict:
     """Medians of the C++ benchmark of the same scenario, if it is built."""
-    exe = ROOT / "build" / "bench" / "crane3d_bench_cvodes"
+    exe = ROOT / "build" / "bench" / "crane3d_bench_integration"
     if not exe.exists():
         return {}
     out = subprocess.run(
         [
             str(exe),
-            "--benchmark_filter=fixed:1",
+            "--benchmark_filter=transfer_J.*/method:2/fixed:1/atol:10",
             f"--benchmark_repetitions={repeat}",
             "--benchmark_report_aggregates_only=true",
             "--benchmark_format=json",
@@ -87,11 +87,25 @@ def main(argv=None) -> dict:
     res["cost_gradient_transfer_s"] = median_time(
         lambda: crane3d.cost_gradient(sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost), 1, rep
     )
+    # the fast back end, the one the C++ comparison below is made on
+    res["J_transfer_dop853_s"] = median_time(
+        lambda: crane3d.evaluate_cost(sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost, method="dop853"),
+        5,
+        rep,
+    )
+    res["cost_gradient_transfer_dop853_s"] = median_time(
+        lambda: crane3d.cost_gradient(sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost, method="dop853"),
+        5,
+        rep,
+    )
     cpp = cpp_transfer_times(rep)
     if cpp:
         res["cpp_J_transfer_s"] = cpp["J"]
         res["cpp_J_and_gradient_transfer_s"] = cpp["J_and_gradient"]
-        res["python_over_cpp_gradient"] = res["cost_gradient_transfer_s"] / cpp["J_and_gradient"]
+        res["python_over_cpp_J"] = res["J_transfer_dop853_s"] / cpp["J"]
+        res["python_over_cpp_gradient"] = (
+            res["cost_gradient_transfer_dop853_s"] / cpp["J_and_gradient"]
+        )
     for k, v in res.items():
         print(f"{k:34s} {v:.4g}")
     if args.json:

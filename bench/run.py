@@ -99,7 +99,7 @@ def run_gbench(exe: Path, quick: bool, filt: str | None = None) -> dict:
             continue
         entry = {"time_ns": b["real_time"] * scale[b["time_unit"]]}
         for k, v in b.items():
-            if k in ("steps", "fwd_steps", "bwd_steps", "rhs_evals"):
+            if k in ("steps", "fwd_steps", "bwd_steps", "rhs_evals", "rel_err_J", "rel_err_grad"):
                 entry[k] = v
         res[b["run_name"]] = entry
     return res
@@ -115,12 +115,24 @@ def fmt_time(ns: float) -> str:
     return f"{ns / 1e9:.2f} s"
 
 
+METHODS = {0: "bdf", 1: "adams", 2: "dop853", 3: "dopri5"}
+
+
+def transfer_key(kind: str, method: int, fixed: int = 1, atol: int = 10) -> str:
+    return f"BM_{kind}/method:{method}/fixed:{fixed}/atol:{atol}"
+
+
 def build_report(r: dict) -> tuple[str, list]:
     cpp, py, alt = r["cpp"], r["python"], r["alternatives"]
     k = {name: v["time_ns"] for name, v in cpp.items()}
     alt_by = {a["name"]: a for a in alt}
-    J = k["BM_transfer_J/fixed:1"]
-    G = k["BM_transfer_J_and_gradient/fixed:1"]
+    # the fast back end carries the comparisons; BDF is its peer in the same run
+    J = k[transfer_key("transfer_J", 2)]
+    G = k[transfer_key("transfer_J_and_gradient", 2)]
+    J_bdf = k[transfer_key("transfer_J", 0)]
+    G_bdf = k[transfer_key("transfer_J_and_gradient", 0)]
+    erk = cpp[transfer_key("transfer_J_and_gradient", 2)]
+    erk_J = cpp[transfer_key("transfer_J", 2)]
 
     def ratio_row(what, ours, theirs, their_name, agrees=True):
         sign = (
@@ -129,14 +141,41 @@ def build_report(r: dict) -> tuple[str, list]:
         ok = "" if agrees else " (J disagrees, see below)"
         return f"| {what} | {sign}{ok} | {fmt_time(ours)} | {fmt_time(theirs)} ({their_name}) |"
 
+    scaling = []
+    for name, v in cpp.items():
+        if name.startswith("BM_scaling/") and name.endswith("grad:0"):
+            parts = dict(p.split(":") for p in name.split("/")[1:])
+            g = cpp[name[:-1] + "1"]["time_ns"]
+            scaling.append(
+                {
+                    "method": METHODS[int(parts["method"])],
+                    "N": int(parts["N"]),
+                    "T": int(parts["T10"]) / 10,
+                    "J_ns": v["time_ns"],
+                    "grad_ns": g,
+                }
+            )
+    byN = [s for s in scaling if s["method"] == "dop853" and s["T"] == 5.0]
+    ratios = [s["grad_ns"] / s["J_ns"] for s in byN]
+    spread = (max(ratios) / min(ratios) - 1) if ratios else float("nan")
+
     targets = [
         ("F(x, u)", k["BM_F"], 60.0, "ns"),
         ("F + ∂F/∂x + ∂F/∂u, fused", k["BM_F_dFdx_dFdu_fused"], 120.0, "ns"),
-        ("`transfer` J", J / 1e6, 10.0, "ms"),
-        ("`transfer` J + gradient, in units of J", G / J, 3.0, "× J"),
+        ("`transfer` J, DOP853", J / 1e6, 1.5, "ms"),
+        ("`transfer` J, DOP853 / BDF (same run)", J / J_bdf, 0.2, "×"),
+        ("`transfer` J, DOP853: \\|J − J_ref\\| / J", erk_J["rel_err_J"], 1e-8, ""),
+        ("`transfer` J + gradient, DOP853", G / 1e6, 3.5, "ms"),
+        ("`transfer` J + gradient, DOP853 / BDF (same run)", G / G_bdf, 0.15, "×"),
+        ("`transfer` J + gradient / J, DOP853", G / J, 2.5, "× J"),
+        ("gradient, DOP853: relative norm error vs CVODES 1e-12", erk["rel_err_grad"], 1e-6, ""),
+        ("gradient / forward, DOP853, N = 10 … 10,000: spread", spread, 0.4, ""),
         ("one Python `rhs` call", py["rhs_single_s"] * 1e6, 1.0, "µs"),
     ]
-    lines = ["| target (from the issues) | measured | bound | met |", "|---|---|---|---|"]
+    lines = [
+        "| target (from the issues) | measured | bound | met |",
+        "|---|---|---|---|",
+    ]
     for name, v, bound, unit in targets:
         lines.append(
             f"| {name} | {v:.3g} {unit} | ≤ {bound:g} {unit} | "
@@ -149,17 +188,49 @@ def build_report(r: dict) -> tuple[str, list]:
         f"| batch Python `rhs` (fresh output / `out=`) | {rows_s:.1f} / {rows_out:.1f} M "
         f"rows/s | ≥ 20 M rows/s | {met} |"
     )
-    if "python_over_cpp_gradient" in py:
-        q = py["python_over_cpp_gradient"]
+    for key, what in (
+        ("python_over_cpp_J", "Python `evaluate_cost` / C++, DOP853"),
+        ("python_over_cpp_gradient", "Python `cost_gradient` / C++, DOP853"),
+    ):
+        if key in py:
+            q = py[key]
+            lines.append(
+                f"| {what} | {q:.2f} | within 10% | {'yes' if abs(q - 1) <= 0.1 else '**no**'} |"
+            )
+    loose = transfer_key("transfer_J", 2, atol=8)
+    if loose in k:
+        lines += [
+            "",
+            "The spread target is ±20% (max/min − 1 ≤ 0.4). With the absolute tolerance at "
+            f"1e-8 (rtol 1e-8) DOP853 takes J in {fmt_time(k[loose])} "
+            f"({cpp[loose]['steps']:,.0f} steps, \\|J − J_ref\\| / J = "
+            f"{cpp[loose]['rel_err_J']:.1e}) and J + gradient in "
+            f"{fmt_time(k[transfer_key('transfer_J_and_gradient', 2, atol=8)])}; BDF at the same "
+            f"tolerances in {fmt_time(k[transfer_key('transfer_J', 0, atol=8)])} "
+            f"(error {cpp[transfer_key('transfer_J', 0, atol=8)]['rel_err_J']:.1e}).",
+        ]
+    lines += [
+        "",
+        "| `transfer` (T = 5 s, N = 100, rtol 1e-8, atol 1e-10) | J | J + gradient | ratio "
+        "| steps | F evaluations (J) | \\|J − J_ref\\| / J | gradient error |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for m, name in METHODS.items():
+        kj, kg = transfer_key("transfer_J", m), transfer_key("transfer_J_and_gradient", m)
+        if kj not in cpp:
+            continue
         lines.append(
-            f"| Python `cost_gradient` / C++ | {q:.2f} | within 10% | "
-            f"{'yes' if abs(q - 1) <= 0.1 else '**no**'} |"
+            f"| {name} | {fmt_time(k[kj])} | {fmt_time(k[kg])} | {k[kg] / k[kj]:.2f} | "
+            f"{cpp[kj]['steps']:,.0f} | {cpp[kj]['rhs_evals']:,.0f} | "
+            f"{cpp[kj]['rel_err_J']:.1e} | {cpp[kg]['rel_err_grad']:.1e} |"
         )
     lines += [
         "",
         "| comparison (same run) | crane3d is | crane3d | alternative |",
         "|---|---|---|---|",
     ]
+    lines.append(ratio_row("transfer: J, DOP853 vs BDF", J, J_bdf, "BDF"))
+    lines.append(ratio_row("transfer: J + gradient, DOP853 vs BDF", G, G_bdf, "BDF"))
     lines.append(
         ratio_row(
             "F + ∂F/∂x + ∂F/∂u vs central differences of F",
@@ -185,36 +256,31 @@ def build_report(r: dict) -> tuple[str, list]:
                 "CasADi C",
             )
         )
-    if "BM_transfer_central_difference_gradient/iterations:1" in k:
-        fd = k["BM_transfer_central_difference_gradient/iterations:1"]
-        lines.append(
-            ratio_row(
-                "transfer: J + gradient vs central-difference gradient", G, fd, "416 × J, C++"
+    for m in (0, 2):
+        fdk = f"BM_transfer_central_difference_gradient/method:{m}/iterations:1"
+        if fdk in k:
+            ours = G if m == 2 else G_bdf
+            lines.append(
+                ratio_row(
+                    f"transfer: J + gradient vs central-difference gradient ({METHODS[m]})",
+                    ours,
+                    k[fdk],
+                    "416 × J, C++",
+                )
             )
-        )
-    else:
-        fd_row = alt_by["central-difference gradient of crane3d J"]
-        lines.append(
-            ratio_row(
-                "transfer: J + gradient vs central-difference gradient",
-                G,
-                fd_row["time_s"] * 1e9,
-                "416 × J, " + (fd_row.get("note") or "Python"),
-            )
-        )
     lines.append(
         ratio_row(
-            "transfer: J, fixed-size kernels vs SUNDIALS generic ones",
-            J,
-            k["BM_transfer_J/fixed:0"],
+            "transfer: J (BDF), fixed-size kernels vs SUNDIALS generic ones",
+            J_bdf,
+            k[transfer_key("transfer_J", 0, fixed=0)],
             "generic",
         )
     )
     lines.append(
         ratio_row(
-            "transfer: J + gradient, fixed vs generic kernels",
-            G,
-            k["BM_transfer_J_and_gradient/fixed:0"],
+            "transfer: J + gradient (BDF), fixed vs generic kernels",
+            G_bdf,
+            k[transfer_key("transfer_J_and_gradient", 0, fixed=0)],
             "generic",
         )
     )
@@ -225,7 +291,7 @@ def build_report(r: dict) -> tuple[str, list]:
                 continue
             lines.append(
                 ratio_row(
-                    f"transfer: {a['kind']} vs {a['name']}",
+                    f"transfer: {a['kind']} (DOP853) vs {a['name']}",
                     ours,
                     a["time_s"] * 1e9,
                     a["name"].split(",")[0],
@@ -253,32 +319,18 @@ def build_report(r: dict) -> tuple[str, list]:
     }
     for key, label in names.items():
         lines.append(f"| {label} | {fmt_time(k[key])} |")
-    steps = cpp["BM_transfer_J/fixed:1"].get("steps", 0)
+    lines.append(
+        f"| DOP853: cost per F evaluation in J (J / F evaluations) | "
+        f"{fmt_time(J / max(erk_J['rhs_evals'], 1))} |"
+    )
     lines += [
         "",
-        "| `transfer` (T = 5 s, N = 100, rtol 1e-8) | median | steps |",
-        "|---|---|---|",
-        f"| J | {fmt_time(J)} | {steps:,.0f} |",
-        f"| J + gradient (dJ/dU, dJ/dx0, dJ/dp) | {fmt_time(G)} = {G / J:.2f} × J | "
-        f"{cpp['BM_transfer_J_and_gradient/fixed:1'].get('fwd_steps', 0):,.0f} fwd + "
-        f"{cpp['BM_transfer_J_and_gradient/fixed:1'].get('bwd_steps', 0):,.0f} bwd |",
-        f"| cost per integrator step (J / steps) | {fmt_time(J / max(steps, 1))} | |",
-    ]
-    lines += [
-        "",
-        "| scaling: N intervals, horizon | J | J + gradient | ratio |",
+        "| scaling: method, N intervals, horizon | J | J + gradient | ratio |",
         "|---|---|---|---|",
     ]
-    scaling = []
-    for name, v in cpp.items():
-        if name.startswith("BM_scaling/") and name.endswith("grad:0"):
-            parts = dict(p.split(":") for p in name.split("/")[1:])
-            g = cpp[name[:-1] + "1"]["time_ns"]
-            N, T = int(parts["N"]), int(parts["T10"]) / 10
-            scaling.append({"N": N, "T": T, "J_ns": v["time_ns"], "grad_ns": g})
-    for s in sorted(scaling, key=lambda s: (s["T"], s["N"])):
+    for s in sorted(scaling, key=lambda s: (s["method"], s["T"], s["N"])):
         lines.append(
-            f"| N = {s['N']}, T = {s['T']:g} s | {fmt_time(s['J_ns'])} | "
+            f"| {s['method']}, N = {s['N']}, T = {s['T']:g} s | {fmt_time(s['J_ns'])} | "
             f"{fmt_time(s['grad_ns'])} | {s['grad_ns'] / s['J_ns']:.2f} |"
         )
     lines += [
@@ -290,14 +342,20 @@ def build_report(r: dict) -> tuple[str, list]:
         f"| batch `rhs` | {py['rhs_batch_rows_per_s'] / 1e6:.1f} M rows/s "
         f"({py['rhs_batch_out_rows_per_s'] / 1e6:.1f} M with `out=`) |",
         f"| batch `jacobian_x` | {py['jacobian_x_batch_rows_per_s'] / 1e6:.1f} M rows/s |",
-        f"| `cost_gradient` on `transfer` | {fmt_time(py['cost_gradient_transfer_s'] * 1e9)}"
-        + (
-            f" = {py['python_over_cpp_gradient']:.2f} × C++"
-            if "python_over_cpp_gradient" in py
-            else ""
-        )
-        + " |",
+        "| `cost_gradient` on `transfer`, BDF | "
+        f"{fmt_time(py['cost_gradient_transfer_s'] * 1e9)} |",
     ]
+    if "cost_gradient_transfer_dop853_s" in py:
+        lines.append(
+            f"| `cost_gradient` on `transfer`, DOP853 | "
+            f"{fmt_time(py['cost_gradient_transfer_dop853_s'] * 1e9)}"
+            + (
+                f" = {py['python_over_cpp_gradient']:.2f} × C++"
+                if "python_over_cpp_gradient" in py
+                else ""
+            )
+            + " |"
+        )
     lines += [
         "",
         "| alternative on `transfer` | median | J agrees with crane3d (≤ 1e-6) |",
@@ -333,32 +391,36 @@ def plot_scaling(scaling: list, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    byN = sorted((s for s in scaling if s["T"] == 5.0), key=lambda s: s["N"])
-    byT = sorted((s for s in scaling if s["T"] / s["N"] == 0.05), key=lambda s: s["T"])
-    for ax, rows, key, label in (
-        (axes[0], byN, "N", "control intervals N (T = 5 s)"),
-        (axes[1], byT, "T", "horizon T [s] (50 ms intervals)"),
-    ):
-        xs = [s[key] for s in rows]
-        ax.loglog(xs, [s["J_ns"] / 1e6 for s in rows], "o-", label="J")
-        ax.loglog(xs, [s["grad_ns"] / 1e6 for s in rows], "s-", label="J + gradient")
-        for s in rows:
-            ax.annotate(
-                f"{s['grad_ns'] / s['J_ns']:.1f}×",
-                (s[key], s["grad_ns"] / 1e6),
-                textcoords="offset points",
-                xytext=(4, 6),
-                fontsize=8,
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for method, style in (("bdf", "--"), ("dop853", "-")):
+        mine = [s for s in scaling if s["method"] == method]
+        byN = sorted((s for s in mine if s["T"] == 5.0), key=lambda s: s["N"])
+        byT = sorted((s for s in mine if abs(s["T"] / s["N"] - 0.05) < 1e-12), key=lambda s: s["T"])
+        for ax, rows, key in ((axes[0], byN, "N"), (axes[1], byT, "T")):
+            if not rows:
+                continue
+            xs = [s[key] for s in rows]
+            ax.loglog(xs, [s["J_ns"] / 1e6 for s in rows], "o" + style, label=f"{method}: J")
+            ax.loglog(
+                xs, [s["grad_ns"] / 1e6 for s in rows], "s" + style, label=f"{method}: J + gradient"
             )
-        ax.set_xticks(xs)
-        ax.set_xticklabels([f"{v:g}" for v in xs])
-        ax.minorticks_off()
+            for s in rows:
+                ax.annotate(
+                    f"{s['grad_ns'] / s['J_ns']:.1f}×",
+                    (s[key], s["grad_ns"] / 1e6),
+                    textcoords="offset points",
+                    xytext=(4, 6),
+                    fontsize=7,
+                )
+    for ax, label in (
+        (axes[0], "control intervals N (T = 5 s)"),
+        (axes[1], "horizon T [s] (50 ms intervals)"),
+    ):
         ax.set_xlabel(label)
         ax.set_ylabel("time [ms]")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend()
-    fig.suptitle("crane3d: cost and adjoint gradient (ratio gradient / forward annotated)")
+        ax.legend(fontsize=8)
+    fig.suptitle("crane3d: cost and gradient by back end (ratio gradient / forward annotated)")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
@@ -395,8 +457,8 @@ def main(argv=None) -> int:
     print("  C++ kernels ...", flush=True)
     res["cpp"] = run_gbench(build / "bench" / "crane3d_bench_model", args.quick)
     print("  C++ integration ...", flush=True)
-    filt = "transfer_J|scaling" if args.quick else None
-    res["cpp"].update(run_gbench(build / "bench" / "crane3d_bench_cvodes", args.quick, filt))
+    filt = "transfer_J|scaling/method:./N:(10|100)/" if args.quick else None
+    res["cpp"].update(run_gbench(build / "bench" / "crane3d_bench_integration", args.quick, filt))
     print("  Python ...", flush=True)
     # in a fresh interpreter, so nothing imported here (SciPy, CasADi) shares its cores
     py_json = Path(args.out) / ".python.json"

@@ -29,7 +29,12 @@ def test_quick_mode_writes_results(tmp_path):
     assert res["quick"] is True
     for key in ("machine", "cpp", "python", "alternatives", "scaling"):
         assert res[key], key
-    for name in ("BM_F", "BM_F_dFdx_dFdu_fused", "BM_transfer_J/fixed:1"):
+    for name in (
+        "BM_F",
+        "BM_F_dFdx_dFdu_fused",
+        "BM_transfer_J/method:0/fixed:1/atol:10",
+        "BM_transfer_J/method:2/fixed:1/atol:10",
+    ):
         assert res["cpp"][name]["time_ns"] > 0
     assert {a["name"] for a in res["alternatives"]} >= {"SciPy solve_ivp LSODA, NumPy F"}
     for a in res["alternatives"]:

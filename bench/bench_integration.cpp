@@ -1,0 +1,168 @@
+// Integration benchmarks on the `transfer` scenario (crane3d/scenarios.hpp), every back end
+// in the same run: J alone, J with its full gradient (the CVODES adjoint or the discrete
+// adjoint of the Runge-Kutta scheme), the central-difference gradient a user without an
+// adjoint would compute, and the scaling in N and in the horizon.
+//
+// Arg `method`: 0 bdf, 1 adams, 2 dop853, 3 dopri5 (crane3d::Method); `atol`: the absolute
+// tolerance as 10^-atol (the scenario's is 1e-10; rtol stays 1e-8). Counters: steps and
+// F evaluations per pass, and the accuracy against CVODES at rtol 1e-12 (relative error
+// of J, relative norm error of the full gradient), so that speed is never quoted
+// without the accuracy it was bought at.
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+
+#include "crane3d/scenarios.hpp"
+
+namespace {
+
+crane3d::Method methodArg(const benchmark::State& st) {
+  return static_cast<crane3d::Method>(st.range(0));
+}
+
+// The reference for the accuracy counters: BDF at rtol 1e-12, computed once.
+const crane3d::CostGradient& reference() {
+  static const crane3d::CostGradient ref = [] {
+    crane3d::Scenario sc = crane3d::transferScenario();
+    sc.options.rtol = 1e-12;
+    sc.options.atol = 1e-14;
+    return crane3d::costGradient(crane3d::CraneModel(sc.params), sc.x0, sc.t_grid, sc.U, sc.cost,
+                                 sc.options);
+  }();
+  return ref;
+}
+
+double gradientError(const crane3d::CostGradient& g) {
+  const crane3d::CostGradient& r = reference();
+  const double num = (g.dJ_dU - r.dJ_dU).squaredNorm() + (g.dJ_dx0 - r.dJ_dx0).squaredNorm() +
+                     (g.dJ_dp - r.dJ_dp).squaredNorm();
+  const double den = r.dJ_dU.squaredNorm() + r.dJ_dx0.squaredNorm() + r.dJ_dp.squaredNorm();
+  return std::sqrt(num / den);
+}
+
+// fixed = 0: SUNDIALS' own serial vectors and dense LU, for comparison (CVODES only)
+void BM_transfer_J(benchmark::State& st) {
+  crane3d::Scenario sc = crane3d::transferScenario();
+  sc.options.method = methodArg(st);
+  sc.options.fixed_kernels = st.range(1) != 0;
+  sc.options.atol = std::pow(10.0, -static_cast<double>(st.range(2)));
+  const crane3d::CraneModel model(sc.params);
+  crane3d::CostResult r;
+  for (auto _ : st) {
+    r = crane3d::evaluateCost(model, sc.x0, sc.t_grid, sc.U, sc.cost, sc.options);
+    benchmark::DoNotOptimize(r.J);
+  }
+  st.counters["steps"] = static_cast<double>(r.stats.steps);
+  st.counters["rhs_evals"] = static_cast<double>(r.stats.rhs_evals);
+  st.counters["rel_err_J"] = std::abs(r.J - reference().J) / reference().J;
+}
+BENCHMARK(BM_transfer_J)
+    ->ArgNames({"method", "fixed", "atol"})
+    ->Args({0, 1, 10})
+    ->Args({0, 0, 10})
+    ->Args({1, 1, 10})
+    ->Args({2, 1, 10})
+    ->Args({3, 1, 10})
+    ->Args({0, 1, 8})
+    ->Args({2, 1, 8})
+    ->Unit(benchmark::kMillisecond);
+
+void BM_transfer_J_and_gradient(benchmark::State& st) {
+  crane3d::Scenario sc = crane3d::transferScenario();
+  sc.options.method = methodArg(st);
+  sc.options.fixed_kernels = st.range(1) != 0;
+  sc.options.atol = std::pow(10.0, -static_cast<double>(st.range(2)));
+  const crane3d::CraneModel model(sc.params);
+  crane3d::CostGradient g;
+  for (auto _ : st) {
+    g = crane3d::costGradient(model, sc.x0, sc.t_grid, sc.U, sc.cost, sc.options);
+    benchmark::DoNotOptimize(g.J);
+  }
+  st.counters["fwd_steps"] = static_cast<double>(g.forward.steps);
+  st.counters["bwd_steps"] = static_cast<double>(g.backward.steps);
+  st.counters["rel_err_J"] = std::abs(g.J - reference().J) / reference().J;
+  st.counters["rel_err_grad"] = gradientError(g);
+}
+BENCHMARK(BM_transfer_J_and_gradient)
+    ->ArgNames({"method", "fixed", "atol"})
+    ->Args({0, 1, 10})
+    ->Args({0, 0, 10})
+    ->Args({1, 1, 10})
+    ->Args({2, 1, 10})
+    ->Args({3, 1, 10})
+    ->Args({0, 1, 8})
+    ->Args({2, 1, 8})
+    ->Unit(benchmark::kMillisecond);
+
+// dJ/dU (200) and dJ/dx0 (8) by central differences of J: 416 evaluations of J.
+void BM_transfer_central_difference_gradient(benchmark::State& st) {
+  crane3d::Scenario sc = crane3d::transferScenario();
+  sc.options.method = methodArg(st);
+  const crane3d::CraneModel model(sc.params);
+  for (auto _ : st) {
+    crane3d::RowMatrixX2 dU(sc.U.rows(), 2);
+    for (Eigen::Index k = 0; k < sc.U.rows(); ++k)
+      for (int j = 0; j < 2; ++j) {
+        crane3d::RowMatrixX2 Up = sc.U, Um = sc.U;
+        Up(k, j) += 1e-4;
+        Um(k, j) -= 1e-4;
+        dU(k, j) = (crane3d::evaluateCost(model, sc.x0, sc.t_grid, Up, sc.cost, sc.options).J -
+                    crane3d::evaluateCost(model, sc.x0, sc.t_grid, Um, sc.cost, sc.options).J) /
+                   2e-4;
+      }
+    crane3d::State dx;
+    for (int i = 0; i < 8; ++i) {
+      crane3d::State xp = sc.x0, xm = sc.x0;
+      xp[i] += 1e-6;
+      xm[i] -= 1e-6;
+      dx[i] = (crane3d::evaluateCost(model, xp, sc.t_grid, sc.U, sc.cost, sc.options).J -
+               crane3d::evaluateCost(model, xm, sc.t_grid, sc.U, sc.cost, sc.options).J) /
+              2e-6;
+    }
+    benchmark::DoNotOptimize(dU);
+    benchmark::DoNotOptimize(dx);
+  }
+}
+BENCHMARK(BM_transfer_central_difference_gradient)
+    ->ArgName("method")
+    ->Arg(0)
+    ->Arg(2)
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
+
+// Scaling of J and J + gradient with the number of intervals at a fixed horizon and with
+// the horizon at a fixed 50 ms interval. Args: method, N, horizon in tenths of a second,
+// gradient.
+void BM_scaling(benchmark::State& st) {
+  const int N = static_cast<int>(st.range(1));
+  const double T = static_cast<double>(st.range(2)) / 10.0;
+  const bool grad = st.range(3) != 0;
+  crane3d::Scenario sc = crane3d::transferScenario(N, T);
+  sc.options.method = methodArg(st);
+  const crane3d::CraneModel model(sc.params);
+  long steps = 0;
+  for (auto _ : st) {
+    if (grad) {
+      const auto g = crane3d::costGradient(model, sc.x0, sc.t_grid, sc.U, sc.cost, sc.options);
+      benchmark::DoNotOptimize(g.J);
+      steps = g.forward.steps + g.backward.steps;
+    } else {
+      const auto r = crane3d::evaluateCost(model, sc.x0, sc.t_grid, sc.U, sc.cost, sc.options);
+      benchmark::DoNotOptimize(r.J);
+      steps = r.stats.steps;
+    }
+  }
+  st.counters["steps"] = static_cast<double>(steps);
+}
+BENCHMARK(BM_scaling)
+    ->ArgNames({"method", "N", "T10", "grad"})
+    ->ArgsProduct({{0}, {10, 100, 1000}, {50}, {0, 1}})
+    ->ArgsProduct({{2}, {10, 100, 1000, 10000}, {50}, {0, 1}})
+    ->ArgsProduct({{0, 2}, {50}, {25}, {0, 1}})
+    ->ArgsProduct({{0, 2}, {200}, {100}, {0, 1}})
+    ->ArgsProduct({{0, 2}, {400}, {200}, {0, 1}})
+    ->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();
