@@ -163,6 +163,30 @@ BENCHMARK(BM_scaling)
     ->ArgsProduct({{0, 2}, {400}, {200}, {0, 1}})
     ->Unit(benchmark::kMillisecond);
 
+// One discrete step x+ = Phi(x, u, dt) at dt = 20 ms from a swinging state, with the
+// sensitivities dx+/dx, dx+/du (sens 1) or also dx+/dp (sens 2); rtol in 10^-rtol.
+void BM_step(benchmark::State& st) {
+  const crane3d::CraneModel model;
+  crane3d::State x;
+  x << 0.1, -0.2, 0.08, -0.05, 0.3, -0.1, 0.2, 0.4;
+  const crane3d::Control u(6.0, -4.0);
+  crane3d::SolverOptions o;
+  o.method = methodArg(st);
+  o.rtol = std::pow(10.0, -static_cast<double>(st.range(2)));
+  o.atol = o.rtol * 1e-2;
+  const auto which = static_cast<crane3d::erk::StepSensitivity>(st.range(1));
+  crane3d::erk::StepResult r;
+  for (auto _ : st) {
+    r = crane3d::step(model, x, u, 0.02, o, which);
+    benchmark::DoNotOptimize(r.x);
+  }
+  st.counters["steps"] = static_cast<double>(r.stats.steps);
+}
+BENCHMARK(BM_step)
+    ->ArgNames({"method", "sens", "rtol"})
+    ->ArgsProduct({{2, 3}, {0, 1, 2}, {6, 8}})
+    ->Unit(benchmark::kMicrosecond);
+
 }  // namespace
 
 BENCHMARK_MAIN();

@@ -377,3 +377,89 @@ TEST_CASE("CVODES: the horizontal margin ends a swing-up early", "[cvodes]") {
     }
   }
 }
+
+TEST_CASE("step: x+ and its sensitivities against central differences", "[erk]") {
+  // Fixed steps make Phi one smooth map, so the forward-mode sensitivities must equal its
+  // central differences (steps 1e-6 on x, 1e-4 N on u, 1e-6 relative on p); with adaptive
+  // steps x+ equals the simulation over the same interval bit for bit.
+  const CraneModel model;
+  Vec8 x;
+  x << 0.1, -0.2, 0.08, -0.05, 0.3, -0.1, 0.2, 0.4;
+  const Vec2 u(6.0, -4.0);
+  const double dt = 0.02;
+  for (auto m : {crane3d::Method::dop853, crane3d::Method::dopri5}) {
+    const SolverOptions o = fixedSteps(m, dt / (m == crane3d::Method::dop853 ? 4 : 8));
+    const auto r = crane3d::step(model, x, u, dt, o, crane3d::erk::StepSensitivity::all);
+    auto phi = [&](const CraneModel& mm, const Vec8& xx, const Vec2& uu) {
+      return crane3d::step(mm, xx, uu, dt, o).x;
+    };
+    CHECK(phi(model, x, u) == r.x);
+    Mat8 fdx;
+    for (int i = 0; i < 8; ++i) {
+      Vec8 xp = x, xm = x;
+      xp[i] += 1e-6;
+      xm[i] -= 1e-6;
+      fdx.col(i) = (phi(model, xp, u) - phi(model, xm, u)) / 2e-6;
+    }
+    Eigen::Matrix<double, 8, 2> fdu;
+    for (int j = 0; j < 2; ++j) {
+      Vec2 up = u, um = u;
+      up[j] += 1e-4;
+      um[j] -= 1e-4;
+      fdu.col(j) = (phi(model, x, up) - phi(model, x, um)) / 2e-4;
+    }
+    Eigen::Matrix<double, 8, crane3d::kNp> fdp = Eigen::Matrix<double, 8, crane3d::kNp>::Zero();
+    for (int i = 0; i < crane3d::kGainX; ++i) {
+      const Params p0 = model.params();
+      const double h = 1e-6 * p0.vector()[i];
+      Params pp = p0, pm = p0;
+      auto vp = pp.vector(), vm = pm.vector();
+      vp[i] += h;
+      vm[i] -= h;
+      pp.setVector(vp);
+      pm.setVector(vm);
+      fdp.col(i) = (phi(CraneModel(pp), x, u) - phi(CraneModel(pm), x, u)) / (2 * h);
+    }
+    INFO(crane3d::methodName(m) << ": dx+/dx " << relErr(r.dx_dx, fdx) << ", dx+/du "
+                                << relErr(r.dx_du, fdu) << ", dx+/dp " << relErr(r.dx_dp, fdp));
+    CHECK(relErr(r.dx_dx, fdx) < 1e-8);
+    CHECK(relErr(r.dx_du, fdu) < 1e-8);
+    CHECK(relErr(r.dx_dp, fdp) < 1e-7);
+    // adaptive: x+ is the simulation's x(dt) bit for bit, and at rtol 1e-12 the
+    // sensitivities match central differences of the adaptive map (whose step sequence
+    // may change under a perturbation: differencing noise ~1e-12 / 1e-6)
+    SolverOptions a;
+    a.method = m;
+    a.rtol = 1e-12;
+    a.atol = 1e-14;
+    const auto ra = crane3d::step(model, x, u, dt, a, crane3d::erk::StepSensitivity::state_control);
+    Eigen::VectorXd t(2);
+    t << 0.0, dt;
+    const crane3d::Trajectory tr = crane3d::simulate(model, x, t, RowMatrixX2(u.transpose()), a);
+    CHECK(ra.x == tr.x.row(1).transpose());
+    Mat8 fdxa;
+    for (int i = 0; i < 8; ++i) {
+      Vec8 xp = x, xm = x;
+      xp[i] += 1e-6;
+      xm[i] -= 1e-6;
+      fdxa.col(i) =
+          (crane3d::step(model, xp, u, dt, a).x - crane3d::step(model, xm, u, dt, a).x) / 2e-6;
+    }
+    INFO("adaptive: dx+/dx " << relErr(ra.dx_dx, fdxa));
+    CHECK(relErr(ra.dx_dx, fdxa) < 1e-5);
+  }
+  SolverOptions bdf;
+  CHECK_THROWS_WITH(crane3d::step(model, x, u, dt, bdf, crane3d::erk::StepSensitivity::all),
+                    Catch::Contains("dop853"));
+  // BDF gives x+ (no sensitivities); at tight tolerances it agrees with DOP853
+  SolverOptions tight = bdf, tight853 = bdf;
+  tight.rtol = tight853.rtol = 1e-12;
+  tight.atol = tight853.atol = 1e-14;
+  tight853.method = crane3d::Method::dop853;
+  CHECK(relErr(crane3d::step(model, x, u, dt, tight).x,
+               crane3d::step(model, x, u, dt, tight853).x) < 1e-9);
+  CHECK_THROWS_WITH(crane3d::step(model, x, u, -1.0, bdf), Catch::Contains("dt"));
+  Vec8 bad = x;
+  bad[3] = 2.0;
+  CHECK_THROWS_AS(crane3d::step(model, bad, u, dt, bdf), crane3d::DomainError);
+}

@@ -76,4 +76,37 @@ inline CostGradient costGradient(const CraneModel& model, const State& x0,
   }
 }
 
+// x+ = Phi(x, u, dt) with u held over dt, and on request dx+/dx, dx+/du (and dx+/dp):
+// the discrete-time model of MPC and state estimators. The sensitivities are the forward
+// mode of the explicit methods (exact for the computed x+); with bdf or adams only x+ is
+// available (CVODES forward sensitivities are not wired up), so asking for sensitivities
+// there is a std::invalid_argument.
+inline erk::StepResult step(const CraneModel& model, const State& x, const Control& u, double dt,
+                            const SolverOptions& opts = SolverOptions(),
+                            erk::StepSensitivity which = erk::StepSensitivity::none) {
+  if (!(std::isfinite(dt) && dt > 0))
+    throw std::invalid_argument("dt must be finite and > 0, got " + std::to_string(dt));
+  Eigen::VectorXd t(2);
+  t << 0.0, dt;
+  const RowMatrixX2 U = u.transpose();
+  detail::validateProblem(model, x, t, U, opts);
+  switch (opts.method) {
+    case Method::dop853:
+      return erk::step<erk::Dop853Tableau>(model, x, u, dt, opts, which);
+    case Method::dopri5:
+      return erk::step<erk::Dopri5Tableau>(model, x, u, dt, opts, which);
+    default: {
+      if (which != erk::StepSensitivity::none)
+        throw std::invalid_argument(
+            std::string("step sensitivities need method dop853 or dopri5, not ") +
+            methodName(opts.method));
+      const Trajectory tr = cvodes::simulate(model, x, t, U, opts, Eigen::VectorXd());
+      erk::StepResult r;
+      r.x = tr.x.row(1).transpose();
+      r.stats = tr.stats;
+      return r;
+    }
+  }
+}
+
 }  // namespace crane3d

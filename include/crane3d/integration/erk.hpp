@@ -215,6 +215,35 @@ class Integrator {
     }
   }
 
+  // Forward-mode sensitivities of one recorded step, the tangent of the adjoint below:
+  // dK_i = F_x(Y_i) dY_i + F_theta(Y_i), dY_i = Sx + h sum_{j<i} a_ij dK_j,
+  // Sx <- Sx + h sum_i b_i dK_i, for the columns theta = (x0 (8), u (2) [, p (kNp)]).
+  template <int C>
+  void tangentStep(const StepRecord& r, const Control& u, Eigen::Matrix<double, kNx, C>& Sx) {
+    using Block = Eigen::Matrix<double, kNx, C>;
+    const double h = r.h;
+    backwardStages(r.x, h, u, std::make_integer_sequence<int, S>());
+    stats.rhs_evals += S;
+    stats.jac_evals += S;
+    Block dK[S];
+    Block acc = Block::Zero();
+    for (int i = 0; i < S; ++i) {
+      Block dY = Sx;
+      for (int j = 0; j < i; ++j)
+        if (Tab::a[i][j] != 0.0) dY += (h * Tab::a[i][j]) * dK[j];
+      const Data& d = data_[i];
+      dK[i].noalias() = d.df_dx * dY;
+      dK[i].template middleCols<kNu>(kNx) += d.df_du;
+      if constexpr (C == kNx + kNu + kNp) {
+        model_.calcDiffParams(data_[i], Y_[i], u);
+        dK[i].template rightCols<kNp>() += data_[i].df_dp;
+      }
+      if (Tab::a[S][i] != 0.0) acc += Tab::a[S][i] * dK[i];
+    }
+    Sx += h * acc;
+    ++stats.steps;
+  }
+
   // The discrete adjoint of one recorded step (see the header comment): lam is
   // lambda_{n+1} on entry and lambda_n on exit; dU and dp accumulate.
   void adjointStep(const StepRecord& r, int k, const Control& u, State& lam, Control& dU,
@@ -612,6 +641,60 @@ CostResult evaluateCost(const Model& model, const State& x0,
   r.J = q + cost.terminal(r.x.row(U.rows()).transpose(), nullptr);
   r.stats = pass.in.stats;
   return r;
+}
+
+// What step() differentiates: nothing, (x, u), or (x, u, p).
+enum class StepSensitivity { none, state_control, all };
+
+// x+ = Phi(x, u, dt): one interval of length dt with u held, and on request its
+// derivatives dx+/dx, dx+/du (and dx+/dp) by the forward mode of the same scheme, the
+// exact derivatives of the computed x+ (the accepted steps frozen). For MPC, extended
+// Kalman filters and Gauss-Newton.
+struct StepResult {
+  State x = State::Zero();
+  Eigen::Matrix<double, kNx, kNx> dx_dx = Eigen::Matrix<double, kNx, kNx>::Zero();
+  Eigen::Matrix<double, kNx, kNu> dx_du = Eigen::Matrix<double, kNx, kNu>::Zero();
+  Eigen::Matrix<double, kNx, kNp> dx_dp = Eigen::Matrix<double, kNx, kNp>::Zero();
+  SolverStats stats;
+};
+
+template <class Tab, class Model>
+StepResult step(const Model& model, const State& x0, const Control& u, double dt,
+                const SolverOptions& o, StepSensitivity which) {
+  Integrator<Tab, Model> in(model, o, nullptr);
+  in.step_budget = o.max_steps;
+  Checkpoint cp;
+  cp.h = o.h_init > 0 ? o.h_init : in.initialStep(0.0, dt, x0, u, 0);
+  // one buffer per thread: a controller calling step() in its loop allocates once
+  thread_local std::vector<StepRecord> tape;
+  tape.clear();
+  StepResult out;
+  out.x = x0;
+  double q = 0;
+  const bool sens = which != StepSensitivity::none;
+  in.interval(0, 0.0, dt, u, out.x, q, cp, sens ? &tape : nullptr, NoDense{});
+  out.stats = in.stats;
+  out.stats.restarts = 1;
+  if (!sens) return out;
+  Integrator<Tab, Model> tan(model, o, nullptr);
+  auto run = [&](auto& Sx) {
+    Sx.setZero();
+    Sx.template leftCols<kNx>().setIdentity();
+    for (const StepRecord& r : tape) tan.tangentStep(r, u, Sx);
+    out.dx_dx = Sx.template leftCols<kNx>();
+    out.dx_du = Sx.template middleCols<kNu>(kNx);
+  };
+  if (which == StepSensitivity::all) {
+    Eigen::Matrix<double, kNx, kNx + kNu + kNp> Sx;
+    run(Sx);
+    out.dx_dp = Sx.template rightCols<kNp>();
+  } else {
+    Eigen::Matrix<double, kNx, kNx + kNu> Sx;
+    run(Sx);
+  }
+  out.stats.jac_evals = tan.stats.jac_evals;
+  out.stats.rhs_evals += tan.stats.rhs_evals;
+  return out;
 }
 
 }  // namespace erk
