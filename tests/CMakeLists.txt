@@ -3,8 +3,10 @@ include(Catch)
 
 add_executable(crane3d_tests
   main.cpp test_solution.cpp test_derivatives.cpp test_linear.cpp test_domain.cpp
-  test_errata.cpp test_sensors.cpp)
-target_link_libraries(crane3d_tests PRIVATE crane3d::crane3d crane3d_warnings Catch2::Catch2)
+  test_errata.cpp test_sensors.cpp test_params.cpp)
+find_package(Threads REQUIRED)  # crane3d/batch.hpp
+target_link_libraries(crane3d_tests PRIVATE crane3d::crane3d crane3d_warnings Catch2::Catch2
+  Threads::Threads)
 catch_discover_tests(crane3d_tests)
 
 if(CRANE3D_WITH_CVODES)

@@ -54,3 +54,35 @@ TEST_CASE("The payload hangs one rope length below and beside the cart") {
     CHECK(relErr(J, Jad) < 1e-12);
   }
 }
+
+TEST_CASE("Sensor angles stay finite up to the domain edge") {
+  // s3 / c4 rounds to 1.0000000000000002 here, although sin^2 + sin^2 < 1: asin(s3 / c4)
+  // was NaN
+  const double ax = 0.522241668345064, ay = -1.0485546584498326;
+  REQUIRE(std::sin(ax) * std::sin(ax) + std::sin(ay) * std::sin(ay) < 1.0);
+  Eigen::Matrix2d J;
+  const Eigen::Vector2d beta = crane3d::sensorFromState(ax, ay, &J);
+  CHECK(std::isfinite(beta[0]));
+  CHECK(J.allFinite());
+  CHECK(std::sin(ax) == Approx(std::cos(ay) * std::sin(beta[0])).margin(1e-15));
+  CHECK(crane3d::stateFromSensor(beta[0], beta[1])[0] == Approx(ax).margin(1e-12));
+  // along the whole edge: the largest a_x inside the domain for each a_y
+  int inside = 0;
+  for (int k = 1; k < 2000; ++k) {
+    const double y = -1.5 + 3.0 * k / 2000.0;
+    double x = std::asin(std::cos(y));
+    for (int step = 0; step < 4; ++step, x = std::nextafter(x, 0.0)) {
+      const double ss = std::sin(x) * std::sin(x) + std::sin(y) * std::sin(y);
+      if (!(ss < 1.0)) {
+        CHECK_THROWS_AS(crane3d::sensorFromState(x, y), crane3d::DomainError);
+        continue;
+      }
+      ++inside;
+      const Eigen::Vector2d b = crane3d::sensorFromState(x, y);
+      INFO("a = (" << x << ", " << y << ")");
+      CHECK(std::isfinite(b[0]));
+      CHECK(std::abs(b[0]) <= 1.5707963267948966);
+    }
+  }
+  CHECK(inside > 2000);
+}

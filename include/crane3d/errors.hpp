@@ -26,6 +26,7 @@ enum class DomainCondition : int {
   negative_discriminant,  // N2 < 0 in eq. (48): (18) has no real root (value: N2)
   non_finite_result,      // the evaluation overflowed (values: index of the first bad entry,
                           // -1 for the intermediates N2/D, and the bad value)
+  non_finite_costate,     // some lam_i given to the adjoint is NaN or Inf (value: index i, lam_i)
 };
 
 inline const char* conditionName(DomainCondition c) noexcept {
@@ -46,6 +47,8 @@ inline const char* conditionName(DomainCondition c) noexcept {
       return "negative_discriminant";
     case DomainCondition::non_finite_result:
       return "non_finite_result";
+    case DomainCondition::non_finite_costate:
+      return "non_finite_costate";
   }
   return "unknown";
 }
@@ -98,6 +101,10 @@ struct DomainStatus {
         else
           std::snprintf(buf, sizeof buf, "result entry %d is not finite (overflow near D = 0?)",
                         static_cast<int>(values[0]));
+        break;
+      case DomainCondition::non_finite_costate:
+        std::snprintf(buf, sizeof buf, "costate entry lam[%d] is not finite (%g)",
+                      static_cast<int>(values[0]), values[1]);
         break;
     }
     return std::string(conditionName(condition)) + ": " + buf;

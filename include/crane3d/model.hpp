@@ -478,6 +478,40 @@ class CraneModelTpl {
     return st;
   }
 
+  // calc() + calcDiffParams() behind the domain checks, dF/dp checked finite too (entries
+  // numbered after those of tryCalcDiff: kNx (kNx + 1 + kNu) + i kNp + j).
+  template <class DX, class DU>
+  DomainStatus tryCalcDiffParams(Data& d, const Eigen::MatrixBase<DX>& x,
+                                 const Eigen::MatrixBase<DU>& u) const noexcept {
+    DomainStatus st = tryCalc(d, x, u);
+    if (!st) return st;
+    calcDiffParams(d, x, u);
+    constexpr int first = kNx * (kNx + 1 + kNu);
+    for (int i = 0; i < kNx; ++i)
+      for (int j = 0; j < kNp; ++j)
+        if (!std::isfinite(valueOf(d.df_dp(i, j))))
+          return fail(DomainCondition::non_finite_result, first + i * kNp + j, 0);
+    return st;
+  }
+
+  // adjointRhs() behind checks of lam and of the result: a costate that is not finite, or
+  // one so large that -(dF/dx)^T lam overflows, is reported instead of propagated.
+  // Precondition: tryCalcDiff(d, x, u) succeeded last.
+  template <class DL, class DG, class DO>
+  DomainStatus tryAdjointRhs(const Data& d, const Eigen::MatrixBase<DL>& lam,
+                             const Eigen::MatrixBase<DG>& dg_dx,
+                             const Eigen::MatrixBase<DO>& lam_dot) const noexcept {
+    for (int i = 0; i < kNx; ++i) {
+      const double v = valueOf(lam[i]);
+      if (!std::isfinite(v)) return fail(DomainCondition::non_finite_costate, i, v);
+    }
+    adjointRhs(d, lam, dg_dx, lam_dot);
+    for (int i = 0; i < kNx; ++i)
+      if (!std::isfinite(valueOf(lam_dot[i])))
+        return fail(DomainCondition::non_finite_result, i, valueOf(lam_dot[i]));
+    return DomainStatus{};
+  }
+
   // Throwing forms: DomainError carries the DomainStatus.
   template <class DX, class DU>
   void calcChecked(Data& d, const Eigen::MatrixBase<DX>& x, const Eigen::MatrixBase<DU>& u) const {

@@ -7,6 +7,7 @@
 #include <Eigen/Core>
 #include <array>
 #include <cmath>
+#include <cstring>
 #include <string>
 
 #include "crane3d/errors.hpp"
@@ -45,13 +46,6 @@ enum ParamIndex : int {
   kRotorFcY,
 };
 
-inline const std::array<const char*, kNp>& paramNames() {
-  static const std::array<const char*, kNp> names{
-      {"m_cart", "m_bridge", "m_load", "rope_length", "c_x", "c_y", "fc_x", "fc_y", "gain_x",
-       "gain_y", "emf_x", "emf_y", "inertia_x", "inertia_y", "rotor_fc_x", "rotor_fc_y"}};
-  return names;
-}
-
 // The plain value of a scalar (double, float, or an automatic-differentiation scalar).
 inline double valueOf(double x) {
   return x;
@@ -66,6 +60,24 @@ template <class T>
 double valueOf(const T& x) {
   return static_cast<double>(x.value());
 }
+
+// How a field is constrained beyond being finite.
+enum class Constraint : int { positive, nonnegative };
+
+// What visitFields tells about a field: its name (as in C++, Python and the docs), unit,
+// the seed's symbol (or ""), a one-line meaning, its constraint, and its column in df_dp
+// (ParamIndex, or -1 for the fields that are not identified).
+struct FieldInfo {
+  const char* name;
+  const char* unit;
+  const char* symbol;
+  const char* doc;
+  Constraint constraint;
+  int index;
+};
+
+template <class P, class V>
+void visitFields(P& p, V&& v);
 
 template <typename Scalar>
 struct ParamsTpl {
@@ -104,88 +116,159 @@ struct ParamsTpl {
   Scalar rotor_fc_x = Scalar(1.0);  // [N]     rotor (brush, bearing) Coulomb friction, x
   Scalar rotor_fc_y = Scalar(0.8);  // [N]     rotor Coulomb friction, y
 
-  // The identified parameters in ParamIndex order.
+  // The identified parameters in ParamIndex order (the fields visitFields gives an index).
   Eigen::Matrix<Scalar, kNp, 1> vector() const {
     Eigen::Matrix<Scalar, kNp, 1> p;
-    p << m_cart, m_bridge, m_load, rope_length, c_x, c_y, fc_x, fc_y, gain_x, gain_y, emf_x, emf_y,
-        inertia_x, inertia_y, rotor_fc_x, rotor_fc_y;
+    visitFields(*this, [&p](const FieldInfo& f, const Scalar& v) {
+      if (f.index >= 0) p[f.index] = v;
+    });
     return p;
   }
 
   template <class Derived>
   void setVector(const Eigen::MatrixBase<Derived>& p) {
     static_assert(Derived::SizeAtCompileTime == kNp, "parameter vector must have kNp entries");
-    Scalar* fields[kNp] = {&m_cart,    &m_bridge,  &m_load,     &rope_length, &c_x,   &c_y,
-                           &fc_x,      &fc_y,      &gain_x,     &gain_y,      &emf_x, &emf_y,
-                           &inertia_x, &inertia_y, &rotor_fc_x, &rotor_fc_y};
-    for (int i = 0; i < kNp; ++i) *fields[i] = p[i];
+    visitFields(*this, [&p](const FieldInfo& f, Scalar& v) {
+      if (f.index >= 0) v = p[f.index];
+    });
   }
 
   template <typename NewScalar>
   ParamsTpl<NewScalar> cast() const {
     ParamsTpl<NewScalar> o;
-    o.m_cart = NewScalar(m_cart);
-    o.m_bridge = NewScalar(m_bridge);
-    o.m_load = NewScalar(m_load);
-    o.rope_length = NewScalar(rope_length);
-    o.g = NewScalar(g);
     o.friction = friction;
-    o.c_x = NewScalar(c_x);
-    o.c_y = NewScalar(c_y);
-    o.fc_x = NewScalar(fc_x);
-    o.fc_y = NewScalar(fc_y);
-    o.v_eps = NewScalar(v_eps);
     o.actuator = actuator;
-    o.gain_x = NewScalar(gain_x);
-    o.gain_y = NewScalar(gain_y);
-    o.emf_x = NewScalar(emf_x);
-    o.emf_y = NewScalar(emf_y);
-    o.inertia_x = NewScalar(inertia_x);
-    o.inertia_y = NewScalar(inertia_y);
-    o.rotor_fc_x = NewScalar(rotor_fc_x);
-    o.rotor_fc_y = NewScalar(rotor_fc_y);
+    visitFields(o, [this](const FieldInfo& f, NewScalar& v) { v = NewScalar(field(f.name)); });
     return o;
   }
+
+  // The value of the real field called name (the caller guarantees it exists).
+  const Scalar& field(const char* name) const {
+    const Scalar* found = nullptr;
+    visitFields(*this, [&](const FieldInfo& f, const Scalar& v) {
+      if (!found && std::strcmp(f.name, name) == 0) found = &v;
+    });
+    return *found;
+  }
+
+  // Sets the real field called name; false (and no change) if there is none.
+  bool setField(const char* name, const Scalar& value) {
+    bool found = false;
+    visitFields(*this, [&](const FieldInfo& f, Scalar& v) {
+      if (!found && std::strcmp(f.name, name) == 0) {
+        v = value;
+        found = true;
+      }
+    });
+    return found;
+  }
+
+  // Exact equality of every field, settings included (NaN never compares equal).
+  bool operator==(const ParamsTpl& o) const {
+    bool same = friction == o.friction && actuator == o.actuator;
+    visitFields(*this, [&](const FieldInfo& f, const Scalar& v) {
+      same = same && v == o.field(f.name);
+    });
+    return same;
+  }
+  bool operator!=(const ParamsTpl& o) const { return !(*this == o); }
 };
 
 using Params = ParamsTpl<double>;
 
-// Throws ParameterError naming the first invalid field. Only the fields that the chosen
-// friction law and actuator setting use are constrained beyond being finite.
+// One entry per real-valued field, in declaration order: the single description from
+// which validation, equality, cast, vector()/setVector(), the Python properties, the stubs
+// and the parameter table of docs/model.md are all produced. The visitor is called as
+// v(const FieldInfo&, member) with the member as const or mutable as p is.
+template <class P, class V>
+void visitFields(P& p, V&& v) {
+  using C = Constraint;
+  v(FieldInfo{"m_cart", "kg", "m_C", "cart (trolley), moves along x and y", C::positive, kMCart},
+    p.m_cart);
+  v(FieldInfo{"m_bridge", "kg", "m_F", "bridge, moves along x", C::positive, kMBridge},
+    p.m_bridge);
+  v(FieldInfo{"m_load", "kg", "m", "payload", C::positive, kMLoad}, p.m_load);
+  v(FieldInfo{"rope_length", "m", "l", "rope length", C::positive, kRopeLength}, p.rope_length);
+  v(FieldInfo{"g", "m/s^2", "g", "gravity", C::positive, -1}, p.g);
+  v(FieldInfo{"c_x", "N s/m", "", "viscous friction coefficient, x", C::nonnegative, kCx}, p.c_x);
+  v(FieldInfo{"c_y", "N s/m", "", "viscous friction coefficient, y", C::nonnegative, kCy}, p.c_y);
+  v(FieldInfo{"fc_x", "N", "", "Coulomb friction level, x", C::nonnegative, kFcx}, p.fc_x);
+  v(FieldInfo{"fc_y", "N", "", "Coulomb friction level, y", C::nonnegative, kFcy}, p.fc_y);
+  v(FieldInfo{"v_eps", "m/s", "", "Coulomb smoothing speed of tanh(v / v_eps)", C::positive, -1},
+    p.v_eps);
+  v(FieldInfo{"gain_x", "N", "", "actuator stall force at signal 1, x", C::positive, kGainX},
+    p.gain_x);
+  v(FieldInfo{"gain_y", "N", "", "actuator stall force at signal 1, y", C::positive, kGainY},
+    p.gain_y);
+  v(FieldInfo{"emf_x", "N s/m", "", "actuator back-EMF damping, x", C::nonnegative, kEmfX},
+    p.emf_x);
+  v(FieldInfo{"emf_y", "N s/m", "", "actuator back-EMF damping, y", C::nonnegative, kEmfY},
+    p.emf_y);
+  v(FieldInfo{"inertia_x", "kg", "", "reflected rotor inertia J / r^2, x", C::nonnegative,
+              kInertiaX},
+    p.inertia_x);
+  v(FieldInfo{"inertia_y", "kg", "", "reflected rotor inertia J / r^2, y", C::nonnegative,
+              kInertiaY},
+    p.inertia_y);
+  v(FieldInfo{"rotor_fc_x", "N", "", "rotor Coulomb friction, x", C::nonnegative, kRotorFcX},
+    p.rotor_fc_x);
+  v(FieldInfo{"rotor_fc_y", "N", "", "rotor Coulomb friction, y", C::nonnegative, kRotorFcY},
+    p.rotor_fc_y);
+}
+
+// The identified parameters in ParamIndex order: the columns of df_dp.
+inline const std::array<const char*, kNp>& paramNames() {
+  static const std::array<const char*, kNp> names = [] {
+    std::array<const char*, kNp> n{};
+    const Params p;
+    visitFields(p, [&n](const FieldInfo& f, const double&) {
+      if (f.index >= 0) n[static_cast<std::size_t>(f.index)] = f.name;
+    });
+    return n;
+  }();
+  return names;
+}
+
+inline const char* frictionName(FrictionKind k) noexcept {
+  switch (k) {
+    case FrictionKind::none:
+      return "none";
+    case FrictionKind::viscous:
+      return "viscous";
+    case FrictionKind::coulomb_viscous:
+      return "coulomb_viscous";
+  }
+  return "unknown";
+}
+
+// Throws ParameterError for anything but the three names of frictionName.
+inline FrictionKind frictionFromName(const std::string& s) {
+  for (FrictionKind k : {FrictionKind::none, FrictionKind::viscous, FrictionKind::coulomb_viscous})
+    if (s == frictionName(k)) return k;
+  throw ParameterError("friction", std::nan(""),
+                       "must be 'none', 'viscous' or 'coulomb_viscous', got '" + s + "'");
+}
+
+inline const char* constraintText(Constraint c) noexcept {
+  return c == Constraint::positive ? "> 0" : ">= 0";
+}
+
+// Throws ParameterError if value violates f's constraint (every field must be finite).
+inline void checkField(const FieldInfo& f, double value) {
+  if (!std::isfinite(value)) throw ParameterError(f.name, value, "must be finite");
+  const bool ok = f.constraint == Constraint::positive ? value > 0.0 : value >= 0.0;
+  if (!ok) throw ParameterError(f.name, value, std::string("must be ") + constraintText(f.constraint));
+}
+
+// Throws ParameterError naming the first invalid field. Every field is constrained, also
+// those the chosen friction law or actuator setting leaves unused, so switching a setting
+// never exposes an invalid value.
 template <typename Scalar>
 void validateParams(const ParamsTpl<Scalar>& p) {
-  auto need = [](const char* name, const Scalar& v, bool ok, const char* requirement) {
-    const double x = valueOf(v);
-    if (!std::isfinite(x)) throw ParameterError(name, x, "must be finite");
-    if (!ok) throw ParameterError(name, x, requirement);
-  };
-  auto positive = [&](const char* name, const Scalar& v) {
-    need(name, v, valueOf(v) > 0.0, "must be > 0");
-  };
-  auto nonnegative = [&](const char* name, const Scalar& v) {
-    need(name, v, valueOf(v) >= 0.0, "must be >= 0");
-  };
-  positive("m_cart", p.m_cart);
-  positive("m_bridge", p.m_bridge);
-  positive("m_load", p.m_load);
-  positive("rope_length", p.rope_length);
-  positive("g", p.g);
   const int kind = static_cast<int>(p.friction);
   if (kind < 0 || kind > 2)
     throw ParameterError("friction", kind, "must be none, viscous or coulomb_viscous");
-  nonnegative("c_x", p.c_x);
-  nonnegative("c_y", p.c_y);
-  nonnegative("fc_x", p.fc_x);
-  nonnegative("fc_y", p.fc_y);
-  positive("v_eps", p.v_eps);
-  positive("gain_x", p.gain_x);
-  positive("gain_y", p.gain_y);
-  nonnegative("emf_x", p.emf_x);
-  nonnegative("emf_y", p.emf_y);
-  nonnegative("inertia_x", p.inertia_x);
-  nonnegative("inertia_y", p.inertia_y);
-  nonnegative("rotor_fc_x", p.rotor_fc_x);
-  nonnegative("rotor_fc_y", p.rotor_fc_y);
+  visitFields(p, [](const FieldInfo& f, const Scalar& v) { checkField(f, valueOf(v)); });
 }
 
 }  // namespace crane3d

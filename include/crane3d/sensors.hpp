@@ -36,7 +36,7 @@ inline DomainStatus anglesStatus(double ax, double ay, double ss) {
 template <typename Scalar>
 Eigen::Matrix<Scalar, 2, 1> sensorFromState(const Scalar& ax, const Scalar& ay,
                                             Eigen::Matrix<Scalar, 2, 2>* J_beta_alpha = nullptr) {
-  using std::asin;
+  using std::atan2;
   using std::cos;
   using std::sin;
   using std::sqrt;
@@ -44,11 +44,13 @@ Eigen::Matrix<Scalar, 2, 1> sensorFromState(const Scalar& ax, const Scalar& ay,
   const Scalar ss = s3 * s3 + s4 * s4;
   const DomainStatus st = detail::anglesStatus(valueOf(ax), valueOf(ay), valueOf(ss));
   if (!st) throw DomainError(st);
+  // sin b_x = s3 / c4 and cos b_x = sqrt(c4^2 - s3^2) / c4 = T / c4 with T = cos(a), so
+  // b_x = atan2(s3, T): unlike asin(s3 / c4), whose argument rounds past 1 next to the
+  // domain edge, it is defined for every T > 0 the check lets through.
+  const Scalar T = sqrt(Scalar(1) - ss);
   Eigen::Matrix<Scalar, 2, 1> beta;
-  beta << asin(s3 / c4), ay;
+  beta << atan2(s3, T), ay;
   if (J_beta_alpha) {
-    // cos b_x = sqrt(c4^2 - s3^2) / c4 = T / c4 with T = cos(a)
-    const Scalar T = sqrt(Scalar(1) - ss);
     *J_beta_alpha << c3 / T, s3 * s4 / (c4 * T), Scalar(0), Scalar(1);
   }
   return beta;

@@ -9,7 +9,17 @@ C++ (include/crane3d/); this package is their NumPy interface.
     (8,)
 """
 
-from ._core import Crane, Params, SolverOptions, sensor_from_state, state_from_sensor
+from ._core import (
+    Crane,
+    FrozenParams,
+    Params,
+    SolverOptions,
+    __version__,
+    get_num_threads,
+    sensor_from_state,
+    set_num_threads,
+    state_from_sensor,
+)
 from .errors import DomainError, IntegrationDomainError, ParameterError, SolverError
 from .gradcheck import GradientCheck, check_gradient
 from .integrate import (
@@ -33,11 +43,13 @@ from .transfer import (
     optimize_transfer,
 )
 
-__version__ = "0.1.0"
-
 __all__ = [
+    "__version__",
     "Crane",
+    "FrozenParams",
     "Params",
+    "get_num_threads",
+    "set_num_threads",
     "SolverOptions",
     "sensor_from_state",
     "state_from_sensor",

@@ -60,6 +60,10 @@ def check_gradient(
     controls: (k, j) pairs of U entries to check (default: six spread over the horizon);
     states: indices of x0; params: names from Crane.param_names. Steps: absolute for U
     and x0, relative for parameters."""
+    for name, h in (("step_u", step_u), ("step_x", step_x), ("step_p", step_p)):
+        real = isinstance(h, (int, float, np.integer, np.floating)) and not isinstance(h, bool)
+        if not (real and np.isfinite(h) and h > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {h!r}")
     U = np.ascontiguousarray(U, dtype=float)
     N = U.shape[0]
     if controls is None:

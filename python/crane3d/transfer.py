@@ -107,11 +107,25 @@ def _bounds(crane: Crane, u_max) -> np.ndarray:
     return b
 
 
-def _check_request(crane: Crane, start, target, T: float, N: int, u_max: np.ndarray):
-    if not (np.isfinite(T) and T > 0):
-        raise TransferInfeasibleError(f"T must be finite and > 0, got {T!r}")
-    if int(N) != N or N < 2:
+def _is_real(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+
+
+def _check_settings(T, N, settle) -> None:
+    """The scalar arguments, before any work is done (a bad settle would otherwise surface
+    only after the optimisation)."""
+    for name, v, unit in (("T", T, " [s]"), ("settle", settle, " [s]")):
+        if not _is_real(v):
+            raise TypeError(f"{name} must be a real number{unit}, got {type(v).__name__}")
+        if not (np.isfinite(v) and v > 0):
+            raise TransferInfeasibleError(f"{name} must be finite and > 0{unit}, got {v!r}")
+    if not isinstance(N, (int, np.integer)) or isinstance(N, bool):
+        raise TypeError(f"N must be an integer >= 2, got {type(N).__name__}")
+    if N < 2:
         raise TransferInfeasibleError(f"N must be an integer >= 2, got {N!r}")
+
+
+def _check_request(crane: Crane, start, target, T: float, N: int, u_max: np.ndarray):
     start = np.asarray(start, dtype=float)
     target = np.asarray(target, dtype=float)
     if start.shape != (2,) or target.shape != (2,) or not np.all(np.isfinite([start, target])):
@@ -126,7 +140,13 @@ def _check_request(crane: Crane, start, target, T: float, N: int, u_max: np.ndar
         U = np.zeros((1, 2))
         U[0, axis] = np.sign(d[axis]) * u_max[axis]
         x0 = np.zeros(8)
-        r = simulate(crane, x0, [0.0, T], U)
+        try:
+            r = simulate(crane, x0, [0.0, T], U)
+        except (DomainError, SolverError) as e:
+            raise TransferInfeasibleError(
+                f"u_max = {u_max[axis]:g} along {'xy'[axis]} is beyond the model: full force "
+                f"drives the crane out of the model's domain within T = {T:g} s ({e})"
+            ) from e
         reach = abs(r.x[-1, axis])
         if abs(d[axis]) > reach:
             name = "xy"[axis]
@@ -211,6 +231,7 @@ def baseline_transfer(
     the cart acceleration is affine in u, so u = (a_ref - X(v_ref, u=0)) / (dX/du). The
     acceleration phase is the shortest (of 2% to 50% of the move) whose controls fit the
     bound; what cannot fit is clipped (and said in .message)."""
+    _check_settings(T, N, settle)
     u_max = _bounds(crane, u_max)
     start, target = _check_request(crane, start, target, T, N, u_max)
     t0 = time.perf_counter()
@@ -293,6 +314,7 @@ def optimize_transfer(
     rest over the target at T, so it stays still afterwards. L-BFGS-B on U / u_max with
     the adjoint gradient; starts from the unshaped baseline unless `initial` is given.
     progress=True prints one line per iteration to stderr."""
+    _check_settings(T, N, settle)
     u_max = _bounds(crane, u_max)
     start, target = _check_request(crane, start, target, T, N, u_max)
     t_grid = np.linspace(0.0, T, N + 1)
@@ -385,6 +407,7 @@ def compare_transfers(
     progress: bool = False,
 ) -> TransferComparison:
     """The optimum and the baselines (unshaped, ZV, ZVD) for the same request."""
+    _check_settings(T, N, settle)
     out = {}
     for shaper in (None, "zv", "zvd"):
         r = baseline_transfer(crane, start, target, T, N, u_max, shaper=shaper, settle=settle)

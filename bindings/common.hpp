@@ -1,0 +1,114 @@
+// crane3d._core: what the expose*() translation units share. The bindings are array
+// plumbing and error translation only: formulas, parameter metadata, validation and the
+// batch policy live in include/crane3d/.
+#pragma once
+
+#include <pybind11/eigen.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <string>
+
+#include "crane3d/batch.hpp"
+#include "crane3d/crane3d.hpp"
+#include "crane3d/scenarios.hpp"
+
+namespace bind {
+
+namespace py = pybind11;
+using namespace crane3d;
+
+// The bound model. Parameters are fixed at construction (CraneModel precomputes from them).
+class Crane {
+ public:
+  explicit Crane(const Params& p) : model_(p) {}
+  const CraneModel& model() const { return model_; }
+
+ private:
+  CraneModel model_;
+};
+
+// What Crane.params returns: the crane's parameters, read-only (assigning to a field of a
+// copy that the crane never sees again would silently do nothing).
+struct FrozenParams : Params {
+  explicit FrozenParams(const Params& p) : Params(p) {}
+};
+
+// A domain failure in row `row` of a batch (-1 for a single input).
+struct BatchDomainError {
+  DomainStatus status;
+  long row;
+};
+
+// Objects made by cls.__new__(cls) without __init__ hold no C++ value: pybind11 would hand
+// uninitialised memory to the method. Every load of a bound class goes through this.
+inline void requireConstructed(py::handle src) {
+  if (src.is_none() || !py::detail::get_type_info(Py_TYPE(src.ptr()))) return;
+  auto* inst = reinterpret_cast<py::detail::instance*>(src.ptr());
+  for (auto vh : py::detail::values_and_holders(inst))
+    if (!vh.holder_constructed())
+      throw py::type_error(std::string(Py_TYPE(src.ptr())->tp_name) +
+                           " object is not initialised (created by __new__ without __init__)");
+}
+
+// Any object NumPy can turn into an array; the name is what signatures and stubs show.
+class ArrayLike : public py::object {
+ public:
+  static bool any(PyObject*) { return true; }
+  PYBIND11_OBJECT_DEFAULT(ArrayLike, object, any)
+};
+
+// out=: a float64 array to write into, or None.
+class OutArray : public py::object {
+ public:
+  static bool any(PyObject*) { return true; }
+  PYBIND11_OBJECT_DEFAULT(OutArray, object, any)
+};
+
+void exposeErrors(py::module_& m);
+void exposeParams(py::module_& m);
+void exposeModel(py::module_& m);
+void exposeIntegration(py::module_& m);
+
+// Params from kwargs on top of p (shared by Crane's constructor and the pickles).
+Params paramsFromKwargs(Params p, const py::kwargs& kw);
+py::dict toDict(const Params& p);
+
+}  // namespace bind
+
+namespace pybind11 {
+namespace detail {
+
+template <class T>
+class constructed_caster : public type_caster_base<T> {
+ public:
+  bool load(handle src, bool convert) {
+    if (!type_caster_base<T>::load(src, convert)) return false;
+    bind::requireConstructed(src);
+    return true;
+  }
+};
+
+template <>
+class type_caster<bind::Crane> : public constructed_caster<bind::Crane> {};
+template <>
+class type_caster<crane3d::Params> : public constructed_caster<crane3d::Params> {};
+template <>
+class type_caster<bind::FrozenParams> : public constructed_caster<bind::FrozenParams> {};
+template <>
+class type_caster<crane3d::SolverOptions> : public constructed_caster<crane3d::SolverOptions> {};
+template <>
+class type_caster<crane3d::QuadraticCost> : public constructed_caster<crane3d::QuadraticCost> {};
+
+template <>
+struct handle_type_name<bind::ArrayLike> {
+  static constexpr auto name = const_name("numpy.typing.ArrayLike");
+};
+template <>
+struct handle_type_name<bind::OutArray> {
+  static constexpr auto name = const_name("numpy.typing.NDArray[numpy.float64] | None");
+};
+
+}  // namespace detail
+}  // namespace pybind11

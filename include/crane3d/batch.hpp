@@ -1,0 +1,105 @@
+// crane3d: evaluating the model over a batch of rows, on several threads when that pays.
+//
+// One row costs 50-100 ns, starting a thread some microseconds: a batch is split only
+// from kMinRowsPerThread rows per thread on. The thread count is a process-wide setting
+// (default: the hardware's concurrency), so an application that runs its own threads can
+// set it to 1. Needs the platform's thread library (link Threads::Threads).
+#pragma once
+
+#include <algorithm>
+#include <atomic>
+#include <cstddef>
+#include <functional>
+#include <stdexcept>
+#include <thread>
+#include <vector>
+
+#include "crane3d/errors.hpp"
+#include "crane3d/model.hpp"
+
+namespace crane3d {
+namespace batch {
+
+// Rows per thread below which splitting costs more than it saves.
+constexpr std::ptrdiff_t kMinRowsPerThread = 4096;
+
+namespace detail {
+inline std::atomic<int>& threadSetting() {
+  static std::atomic<int> n{0};  // 0: the hardware's concurrency
+  return n;
+}
+}  // namespace detail
+
+inline int hardwareThreads() noexcept {
+  return static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+}
+
+// The number of threads a large batch is split over.
+inline int numThreads() noexcept {
+  const int n = detail::threadSetting().load(std::memory_order_relaxed);
+  return n > 0 ? n : hardwareThreads();
+}
+
+// n >= 1 threads, or 0 for the hardware's concurrency. Throws std::invalid_argument
+// otherwise.
+inline void setNumThreads(int n) {
+  if (n < 0) throw std::invalid_argument("the number of threads must be >= 0");
+  detail::threadSetting().store(n, std::memory_order_relaxed);
+}
+
+// How many threads a batch of n rows uses.
+inline int threadsFor(std::ptrdiff_t n) noexcept {
+  const std::ptrdiff_t by_size = std::max<std::ptrdiff_t>(1, n / kMinRowsPerThread);
+  return static_cast<int>(std::min<std::ptrdiff_t>(numThreads(), by_size));
+}
+
+// The first failing row of a batch (row -1: none).
+struct Failure {
+  std::ptrdiff_t row = -1;
+  DomainStatus status;
+  explicit operator bool() const noexcept { return row >= 0; }
+};
+
+// Calls body(data, i) -> DomainStatus for every row i in [0, n) with one CraneData per
+// thread, in contiguous chunks; body must not throw (it may run on another thread). Each chunk stops at its first failure; the failure of the
+// lowest row is returned, so the result does not depend on the thread count.
+template <class Body>
+Failure forRows(std::ptrdiff_t n, Body&& body) {
+  auto run = [&body](std::ptrdiff_t begin, std::ptrdiff_t end, Failure& out) {
+    CraneData d;
+    for (std::ptrdiff_t i = begin; i < end; ++i) {
+      const DomainStatus s = body(d, i);
+      if (!s) {
+        out.row = i;
+        out.status = s;
+        return;
+      }
+    }
+  };
+  const int k = threadsFor(n);
+  std::vector<Failure> fails(static_cast<std::size_t>(k));
+  if (k == 1) {
+    run(0, n, fails[0]);
+  } else {
+    std::vector<std::thread> pool;
+    pool.reserve(static_cast<std::size_t>(k - 1));
+    auto bound = [n, k](int j) { return n * j / k; };
+    try {
+      for (int j = 1; j < k; ++j)
+        pool.emplace_back(run, bound(j), bound(j + 1),
+                          std::ref(fails[static_cast<std::size_t>(j)]));
+    } catch (...) {
+      // no thread may outlive this frame: they use its workspace and body
+      for (auto& t : pool) t.join();
+      throw;
+    }
+    run(0, bound(1), fails[0]);
+    for (auto& t : pool) t.join();
+  }
+  for (const Failure& f : fails)
+    if (f) return f;
+  return Failure{};
+}
+
+}  // namespace batch
+}  // namespace crane3d
