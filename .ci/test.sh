@@ -29,6 +29,10 @@ valgrind --quiet --leak-check=full --errors-for-leak-kinds=definite,indirect,pos
 echo "== Python tests (pytest)"
 .venv/bin/python -m pytest -q -p no:cacheprovider
 
+echo "== type stub of crane3d._core (stubtest against the module, and regenerated)"
+.venv/bin/python -m mypy.stubtest crane3d._core
+bash .ci/stubs.sh --check
+
 echo "== pip install . into a fresh venv, then the README's examples"
 rm -rf build/venv-fresh
 "${PYTHON:-python3}" -m venv build/venv-fresh

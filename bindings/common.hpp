@@ -59,12 +59,21 @@ class ArrayLike : public py::object {
   PYBIND11_OBJECT_DEFAULT(ArrayLike, object, any)
 };
 
-// out=: a float64 array to write into, or None.
-class OutArray : public py::object {
- public:
-  static bool any(PyObject*) { return true; }
-  PYBIND11_OBJECT_DEFAULT(OutArray, object, any)
-};
+// Arguments taken as they come, so that the checks of expose_*.cpp (not pybind11's
+// casts) decide and their errors name the parameter; the class names what signatures and
+// stubs show (see handle_type_name below).
+#define CRANE3D_ANY_ARG(Name)                         \
+  class Name : public py::object {                    \
+   public:                                            \
+    static bool any(PyObject*) { return true; }       \
+    PYBIND11_OBJECT_DEFAULT(Name, object, any)        \
+  };
+CRANE3D_ANY_ARG(OutArray)    // out=: a float64 array to write into, or None
+CRANE3D_ANY_ARG(RealArg)     // a parameter value
+CRANE3D_ANY_ARG(BoolArg)     // actuator
+CRANE3D_ANY_ARG(StrArg)      // friction
+CRANE3D_ANY_ARG(ParamsArg)   // Crane(params=...)
+#undef CRANE3D_ANY_ARG
 
 void exposeErrors(py::module_& m);
 void exposeParams(py::module_& m);
@@ -108,6 +117,22 @@ struct handle_type_name<bind::ArrayLike> {
 template <>
 struct handle_type_name<bind::OutArray> {
   static constexpr auto name = const_name("numpy.typing.NDArray[numpy.float64] | None");
+};
+template <>
+struct handle_type_name<bind::RealArg> {
+  static constexpr auto name = const_name("float");
+};
+template <>
+struct handle_type_name<bind::BoolArg> {
+  static constexpr auto name = const_name("bool");
+};
+template <>
+struct handle_type_name<bind::StrArg> {
+  static constexpr auto name = const_name("str");
+};
+template <>
+struct handle_type_name<bind::ParamsArg> {
+  static constexpr auto name = const_name("Params | None");
 };
 
 }  // namespace detail

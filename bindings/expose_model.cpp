@@ -214,7 +214,7 @@ domain raise crane3d.DomainError naming the condition and row. out= (rhs, jacobi
 jacobian_u) writes into a C-contiguous float64 array of the result's shape; if it shares
 memory with x or u the result is computed first and then copied, so it is the same as
 without out=.)doc")
-      .def(py::init([](py::object params, const py::kwargs& kw) {
+      .def(py::init([](ParamsArg params, const py::kwargs& kw) {
              return Crane(paramsOrDefault(params, kw));
            }),
            py::arg("params") = py::none())

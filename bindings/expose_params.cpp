@@ -166,11 +166,11 @@ docs/model.md). Params.fields() describes every field.)doc");
   params.def(py::init([](const py::kwargs& kw) { return paramsFromKwargs(Params(), kw); }))
       .def_property(
           "friction", [](const Params& p) { return std::string(frictionName(p.friction)); },
-          [](Params& p, py::object v) { p.friction = asFriction(v); },
+          [](Params& p, StrArg v) { p.friction = asFriction(v); },
           "friction law: 'none', 'viscous' or 'coulomb_viscous'")
       .def_property(
           "actuator", [](const Params& p) { return p.actuator; },
-          [](Params& p, py::object v) { p.actuator = asFlag(v); },
+          [](Params& p, BoolArg v) { p.actuator = asFlag(v); },
           "controls are normalised motor signals when True (a bool)")
       .def("to_dict", &toDict, "all fields as a dict")
       .def_static(
@@ -208,11 +208,11 @@ crane would never see the change. crane.with_params(**changes) makes a changed c
   frozen_cls
       .def_property(
           "friction", [](const FrozenParams& p) { return std::string(frictionName(p.friction)); },
-          [](FrozenParams&, py::object) { frozen("friction"); },
+          [](FrozenParams&, StrArg) { frozen("friction"); },
           "friction law: 'none', 'viscous' or 'coulomb_viscous' (read-only)")
       .def_property(
           "actuator", [](const FrozenParams& p) { return p.actuator; },
-          [](FrozenParams&, py::object) { frozen("actuator"); },
+          [](FrozenParams&, BoolArg) { frozen("actuator"); },
           "controls are normalised motor signals when True (read-only)")
       .def("__reduce__", [](const FrozenParams& p) {
         // unpickles (and copies) as the mutable Params(**fields): the crane it belonged to
@@ -228,7 +228,7 @@ crane would never see the change. crane.with_params(**changes) makes a changed c
     const FieldInfo info = f;
     params.def_property(
         name, [name](const Params& p) { return p.field(name); },
-        [info](Params& p, py::object v) {
+        [info](Params& p, RealArg v) {
           const double x = asReal(v, info.name);
           checkField(info, x);  // a rejected value leaves the object as it was
           p.setField(info.name, x);
@@ -236,7 +236,7 @@ crane would never see the change. crane.with_params(**changes) makes a changed c
         fieldDoc(f).c_str());
     frozen_cls.def_property(
         name, [name](const FrozenParams& p) { return p.field(name); },
-        [name](FrozenParams&, py::object) { frozen(name); }, (fieldDoc(f) + " (read-only)").c_str());
+        [name](FrozenParams&, RealArg) { frozen(name); }, (fieldDoc(f) + " (read-only)").c_str());
   });
 }
 

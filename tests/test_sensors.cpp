@@ -81,7 +81,8 @@ TEST_CASE("Sensor angles stay finite up to the domain edge") {
       const Eigen::Vector2d b = crane3d::sensorFromState(x, y);
       INFO("a = (" << x << ", " << y << ")");
       CHECK(std::isfinite(b[0]));
-      CHECK(std::abs(b[0]) <= 1.5707963267948966);
+      CHECK(std::abs(b[0]) < 1.5707963267948966);
+      CHECK_NOTHROW(crane3d::stateFromSensor(b[0], b[1]));  // the conversions compose
     }
   }
   CHECK(inside > 2000);

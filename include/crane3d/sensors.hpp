@@ -44,13 +44,22 @@ Eigen::Matrix<Scalar, 2, 1> sensorFromState(const Scalar& ax, const Scalar& ay,
   const Scalar ss = s3 * s3 + s4 * s4;
   const DomainStatus st = detail::anglesStatus(valueOf(ax), valueOf(ay), valueOf(ss));
   if (!st) throw DomainError(st);
-  // sin b_x = s3 / c4 and cos b_x = sqrt(c4^2 - s3^2) / c4 = T / c4 with T = cos(a), so
-  // b_x = atan2(s3, T): unlike asin(s3 / c4), whose argument rounds past 1 next to the
-  // domain edge, it is defined for every T > 0 the check lets through.
-  const Scalar T = sqrt(Scalar(1) - ss);
+  // sin b_x = s3 / c4 and cos b_x = sqrt(c4^2 - s3^2) / c4, so b_x = atan2(s3, sqrt(q))
+  // with q = (c4 - s3)(c4 + s3): unlike asin(s3 / c4), whose argument rounds past 1 next to
+  // the domain edge, it is defined everywhere, and the factored q keeps sin b_x = s3 / c4 to
+  // rounding even where c4 is small (1 - ss would carry the rounding of ss). q < 0 is
+  // rounding at the edge itself, where b_x = +-pi/2.
+  const Scalar q = (c4 - s3) * (c4 + s3);
+  Scalar bx = atan2(s3, q > Scalar(0) ? Scalar(sqrt(q)) : Scalar(0));
+  // Right at the edge bx rounds to the double nearest pi/2, which the range check of
+  // stateFromSensor excludes; the largest double below it keeps the two composable.
+  const double b_max = 1.5707963267948963;
+  if (valueOf(bx) > b_max) bx = Scalar(b_max);
+  if (valueOf(bx) < -b_max) bx = Scalar(-b_max);
   Eigen::Matrix<Scalar, 2, 1> beta;
-  beta << atan2(s3, T), ay;
+  beta << bx, ay;
   if (J_beta_alpha) {
+    const Scalar T = sqrt(Scalar(1) - ss);  // cos(a): the domain check guarantees T > 0
     *J_beta_alpha << c3 / T, s3 * s4 / (c4 * T), Scalar(0), Scalar(1);
   }
   return beta;
