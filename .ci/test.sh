@@ -30,7 +30,8 @@ echo "== Python tests (pytest)"
 .venv/bin/python -m pytest -q -p no:cacheprovider
 
 echo "== type stub of crane3d._core (stubtest against the module, and regenerated)"
-.venv/bin/python -m mypy.stubtest crane3d._core
+.venv/bin/python -m mypy.stubtest crane3d._core --mypy-config-file pyproject.toml \
+  --allowlist .ci/stubtest-allowlist.txt --ignore-unused-allowlist
 bash .ci/stubs.sh --check
 
 echo "== pip install . into a fresh venv, then the README's examples"

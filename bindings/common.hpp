@@ -62,17 +62,17 @@ class ArrayLike : public py::object {
 // Arguments taken as they come, so that the checks of expose_*.cpp (not pybind11's
 // casts) decide and their errors name the parameter; the class names what signatures and
 // stubs show (see handle_type_name below).
-#define CRANE3D_ANY_ARG(Name)                         \
-  class Name : public py::object {                    \
-   public:                                            \
-    static bool any(PyObject*) { return true; }       \
-    PYBIND11_OBJECT_DEFAULT(Name, object, any)        \
+#define CRANE3D_ANY_ARG(Name)                   \
+  class Name : public py::object {              \
+   public:                                      \
+    static bool any(PyObject*) { return true; } \
+    PYBIND11_OBJECT_DEFAULT(Name, object, any)  \
   };
-CRANE3D_ANY_ARG(OutArray)    // out=: a float64 array to write into, or None
-CRANE3D_ANY_ARG(RealArg)     // a parameter value
-CRANE3D_ANY_ARG(BoolArg)     // actuator
-CRANE3D_ANY_ARG(StrArg)      // friction
-CRANE3D_ANY_ARG(ParamsArg)   // Crane(params=...)
+CRANE3D_ANY_ARG(OutArray)   // out=: a float64 array to write into, or None
+CRANE3D_ANY_ARG(RealArg)    // a parameter value
+CRANE3D_ANY_ARG(BoolArg)    // actuator
+CRANE3D_ANY_ARG(StrArg)     // friction
+CRANE3D_ANY_ARG(ParamsArg)  // Crane(params=...)
 #undef CRANE3D_ANY_ARG
 
 void exposeErrors(py::module_& m);

@@ -32,7 +32,8 @@ Rows rows(py::handle obj, py::ssize_t width, const char* name) {
     // Through NumPy itself: its errors (MemoryError for a huge broadcast view, ValueError
     // for ragged lists) are the answer, where array_t::ensure would clear them and return
     // an empty handle.
-    static const py::handle asarray = py::object(py::module_::import("numpy").attr("asarray")).release();
+    static const py::handle asarray =
+        py::object(py::module_::import("numpy").attr("asarray")).release();
     a = asarray(obj);
     const char kind = a.dtype().kind();
     if (kind != 'f' && kind != 'i' && kind != 'u' && kind != 'b')
@@ -90,8 +91,7 @@ struct Output {
   double* data() { return work.mutable_data(); }
   void finish() {
     if (!work.is(result))
-      std::memcpy(result.mutable_data(), work.data(),
-                  static_cast<std::size_t>(result.nbytes()));
+      std::memcpy(result.mutable_data(), work.data(), static_cast<std::size_t>(result.nbytes()));
   }
 };
 
@@ -114,7 +114,8 @@ Output output(const Rows& x, const std::vector<py::ssize_t>& tail, py::handle ou
   const bool elementwise = tail.size() == 1 && tail[0] == kNx;
   bool shared = false;
   for (const auto& [in, width] : inputs) {
-    const bool same = elementwise && in == &x && in->data == o.data() && o.nbytes() == bytes(x, kNx);
+    const bool same =
+        elementwise && in == &x && in->data == o.data() && o.nbytes() == bytes(x, kNx);
     if (!same && overlaps(o.data(), o.nbytes(), in->data, bytes(*in, width))) shared = true;
   }
   if (!shared) return Output{o, o};
@@ -164,9 +165,9 @@ py::array_t<double> map(const Crane& c, const Rows& x, py::handle uo,
   forRows(x, [&](CraneData& d, std::ptrdiff_t i) {
     const MapState xi(x.data + kNx * i);
     const MapControl ui(u.data + (u.single ? 0 : kNu * i));
-    DomainStatus st = what == Eval::value    ? model.tryCalc(d, xi, ui)
-                      : what == Eval::diff   ? model.tryCalcDiff(d, xi, ui)
-                                             : model.tryCalcDiffParams(d, xi, ui);
+    DomainStatus st = what == Eval::value  ? model.tryCalc(d, xi, ui)
+                      : what == Eval::diff ? model.tryCalcDiff(d, xi, ui)
+                                           : model.tryCalcDiffParams(d, xi, ui);
     if (st) st = fill(d, i, o + stride * i);
     return st;
   });
@@ -282,12 +283,11 @@ without out=.)doc")
             const Rows l = rows(lam, kNx, "lam");
             if (l.single != xr.single || l.n != xr.n)
               throw py::value_error("lam must have the shape of x");
-            return map(c, xr, u, {kNx}, Eval::diff,
-                       [&](const CraneData& d, std::ptrdiff_t i, double* o) {
-                         Eigen::Map<State> res(o);
-                         return c.model().tryAdjointRhs(d, MapState(l.data + kNx * i),
-                                                        State::Zero(), res);
-                       });
+            return map(
+                c, xr, u, {kNx}, Eval::diff, [&](const CraneData& d, std::ptrdiff_t i, double* o) {
+                  Eigen::Map<State> res(o);
+                  return c.model().tryAdjointRhs(d, MapState(l.data + kNx * i), State::Zero(), res);
+                });
           },
           py::arg("x"), py::arg("u"), py::arg("lam"),
           "-(dF/dx)^T lam: (8,) or (N, 8); a lam that is not finite, or one so large that the "

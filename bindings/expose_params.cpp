@@ -17,9 +17,8 @@ std::string typeName(py::handle v) {
 // A Python real number as a double. Python ints beyond float64's range are a
 // ParameterError (like any other value that is not finite), not a failed cast.
 double asReal(py::handle v, const char* name) {
-  if (py::isinstance<py::bool_>(v) ||
-      !(py::isinstance<py::float_>(v) || py::isinstance<py::int_>(v) ||
-        py::hasattr(v, "__float__")))
+  if (py::isinstance<py::bool_>(v) || !(py::isinstance<py::float_>(v) ||
+                                        py::isinstance<py::int_>(v) || py::hasattr(v, "__float__")))
     throw py::type_error(std::string("parameter '") + name + "' must be a real number, got " +
                          typeName(v));
   const double x = PyFloat_AsDouble(v.ptr());
@@ -217,8 +216,8 @@ crane would never see the change. crane.with_params(**changes) makes a changed c
       .def("__reduce__", [](const FrozenParams& p) {
         // unpickles (and copies) as the mutable Params(**fields): the crane it belonged to
         // is not part of it
-        py::object make = py::module_::import("functools")
-                              .attr("partial")(py::type::of<Params>(), **toDict(p));
+        py::object make =
+            py::module_::import("functools").attr("partial")(py::type::of<Params>(), **toDict(p));
         return py::make_tuple(make, py::tuple());
       });
 

@@ -1,8 +1,8 @@
 // The field table of params.hpp and what is built from it: names and df_dp columns,
 // vector()/setVector(), cast, equality, validation, friction names; the checked paths of
 // dF/dp and the adjoint; the batch runner.
-#include <catch2/catch.hpp>
 #include <algorithm>
+#include <catch2/catch.hpp>
 #include <limits>
 #include <set>
 #include <string>

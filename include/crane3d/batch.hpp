@@ -61,8 +61,9 @@ struct Failure {
 };
 
 // Calls body(data, i) -> DomainStatus for every row i in [0, n) with one CraneData per
-// thread, in contiguous chunks; body must not throw (it may run on another thread). Each chunk stops at its first failure; the failure of the
-// lowest row is returned, so the result does not depend on the thread count.
+// thread, in contiguous chunks; body must not throw (it may run on another thread). Each chunk
+// stops at its first failure; the failure of the lowest row is returned, so the result does not
+// depend on the thread count.
 template <class Body>
 Failure forRows(std::ptrdiff_t n, Body&& body) {
   auto run = [&body](std::ptrdiff_t begin, std::ptrdiff_t end, Failure& out) {

@@ -166,9 +166,8 @@ struct ParamsTpl {
   // Exact equality of every field, settings included (NaN never compares equal).
   bool operator==(const ParamsTpl& o) const {
     bool same = friction == o.friction && actuator == o.actuator;
-    visitFields(*this, [&](const FieldInfo& f, const Scalar& v) {
-      same = same && v == o.field(f.name);
-    });
+    visitFields(*this,
+                [&](const FieldInfo& f, const Scalar& v) { same = same && v == o.field(f.name); });
     return same;
   }
   bool operator!=(const ParamsTpl& o) const { return !(*this == o); }
@@ -185,8 +184,7 @@ void visitFields(P& p, V&& v) {
   using C = Constraint;
   v(FieldInfo{"m_cart", "kg", "m_C", "cart (trolley), moves along x and y", C::positive, kMCart},
     p.m_cart);
-  v(FieldInfo{"m_bridge", "kg", "m_F", "bridge, moves along x", C::positive, kMBridge},
-    p.m_bridge);
+  v(FieldInfo{"m_bridge", "kg", "m_F", "bridge, moves along x", C::positive, kMBridge}, p.m_bridge);
   v(FieldInfo{"m_load", "kg", "m", "payload", C::positive, kMLoad}, p.m_load);
   v(FieldInfo{"rope_length", "m", "l", "rope length", C::positive, kRopeLength}, p.rope_length);
   v(FieldInfo{"g", "m/s^2", "g", "gravity", C::positive, -1}, p.g);
@@ -257,7 +255,8 @@ inline const char* constraintText(Constraint c) noexcept {
 inline void checkField(const FieldInfo& f, double value) {
   if (!std::isfinite(value)) throw ParameterError(f.name, value, "must be finite");
   const bool ok = f.constraint == Constraint::positive ? value > 0.0 : value >= 0.0;
-  if (!ok) throw ParameterError(f.name, value, std::string("must be ") + constraintText(f.constraint));
+  if (!ok)
+    throw ParameterError(f.name, value, std::string("must be ") + constraintText(f.constraint));
 }
 
 // Throws ParameterError naming the first invalid field. Every field is constrained, also

@@ -1,104 +1,529 @@
-"""Type stubs of the C++ module crane3d._core (shapes in the docstrings)."""
-
-from typing import Any, ClassVar
-
-import numpy as np
-from numpy.typing import ArrayLike, NDArray
-
-Array = NDArray[np.float64]
-
+"""
+crane3d C++ core (see the crane3d package for the documented API)
+"""
+from __future__ import annotations
+import numpy
+import numpy.typing
+import typing
+__all__: list[str] = ['Crane', 'FrozenParams', 'Params', 'QuadraticCost', 'SolverOptions', 'cost_gradient', 'evaluate_cost', 'get_num_threads', 'sensor_from_state', 'set_num_threads', 'simulate', 'state_from_sensor', 'transfer_scenario']
 class Params:
-    """Crane parameters (SI units); Params(**overrides) starts from the lab defaults."""
-
-    m_cart: float  # [kg]
-    m_bridge: float  # [kg]
-    m_load: float  # [kg]
-    rope_length: float  # [m]
-    g: float  # [m/s^2]
-    c_x: float  # [N s/m]
-    c_y: float  # [N s/m]
-    fc_x: float  # [N]
-    fc_y: float  # [N]
-    v_eps: float  # [m/s]
-    gain_x: float  # [N]
-    gain_y: float  # [N]
-    emf_x: float  # [N s/m]
-    emf_y: float  # [N s/m]
-    inertia_x: float  # [kg]
-    inertia_y: float  # [kg]
-    rotor_fc_x: float  # [N]
-    rotor_fc_y: float  # [N]
-    friction: str  # 'none' | 'viscous' | 'coulomb_viscous'
-    actuator: bool
-    param_names: ClassVar[tuple[str, ...]]
-    def __init__(self, **overrides: Any) -> None: ...
-    def to_dict(self) -> dict[str, Any]: ...
+    """
+    Physical parameters of the crane (SI units). Params(**overrides) starts from the
+    laboratory defaults; invalid values raise crane3d.ParameterError (a ValueError) naming
+    the field, values of the wrong type a TypeError. friction is 'none', 'viscous' or
+    'coulomb_viscous'; actuator=True makes the controls normalised motor signals (see
+    docs/model.md). Params.fields() describes every field.
+    """
+    __hash__: typing.ClassVar[None] = None
+    param_names: typing.ClassVar[tuple] = ('m_cart', 'm_bridge', 'm_load', 'rope_length', 'c_x', 'c_y', 'fc_x', 'fc_y', 'gain_x', 'gain_y', 'emf_x', 'emf_y', 'inertia_x', 'inertia_y', 'rotor_fc_x', 'rotor_fc_y')
     @staticmethod
-    def from_dict(d: dict[str, Any]) -> Params: ...
-    def copy(self) -> Params: ...
-
+    def fields() -> tuple:
+        """
+        one dict per field: name, default, unit, symbol, doc, constraint, index (its column in jacobian_p, or None)
+        """
+    @staticmethod
+    def from_dict(d: dict) -> Params:
+        """
+        Params from a dict such as to_dict() gives
+        """
+    def __eq__(self, arg0: typing.Any) -> bool:
+        ...
+    def __getstate__(self) -> dict:
+        ...
+    def __init__(self, **kwargs) -> None:
+        ...
+    def __ne__(self, arg0: typing.Any) -> bool:
+        ...
+    def __repr__(self) -> str:
+        ...
+    def __setstate__(self, arg0: dict) -> None:
+        ...
+    def copy(self) -> Params:
+        """
+        a mutable copy
+        """
+    def to_dict(self) -> dict:
+        """
+        all fields as a dict
+        """
+    @property
+    def actuator(self) -> bool:
+        """
+        controls are normalised motor signals when True (a bool)
+        """
+    @actuator.setter
+    def actuator(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def c_x(self) -> float:
+        """
+        viscous friction coefficient, x [N s/m], >= 0
+        """
+    @c_x.setter
+    def c_x(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def c_y(self) -> float:
+        """
+        viscous friction coefficient, y [N s/m], >= 0
+        """
+    @c_y.setter
+    def c_y(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def emf_x(self) -> float:
+        """
+        actuator back-EMF damping, x [N s/m], >= 0
+        """
+    @emf_x.setter
+    def emf_x(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def emf_y(self) -> float:
+        """
+        actuator back-EMF damping, y [N s/m], >= 0
+        """
+    @emf_y.setter
+    def emf_y(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def fc_x(self) -> float:
+        """
+        Coulomb friction level, x [N], >= 0
+        """
+    @fc_x.setter
+    def fc_x(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def fc_y(self) -> float:
+        """
+        Coulomb friction level, y [N], >= 0
+        """
+    @fc_y.setter
+    def fc_y(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def friction(self) -> str:
+        """
+        friction law: 'none', 'viscous' or 'coulomb_viscous'
+        """
+    @friction.setter
+    def friction(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def g(self) -> float:
+        """
+        gravity [m/s^2], > 0
+        """
+    @g.setter
+    def g(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def gain_x(self) -> float:
+        """
+        actuator stall force at signal 1, x [N], > 0
+        """
+    @gain_x.setter
+    def gain_x(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def gain_y(self) -> float:
+        """
+        actuator stall force at signal 1, y [N], > 0
+        """
+    @gain_y.setter
+    def gain_y(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def inertia_x(self) -> float:
+        """
+        reflected rotor inertia J / r^2, x [kg], >= 0
+        """
+    @inertia_x.setter
+    def inertia_x(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def inertia_y(self) -> float:
+        """
+        reflected rotor inertia J / r^2, y [kg], >= 0
+        """
+    @inertia_y.setter
+    def inertia_y(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def m_bridge(self) -> float:
+        """
+        bridge, moves along x [kg], > 0
+        """
+    @m_bridge.setter
+    def m_bridge(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def m_cart(self) -> float:
+        """
+        cart (trolley), moves along x and y [kg], > 0
+        """
+    @m_cart.setter
+    def m_cart(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def m_load(self) -> float:
+        """
+        payload [kg], > 0
+        """
+    @m_load.setter
+    def m_load(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def rope_length(self) -> float:
+        """
+        rope length [m], > 0
+        """
+    @rope_length.setter
+    def rope_length(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def rotor_fc_x(self) -> float:
+        """
+        rotor Coulomb friction, x [N], >= 0
+        """
+    @rotor_fc_x.setter
+    def rotor_fc_x(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def rotor_fc_y(self) -> float:
+        """
+        rotor Coulomb friction, y [N], >= 0
+        """
+    @rotor_fc_y.setter
+    def rotor_fc_y(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def v_eps(self) -> float:
+        """
+        Coulomb smoothing speed of tanh(v / v_eps) [m/s], > 0
+        """
+    @v_eps.setter
+    def v_eps(self, arg1: typing.Any) -> None:
+        ...
+class FrozenParams(Params):
+    """
+    The parameters of a Crane (Crane.params): a Params whose fields cannot be set, because the
+    crane would never see the change. crane.with_params(**changes) makes a changed crane;
+    .copy() gives a mutable Params.
+    """
+    def __reduce__(self) -> tuple[typing.Any, tuple]:
+        ...
+    @property
+    def actuator(self) -> bool:
+        """
+        controls are normalised motor signals when True (read-only)
+        """
+    @actuator.setter
+    def actuator(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def c_x(self) -> float:
+        """
+        viscous friction coefficient, x [N s/m], >= 0 (read-only)
+        """
+    @c_x.setter
+    def c_x(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def c_y(self) -> float:
+        """
+        viscous friction coefficient, y [N s/m], >= 0 (read-only)
+        """
+    @c_y.setter
+    def c_y(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def emf_x(self) -> float:
+        """
+        actuator back-EMF damping, x [N s/m], >= 0 (read-only)
+        """
+    @emf_x.setter
+    def emf_x(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def emf_y(self) -> float:
+        """
+        actuator back-EMF damping, y [N s/m], >= 0 (read-only)
+        """
+    @emf_y.setter
+    def emf_y(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def fc_x(self) -> float:
+        """
+        Coulomb friction level, x [N], >= 0 (read-only)
+        """
+    @fc_x.setter
+    def fc_x(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def fc_y(self) -> float:
+        """
+        Coulomb friction level, y [N], >= 0 (read-only)
+        """
+    @fc_y.setter
+    def fc_y(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def friction(self) -> str:
+        """
+        friction law: 'none', 'viscous' or 'coulomb_viscous' (read-only)
+        """
+    @friction.setter
+    def friction(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def g(self) -> float:
+        """
+        gravity [m/s^2], > 0 (read-only)
+        """
+    @g.setter
+    def g(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def gain_x(self) -> float:
+        """
+        actuator stall force at signal 1, x [N], > 0 (read-only)
+        """
+    @gain_x.setter
+    def gain_x(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def gain_y(self) -> float:
+        """
+        actuator stall force at signal 1, y [N], > 0 (read-only)
+        """
+    @gain_y.setter
+    def gain_y(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def inertia_x(self) -> float:
+        """
+        reflected rotor inertia J / r^2, x [kg], >= 0 (read-only)
+        """
+    @inertia_x.setter
+    def inertia_x(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def inertia_y(self) -> float:
+        """
+        reflected rotor inertia J / r^2, y [kg], >= 0 (read-only)
+        """
+    @inertia_y.setter
+    def inertia_y(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def m_bridge(self) -> float:
+        """
+        bridge, moves along x [kg], > 0 (read-only)
+        """
+    @m_bridge.setter
+    def m_bridge(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def m_cart(self) -> float:
+        """
+        cart (trolley), moves along x and y [kg], > 0 (read-only)
+        """
+    @m_cart.setter
+    def m_cart(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def m_load(self) -> float:
+        """
+        payload [kg], > 0 (read-only)
+        """
+    @m_load.setter
+    def m_load(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def rope_length(self) -> float:
+        """
+        rope length [m], > 0 (read-only)
+        """
+    @rope_length.setter
+    def rope_length(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def rotor_fc_x(self) -> float:
+        """
+        rotor Coulomb friction, x [N], >= 0 (read-only)
+        """
+    @rotor_fc_x.setter
+    def rotor_fc_x(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def rotor_fc_y(self) -> float:
+        """
+        rotor Coulomb friction, y [N], >= 0 (read-only)
+        """
+    @rotor_fc_y.setter
+    def rotor_fc_y(self, arg1: typing.Any) -> None:
+        ...
+    @property
+    def v_eps(self) -> float:
+        """
+        Coulomb smoothing speed of tanh(v / v_eps) [m/s], > 0 (read-only)
+        """
+    @v_eps.setter
+    def v_eps(self, arg1: typing.Any) -> None:
+        ...
 class Crane:
-    """The model. x: (8,) or (N, 8); u: (2,) or (N, 2)."""
-
-    param_names: ClassVar[tuple[str, ...]]
-    def __init__(self, params: Params | None = None, **overrides: Any) -> None: ...
+    """
+    The crane model. Crane(params=None, **overrides). Every evaluation takes one state x (8,)
+    with u (2,), or a batch x (N, 8) with u (N, 2) or (2,), and returns the matching shapes.
+    Inputs of any real dtype and layout are converted to float64. States outside the model's
+    domain raise crane3d.DomainError naming the condition and row. out= (rhs, jacobian_x,
+    jacobian_u) writes into a C-contiguous float64 array of the result's shape; if it shares
+    memory with x or u the result is computed first and then copied, so it is the same as
+    without out=.
+    """
+    param_names: typing.ClassVar[tuple] = ('m_cart', 'm_bridge', 'm_load', 'rope_length', 'c_x', 'c_y', 'fc_x', 'fc_y', 'gain_x', 'gain_y', 'emf_x', 'emf_y', 'inertia_x', 'inertia_y', 'rotor_fc_x', 'rotor_fc_y')
+    def __getstate__(self) -> dict:
+        ...
+    def __init__(self, params: Params | None = None, **kwargs) -> None:
+        ...
+    def __repr__(self) -> str:
+        ...
+    def __setstate__(self, arg0: dict) -> None:
+        ...
+    def adjoint_rhs(self, x: numpy.typing.ArrayLike, u: numpy.typing.ArrayLike, lam: numpy.typing.ArrayLike) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        -(dF/dx)^T lam: (8,) or (N, 8); a lam that is not finite, or one so large that the result overflows, is a DomainError (non_finite_costate / non_finite_result)
+        """
+    def jacobian_p(self, x: numpy.typing.ArrayLike, u: numpy.typing.ArrayLike) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        dF/dp: (8, 16) or (N, 8, 16), columns Crane.param_names
+        """
+    def jacobian_u(self, x: numpy.typing.ArrayLike, u: numpy.typing.ArrayLike, out: numpy.typing.NDArray[numpy.float64] | None = None) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        dF/du: (8, 2) or (N, 8, 2)
+        """
+    def jacobian_x(self, x: numpy.typing.ArrayLike, u: numpy.typing.ArrayLike, out: numpy.typing.NDArray[numpy.float64] | None = None) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        dF/dx: (8, 8) or (N, 8, 8)
+        """
+    def linearize(self, x: numpy.typing.ArrayLike, u: numpy.typing.ArrayLike) -> tuple[numpy.typing.NDArray[numpy.float64], numpy.typing.NDArray[numpy.float64]]:
+        """
+        (A, B) = (dF/dx, dF/du) from one evaluation: the linearisation x' ~ A dx + B du
+        """
+    def payload_position(self, x: numpy.typing.ArrayLike) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        payload position in world coordinates [m]: (3,) or (N, 3)
+        """
+    def rhs(self, x: numpy.typing.ArrayLike, u: numpy.typing.ArrayLike, out: numpy.typing.NDArray[numpy.float64] | None = None) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        F(x, u): (8,) or (N, 8)
+        """
+    def with_params(self, **kwargs) -> Crane:
+        """
+        a new Crane with these parameters changed: crane.with_params(m_load=3.0)
+        """
     @property
-    def params(self) -> Params: ...
-    def rhs(self, x: ArrayLike, u: ArrayLike) -> Array:
-        """F(x, u): (8,) or (N, 8)."""
-    def jacobian_x(self, x: ArrayLike, u: ArrayLike) -> Array:
-        """dF/dx: (8, 8) or (N, 8, 8)."""
-    def jacobian_u(self, x: ArrayLike, u: ArrayLike) -> Array:
-        """dF/du: (8, 2) or (N, 8, 2)."""
-    def jacobian_p(self, x: ArrayLike, u: ArrayLike) -> Array:
-        """dF/dp: (8, 16) or (N, 8, 16), columns Crane.param_names."""
-    def adjoint_rhs(self, x: ArrayLike, u: ArrayLike, lam: ArrayLike) -> Array:
-        """-(dF/dx)^T lam: (8,) or (N, 8)."""
-    def linearize(self, x: ArrayLike, u: ArrayLike) -> tuple[Array, Array]:
-        """(dF/dx, dF/du)."""
-    def payload_position(self, x: ArrayLike) -> Array:
-        """(3,) or (N, 3) [m]."""
-
-def sensor_from_state(alpha: ArrayLike) -> Array:
-    """(alpha_x, alpha_y) -> (beta_x, beta_y): (2,) or (N, 2)."""
-
-def state_from_sensor(beta: ArrayLike) -> Array:
-    """(beta_x, beta_y) -> (alpha_x, alpha_y): (2,) or (N, 2)."""
-
+    def params(self) -> FrozenParams:
+        """
+        the parameters, read-only (see with_params)
+        """
 class SolverOptions:
-    method: str
-    rtol: float
-    atol: float
-    atol_state: Array | None
-    max_steps: int
     carry_step: bool
-    h_init: float
-    h_max: float
-    checkpoint_steps: int
-    param_gradient: bool
     fixed_kernels: bool
-    def __init__(self) -> None: ...
-
+    method: str
+    param_gradient: bool
+    def __init__(self) -> None:
+        ...
+    @property
+    def atol(self) -> float:
+        ...
+    @atol.setter
+    def atol(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def atol_state(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 1]"] | None:
+        ...
+    @atol_state.setter
+    def atol_state(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"] | None) -> None:
+        ...
+    @property
+    def checkpoint_steps(self) -> int:
+        ...
+    @checkpoint_steps.setter
+    def checkpoint_steps(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def h_init(self) -> float:
+        ...
+    @h_init.setter
+    def h_init(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def h_max(self) -> float:
+        ...
+    @h_max.setter
+    def h_max(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def max_steps(self) -> int:
+        ...
+    @max_steps.setter
+    def max_steps(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def rtol(self) -> float:
+        ...
+    @rtol.setter
+    def rtol(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
 class QuadraticCost:
-    def __init__(self, Q: ArrayLike, R: ArrayLike, Qf: ArrayLike, x_ref: ArrayLike) -> None: ...
+    """
+    g = (x - r_k)^T Q (x - r_k) + u^T R u, phi = (x - r_f)^T Qf (x - r_f). x_ref: one state
+    (8,), one per interval (N, 8) or per interval plus the terminal one (N + 1, 8).
+    """
+    def __getstate__(self) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 8]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[2, 2]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 8]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"]]:
+        ...
+    def __init__(self, Q: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 8]"], R: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[2, 2]"], Qf: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 8]"], x_ref: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 8]"]) -> None:
+        ...
+    def __setstate__(self, arg0: tuple) -> None:
+        ...
     @property
-    def Q(self) -> Array: ...
+    def Q(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 8]"]:
+        ...
     @property
-    def R(self) -> Array: ...
+    def Qf(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 8]"]:
+        ...
     @property
-    def Qf(self) -> Array: ...
+    def R(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[2, 2]"]:
+        ...
     @property
-    def x_ref(self) -> Array: ...
-
-def simulate(
-    crane: Crane, x0: Array, t_grid: Array, U: Array, t_eval: Array, options: SolverOptions
-) -> tuple[Array, Array, dict[str, int]]: ...
-def evaluate_cost(
-    crane: Crane, x0: Array, t_grid: Array, U: Array, cost: QuadraticCost, options: SolverOptions
-) -> tuple[float, Array, dict[str, int]]: ...
-def cost_gradient(
-    crane: Crane, x0: Array, t_grid: Array, U: Array, cost: QuadraticCost, options: SolverOptions
-) -> tuple[float, Array, Array, Array, Array, dict[str, int], dict[str, int]]: ...
-def transfer_scenario(
-    N: int = 100, T: float = 5.0
-) -> tuple[Params, Array, Array, Array, QuadraticCost, SolverOptions]: ...
+    def x_ref(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"]:
+        ...
+def cost_gradient(crane: Crane, x0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], t_grid: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], U: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]", "flags.c_contiguous"], cost: QuadraticCost, options: SolverOptions) -> tuple[float, typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 1]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[16, 1]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"], dict, dict]:
+    ...
+def evaluate_cost(crane: Crane, x0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], t_grid: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], U: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]", "flags.c_contiguous"], cost: QuadraticCost, options: SolverOptions) -> tuple[float, typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"], dict]:
+    ...
+def get_num_threads() -> int:
+    """
+    threads a large batch is split over (it is split only when each gets enough rows)
+    """
+def sensor_from_state(alpha: numpy.typing.ArrayLike) -> numpy.typing.NDArray[numpy.float64]:
+    """
+    rope angles (alpha_x, alpha_y) -> encoder angles (beta_x, beta_y), eq. (4)
+    """
+def set_num_threads(n: typing.SupportsInt | typing.SupportsIndex) -> None:
+    """
+    threads for large batches of the Crane methods: n >= 1, or 0 for the hardware's concurrency (the default)
+    """
+def simulate(crane: Crane, x0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], t_grid: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], U: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]", "flags.c_contiguous"], t_eval: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], options: SolverOptions) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"], dict]:
+    ...
+def state_from_sensor(beta: numpy.typing.ArrayLike) -> numpy.typing.NDArray[numpy.float64]:
+    """
+    encoder angles (beta_x, beta_y) -> rope angles (alpha_x, alpha_y), eq. (4)
+    """
+def transfer_scenario(N: typing.SupportsInt | typing.SupportsIndex = 100, T: typing.SupportsFloat | typing.SupportsIndex = 5.0) -> tuple[Params, typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 1]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]"], QuadraticCost, SolverOptions]:
+    ...
+__version__: str = '0.1.0'

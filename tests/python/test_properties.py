@@ -201,7 +201,10 @@ def test_adjoint_rhs_agrees_with_single_rows_and_rejects_bad_lam(data):
                 bound = 1e-13 * (np.abs(J.T) @ np.abs(li))
             if np.all(np.isfinite(ref)) and np.all(np.isfinite(bound)):
                 assert np.all(np.abs(r - ref) <= bound)
-        elif not np.all(np.isfinite(li)) and single_outcome(lambda: CRANE.rhs(xi, u))[1] is None:
+        elif (
+            not np.all(np.isfinite(li))
+            and single_outcome(lambda xi=xi: CRANE.rhs(xi, u))[1] is None
+        ):
             assert c == "non_finite_costate"  # x is fine: the error is about lam
 
 
@@ -219,8 +222,11 @@ def test_sensor_conversions_for_any_input(which, data):
             assert np.sin(ang[0]) == pytest.approx(np.cos(ang[1]) * np.sin(r[0]), abs=1e-14)
 
 
-@given(ay=st.floats(-1.5707963267948966, 1.5707963267948966, exclude_max=True, exclude_min=True),
-       steps=st.integers(0, 8), sign=st.sampled_from([1.0, -1.0]))
+@given(
+    ay=st.floats(-1.5707963267948966, 1.5707963267948966, exclude_max=True, exclude_min=True),
+    steps=st.integers(0, 8),
+    sign=st.sampled_from([1.0, -1.0]),
+)
 def test_sensor_angles_at_the_domain_edge_are_finite_or_rejected(ay, steps, sign):
     ax = np.arcsin(np.cos(ay))
     for _ in range(steps):
