@@ -48,17 +48,17 @@ bool asFlag(py::handle v) {
   return v.cast<bool>();
 }
 
+// The table entry of the real field called name, or nullptr.
 const FieldInfo* findField(const std::string& name) {
-  static const Params defaults;
-  const FieldInfo* found = nullptr;
-  static std::vector<FieldInfo> all = [] {
+  static const std::vector<FieldInfo> all = [] {
     std::vector<FieldInfo> f;
-    visitFields(defaults, [&f](const FieldInfo& i, const double&) { f.push_back(i); });
+    const Params p;
+    visitFields(p, [&f](const FieldInfo& i, const double&) { f.push_back(i); });
     return f;
   }();
   for (const FieldInfo& f : all)
-    if (name == f.name) found = &f;
-  return found;
+    if (name == f.name) return &f;
+  return nullptr;
 }
 
 // Sets one named field, checked; unknown names are a TypeError like any bad keyword.
