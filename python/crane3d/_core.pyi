@@ -52,7 +52,7 @@ class Params:
         controls are normalised motor signals when True (a bool)
         """
     @actuator.setter
-    def actuator(self, arg1: typing.Any) -> None:
+    def actuator(self, arg1: bool) -> None:
         ...
     @property
     def c_x(self) -> float:
@@ -60,7 +60,7 @@ class Params:
         viscous friction coefficient, x [N s/m], >= 0
         """
     @c_x.setter
-    def c_x(self, arg1: typing.Any) -> None:
+    def c_x(self, arg1: float) -> None:
         ...
     @property
     def c_y(self) -> float:
@@ -68,7 +68,7 @@ class Params:
         viscous friction coefficient, y [N s/m], >= 0
         """
     @c_y.setter
-    def c_y(self, arg1: typing.Any) -> None:
+    def c_y(self, arg1: float) -> None:
         ...
     @property
     def emf_x(self) -> float:
@@ -76,7 +76,7 @@ class Params:
         actuator back-EMF damping, x [N s/m], >= 0
         """
     @emf_x.setter
-    def emf_x(self, arg1: typing.Any) -> None:
+    def emf_x(self, arg1: float) -> None:
         ...
     @property
     def emf_y(self) -> float:
@@ -84,7 +84,7 @@ class Params:
         actuator back-EMF damping, y [N s/m], >= 0
         """
     @emf_y.setter
-    def emf_y(self, arg1: typing.Any) -> None:
+    def emf_y(self, arg1: float) -> None:
         ...
     @property
     def fc_x(self) -> float:
@@ -92,7 +92,7 @@ class Params:
         Coulomb friction level, x [N], >= 0
         """
     @fc_x.setter
-    def fc_x(self, arg1: typing.Any) -> None:
+    def fc_x(self, arg1: float) -> None:
         ...
     @property
     def fc_y(self) -> float:
@@ -100,7 +100,7 @@ class Params:
         Coulomb friction level, y [N], >= 0
         """
     @fc_y.setter
-    def fc_y(self, arg1: typing.Any) -> None:
+    def fc_y(self, arg1: float) -> None:
         ...
     @property
     def friction(self) -> str:
@@ -108,7 +108,7 @@ class Params:
         friction law: 'none', 'viscous' or 'coulomb_viscous'
         """
     @friction.setter
-    def friction(self, arg1: typing.Any) -> None:
+    def friction(self, arg1: str) -> None:
         ...
     @property
     def g(self) -> float:
@@ -116,7 +116,7 @@ class Params:
         gravity [m/s^2], > 0
         """
     @g.setter
-    def g(self, arg1: typing.Any) -> None:
+    def g(self, arg1: float) -> None:
         ...
     @property
     def gain_x(self) -> float:
@@ -124,7 +124,7 @@ class Params:
         actuator stall force at signal 1, x [N], > 0
         """
     @gain_x.setter
-    def gain_x(self, arg1: typing.Any) -> None:
+    def gain_x(self, arg1: float) -> None:
         ...
     @property
     def gain_y(self) -> float:
@@ -132,7 +132,7 @@ class Params:
         actuator stall force at signal 1, y [N], > 0
         """
     @gain_y.setter
-    def gain_y(self, arg1: typing.Any) -> None:
+    def gain_y(self, arg1: float) -> None:
         ...
     @property
     def inertia_x(self) -> float:
@@ -140,7 +140,7 @@ class Params:
         reflected rotor inertia J / r^2, x [kg], >= 0
         """
     @inertia_x.setter
-    def inertia_x(self, arg1: typing.Any) -> None:
+    def inertia_x(self, arg1: float) -> None:
         ...
     @property
     def inertia_y(self) -> float:
@@ -148,7 +148,7 @@ class Params:
         reflected rotor inertia J / r^2, y [kg], >= 0
         """
     @inertia_y.setter
-    def inertia_y(self, arg1: typing.Any) -> None:
+    def inertia_y(self, arg1: float) -> None:
         ...
     @property
     def m_bridge(self) -> float:
@@ -156,7 +156,7 @@ class Params:
         bridge, moves along x [kg], > 0
         """
     @m_bridge.setter
-    def m_bridge(self, arg1: typing.Any) -> None:
+    def m_bridge(self, arg1: float) -> None:
         ...
     @property
     def m_cart(self) -> float:
@@ -164,7 +164,7 @@ class Params:
         cart (trolley), moves along x and y [kg], > 0
         """
     @m_cart.setter
-    def m_cart(self, arg1: typing.Any) -> None:
+    def m_cart(self, arg1: float) -> None:
         ...
     @property
     def m_load(self) -> float:
@@ -172,7 +172,7 @@ class Params:
         payload [kg], > 0
         """
     @m_load.setter
-    def m_load(self, arg1: typing.Any) -> None:
+    def m_load(self, arg1: float) -> None:
         ...
     @property
     def rope_length(self) -> float:
@@ -180,7 +180,7 @@ class Params:
         rope length [m], > 0
         """
     @rope_length.setter
-    def rope_length(self, arg1: typing.Any) -> None:
+    def rope_length(self, arg1: float) -> None:
         ...
     @property
     def rotor_fc_x(self) -> float:
@@ -188,7 +188,7 @@ class Params:
         rotor Coulomb friction, x [N], >= 0
         """
     @rotor_fc_x.setter
-    def rotor_fc_x(self, arg1: typing.Any) -> None:
+    def rotor_fc_x(self, arg1: float) -> None:
         ...
     @property
     def rotor_fc_y(self) -> float:
@@ -196,7 +196,7 @@ class Params:
         rotor Coulomb friction, y [N], >= 0
         """
     @rotor_fc_y.setter
-    def rotor_fc_y(self, arg1: typing.Any) -> None:
+    def rotor_fc_y(self, arg1: float) -> None:
         ...
     @property
     def v_eps(self) -> float:
@@ -204,7 +204,7 @@ class Params:
         Coulomb smoothing speed of tanh(v / v_eps) [m/s], > 0
         """
     @v_eps.setter
-    def v_eps(self, arg1: typing.Any) -> None:
+    def v_eps(self, arg1: float) -> None:
         ...
 class FrozenParams(Params):
     """
@@ -220,7 +220,7 @@ class FrozenParams(Params):
         controls are normalised motor signals when True (read-only)
         """
     @actuator.setter
-    def actuator(self, arg1: typing.Any) -> None:
+    def actuator(self, arg1: bool) -> None:
         ...
     @property
     def c_x(self) -> float:
@@ -228,7 +228,7 @@ class FrozenParams(Params):
         viscous friction coefficient, x [N s/m], >= 0 (read-only)
         """
     @c_x.setter
-    def c_x(self, arg1: typing.Any) -> None:
+    def c_x(self, arg1: float) -> None:
         ...
     @property
     def c_y(self) -> float:
@@ -236,7 +236,7 @@ class FrozenParams(Params):
         viscous friction coefficient, y [N s/m], >= 0 (read-only)
         """
     @c_y.setter
-    def c_y(self, arg1: typing.Any) -> None:
+    def c_y(self, arg1: float) -> None:
         ...
     @property
     def emf_x(self) -> float:
@@ -244,7 +244,7 @@ class FrozenParams(Params):
         actuator back-EMF damping, x [N s/m], >= 0 (read-only)
         """
     @emf_x.setter
-    def emf_x(self, arg1: typing.Any) -> None:
+    def emf_x(self, arg1: float) -> None:
         ...
     @property
     def emf_y(self) -> float:
@@ -252,7 +252,7 @@ class FrozenParams(Params):
         actuator back-EMF damping, y [N s/m], >= 0 (read-only)
         """
     @emf_y.setter
-    def emf_y(self, arg1: typing.Any) -> None:
+    def emf_y(self, arg1: float) -> None:
         ...
     @property
     def fc_x(self) -> float:
@@ -260,7 +260,7 @@ class FrozenParams(Params):
         Coulomb friction level, x [N], >= 0 (read-only)
         """
     @fc_x.setter
-    def fc_x(self, arg1: typing.Any) -> None:
+    def fc_x(self, arg1: float) -> None:
         ...
     @property
     def fc_y(self) -> float:
@@ -268,7 +268,7 @@ class FrozenParams(Params):
         Coulomb friction level, y [N], >= 0 (read-only)
         """
     @fc_y.setter
-    def fc_y(self, arg1: typing.Any) -> None:
+    def fc_y(self, arg1: float) -> None:
         ...
     @property
     def friction(self) -> str:
@@ -276,7 +276,7 @@ class FrozenParams(Params):
         friction law: 'none', 'viscous' or 'coulomb_viscous' (read-only)
         """
     @friction.setter
-    def friction(self, arg1: typing.Any) -> None:
+    def friction(self, arg1: str) -> None:
         ...
     @property
     def g(self) -> float:
@@ -284,7 +284,7 @@ class FrozenParams(Params):
         gravity [m/s^2], > 0 (read-only)
         """
     @g.setter
-    def g(self, arg1: typing.Any) -> None:
+    def g(self, arg1: float) -> None:
         ...
     @property
     def gain_x(self) -> float:
@@ -292,7 +292,7 @@ class FrozenParams(Params):
         actuator stall force at signal 1, x [N], > 0 (read-only)
         """
     @gain_x.setter
-    def gain_x(self, arg1: typing.Any) -> None:
+    def gain_x(self, arg1: float) -> None:
         ...
     @property
     def gain_y(self) -> float:
@@ -300,7 +300,7 @@ class FrozenParams(Params):
         actuator stall force at signal 1, y [N], > 0 (read-only)
         """
     @gain_y.setter
-    def gain_y(self, arg1: typing.Any) -> None:
+    def gain_y(self, arg1: float) -> None:
         ...
     @property
     def inertia_x(self) -> float:
@@ -308,7 +308,7 @@ class FrozenParams(Params):
         reflected rotor inertia J / r^2, x [kg], >= 0 (read-only)
         """
     @inertia_x.setter
-    def inertia_x(self, arg1: typing.Any) -> None:
+    def inertia_x(self, arg1: float) -> None:
         ...
     @property
     def inertia_y(self) -> float:
@@ -316,7 +316,7 @@ class FrozenParams(Params):
         reflected rotor inertia J / r^2, y [kg], >= 0 (read-only)
         """
     @inertia_y.setter
-    def inertia_y(self, arg1: typing.Any) -> None:
+    def inertia_y(self, arg1: float) -> None:
         ...
     @property
     def m_bridge(self) -> float:
@@ -324,7 +324,7 @@ class FrozenParams(Params):
         bridge, moves along x [kg], > 0 (read-only)
         """
     @m_bridge.setter
-    def m_bridge(self, arg1: typing.Any) -> None:
+    def m_bridge(self, arg1: float) -> None:
         ...
     @property
     def m_cart(self) -> float:
@@ -332,7 +332,7 @@ class FrozenParams(Params):
         cart (trolley), moves along x and y [kg], > 0 (read-only)
         """
     @m_cart.setter
-    def m_cart(self, arg1: typing.Any) -> None:
+    def m_cart(self, arg1: float) -> None:
         ...
     @property
     def m_load(self) -> float:
@@ -340,7 +340,7 @@ class FrozenParams(Params):
         payload [kg], > 0 (read-only)
         """
     @m_load.setter
-    def m_load(self, arg1: typing.Any) -> None:
+    def m_load(self, arg1: float) -> None:
         ...
     @property
     def rope_length(self) -> float:
@@ -348,7 +348,7 @@ class FrozenParams(Params):
         rope length [m], > 0 (read-only)
         """
     @rope_length.setter
-    def rope_length(self, arg1: typing.Any) -> None:
+    def rope_length(self, arg1: float) -> None:
         ...
     @property
     def rotor_fc_x(self) -> float:
@@ -356,7 +356,7 @@ class FrozenParams(Params):
         rotor Coulomb friction, x [N], >= 0 (read-only)
         """
     @rotor_fc_x.setter
-    def rotor_fc_x(self, arg1: typing.Any) -> None:
+    def rotor_fc_x(self, arg1: float) -> None:
         ...
     @property
     def rotor_fc_y(self) -> float:
@@ -364,7 +364,7 @@ class FrozenParams(Params):
         rotor Coulomb friction, y [N], >= 0 (read-only)
         """
     @rotor_fc_y.setter
-    def rotor_fc_y(self, arg1: typing.Any) -> None:
+    def rotor_fc_y(self, arg1: float) -> None:
         ...
     @property
     def v_eps(self) -> float:
@@ -372,7 +372,7 @@ class FrozenParams(Params):
         Coulomb smoothing speed of tanh(v / v_eps) [m/s], > 0 (read-only)
         """
     @v_eps.setter
-    def v_eps(self, arg1: typing.Any) -> None:
+    def v_eps(self, arg1: float) -> None:
         ...
 class Crane:
     """
