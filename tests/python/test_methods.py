@@ -122,3 +122,73 @@ def test_large_n_gradient_stays_inside_its_memory_limit():
     )
     assert small.stats["forward"]["recomputed_steps"] > 0
     assert np.array_equal(small.dJ_dU, full.dJ_dU) and small.J == full.J
+
+
+# ---- the discrete step -----------------------------------------------------------------
+X0 = np.array([0.1, -0.2, 0.08, -0.05, 0.3, -0.1, 0.2, 0.4])
+U0 = np.array([6.0, -4.0])
+
+
+@pytest.mark.parametrize("method", ("dop853", "dopri5"))
+def test_step_sensitivities_match_central_differences(method):
+    crane = crane3d.Crane()
+    kw = dict(method=method, rtol=1e-12, atol=1e-14)
+    xp, A, B, P = crane.step(X0, U0, 0.02, sensitivities=True, param_sensitivities=True, **kw)
+    assert xp.shape == (8,) and A.shape == (8, 8) and B.shape == (8, 2) and P.shape == (8, 16)
+    # x+ is the simulation over the same interval
+    r = crane3d.simulate(crane, X0, [0.0, 0.02], U0[None, :], **kw)
+    np.testing.assert_array_equal(xp, r.x[-1])
+    fd_A = np.column_stack(
+        [
+            (crane.step(X0 + e, U0, 0.02, **kw) - crane.step(X0 - e, U0, 0.02, **kw)) / 2e-6
+            for e in 1e-6 * np.eye(8)
+        ]
+    )
+    fd_B = np.column_stack(
+        [
+            (crane.step(X0, U0 + e, 0.02, **kw) - crane.step(X0, U0 - e, 0.02, **kw)) / 2e-4
+            for e in 1e-4 * np.eye(2)
+        ]
+    )
+    base = crane.params.to_dict()
+    h = 1e-6 * base["m_load"]
+    cp, cm = (
+        crane3d.Crane(**{**base, "m_load": base["m_load"] + h}),
+        crane3d.Crane(**{**base, "m_load": base["m_load"] - h}),
+    )
+    fd_P = (cp.step(X0, U0, 0.02, **kw) - cm.step(X0, U0, 0.02, **kw)) / (2 * h)
+    scale = np.abs(fd_A).max()
+    assert np.abs(A - fd_A).max() < 1e-5 * scale
+    assert np.abs(B - fd_B).max() < 1e-5 * np.abs(fd_B).max()
+    j = crane3d.Crane.param_names.index("m_load")
+    assert np.abs(P[:, j] - fd_P).max() < 1e-5 * np.abs(fd_P).max()
+
+
+def test_step_batch_equals_rows_and_handles_errors():
+    crane = crane3d.Crane()
+    rng = np.random.default_rng(3)
+    X = X0 + 0.05 * rng.standard_normal((70, 8))
+    U = U0 + rng.standard_normal((70, 2))
+    xp, A, B = crane.step(X, U, 0.05, sensitivities=True)
+    for i in (0, 33, 69):
+        xi, Ai, Bi = crane.step(X[i], U[i], 0.05, sensitivities=True)
+        np.testing.assert_array_equal(xp[i], xi)
+        np.testing.assert_array_equal(A[i], Ai)
+        np.testing.assert_array_equal(B[i], Bi)
+    np.testing.assert_array_equal(crane.step(X, U0, 0.05)[5], crane.step(X[5], U0, 0.05))
+    bad = X.copy()
+    bad[41, 2] = 2.0
+    with pytest.raises(crane3d.DomainError) as e:
+        crane.step(bad, U, 0.05)
+    assert e.value.row == 41
+    with pytest.raises(ValueError, match="dt"):
+        crane.step(X0, U0, 0.0)
+    with pytest.raises(ValueError, match="u has 3 rows"):
+        crane.step(X, np.zeros((3, 2)), 0.05)
+    with pytest.raises(ValueError, match="dop853"):
+        crane.step(X0, U0, 0.05, sensitivities=True, method="bdf")
+    np.testing.assert_allclose(
+        crane.step(X0, U0, 0.05, method="bdf", rtol=1e-12, atol=1e-14),
+        crane.step(X0, U0, 0.05, rtol=1e-12, atol=1e-14),
+        atol=1e-9,
+    )

@@ -110,6 +110,21 @@ struct SolverStats {
   }
 };
 
+// Every counter of SolverStats by name, for bindings and reports: f(name, value).
+template <class F>
+void forEachStat(const SolverStats& s, F&& f) {
+  f("steps", s.steps);
+  f("rhs_evals", s.rhs_evals);
+  f("jac_evals", s.jac_evals);
+  f("lin_setups", s.lin_setups);
+  f("err_test_fails", s.err_test_fails);
+  f("nonlin_iters", s.nonlin_iters);
+  f("nonlin_conv_fails", s.nonlin_conv_fails);
+  f("restarts", s.restarts);
+  f("stiff_steps", s.stiff_steps);
+  f("recomputed_steps", s.recomputed_steps);
+}
+
 class SolverError : public std::runtime_error {
  public:
   SolverError(int flag, std::string flag_name, double t, std::string solver_message)

@@ -1,0 +1,190 @@
+// crane3d._core: the integration layer (include/crane3d/integrate.hpp, every back end):
+// solver options, the quadratic cost, simulate, evaluate_cost, cost_gradient, step,
+// transfer_scenario.
+#include "common.hpp"
+
+namespace bind {
+
+namespace {
+
+py::dict statsDict(const SolverStats& s) {
+  py::dict d;
+  forEachStat(s, [&](const char* name, long v) { d[name] = v; });
+  return d;
+}
+
+using Grid = Eigen::Ref<const Eigen::VectorXd>;
+using Controls = Eigen::Ref<const RowMatrixX2>;
+
+}  // namespace
+
+void exposeIntegration(py::module_& m) {
+  py::class_<SolverOptions>(m, "SolverOptions")
+      .def(py::init<>())
+      .def_property(
+          "method", [](const SolverOptions& o) { return methodName(o.method); },
+          [](SolverOptions& o, const std::string& s) { o.method = methodFromName(s); },
+          "'bdf', 'adams' (CVODES) or 'dop853', 'dopri5' (explicit Runge-Kutta)")
+      .def_readwrite("rtol", &SolverOptions::rtol)
+      .def_readwrite("atol", &SolverOptions::atol)
+      .def_readwrite("atol_state", &SolverOptions::atol_state)
+      .def_readwrite("max_steps", &SolverOptions::max_steps)
+      .def_readwrite("carry_step", &SolverOptions::carry_step)
+      .def_readwrite("h_init", &SolverOptions::h_init)
+      .def_readwrite("h_max", &SolverOptions::h_max)
+      .def_readwrite("restart_factor", &SolverOptions::restart_factor)
+      .def_readwrite("horizontal_margin", &SolverOptions::horizontal_margin)
+      .def_readwrite("memory_limit", &SolverOptions::memory_limit)
+      .def_readwrite("checkpoint_steps", &SolverOptions::checkpoint_steps)
+      .def_readwrite("param_gradient", &SolverOptions::param_gradient)
+      .def_readwrite("fixed_kernels", &SolverOptions::fixed_kernels);
+
+  py::class_<QuadraticCost>(m, "QuadraticCost", R"doc(
+g = (x - r_k)^T Q (x - r_k) + u^T R u, phi = (x - r_f)^T Qf (x - r_f). x_ref: one state
+(8,), one per interval (N, 8) or per interval plus the terminal one (N + 1, 8).)doc")
+      .def(py::init([](const QuadraticCost::Matrix8& Q, const QuadraticCost::Matrix2& R,
+                       const QuadraticCost::Matrix8& Qf,
+                       const RowMatrixX8& x_ref) { return QuadraticCost(Q, R, Qf, x_ref); }),
+           py::arg("Q"), py::arg("R"), py::arg("Qf"), py::arg("x_ref"))
+      .def_property_readonly("Q", &QuadraticCost::Q)
+      .def_property_readonly("R", &QuadraticCost::R)
+      .def_property_readonly("Qf", &QuadraticCost::Qf)
+      .def_property_readonly("x_ref", &QuadraticCost::xRef)
+      .def(py::pickle(
+          [](const QuadraticCost& c) { return py::make_tuple(c.Q(), c.R(), c.Qf(), c.xRef()); },
+          [](const py::tuple& t) {
+            return QuadraticCost(t[0].cast<QuadraticCost::Matrix8>(),
+                                 t[1].cast<QuadraticCost::Matrix2>(),
+                                 t[2].cast<QuadraticCost::Matrix8>(), t[3].cast<RowMatrixX8>());
+          }));
+
+  m.def(
+      "simulate",
+      [](const Crane& c, const State& x0, const Grid& t, const Controls& U,
+         const Eigen::VectorXd& t_eval, const SolverOptions& o) {
+        Trajectory tr;
+        {
+          py::gil_scoped_release release;
+          tr = crane3d::simulate(c.model(), x0, t, U, o, t_eval);
+        }
+        return py::make_tuple(tr.x, tr.x_eval, statsDict(tr.stats));
+      },
+      py::arg("crane"), py::arg("x0"), py::arg("t_grid"), py::arg("U"), py::arg("t_eval"),
+      py::arg("options"));
+  m.def(
+      "evaluate_cost",
+      [](const Crane& c, const State& x0, const Grid& t, const Controls& U,
+         const QuadraticCost& cost, const SolverOptions& o) {
+        CostResult r;
+        {
+          py::gil_scoped_release release;
+          r = crane3d::evaluateCost(c.model(), x0, t, U, cost, o);
+        }
+        return py::make_tuple(r.J, r.x, statsDict(r.stats));
+      },
+      py::arg("crane"), py::arg("x0"), py::arg("t_grid"), py::arg("U"), py::arg("cost"),
+      py::arg("options"));
+  m.def(
+      "cost_gradient",
+      [](const Crane& c, const State& x0, const Grid& t, const Controls& U,
+         const QuadraticCost& cost, const SolverOptions& o) {
+        CostGradient g;
+        {
+          py::gil_scoped_release release;
+          g = crane3d::costGradient(c.model(), x0, t, U, cost, o);
+        }
+        return py::make_tuple(g.J, g.dJ_dU, g.dJ_dx0, g.dJ_dp, g.x, statsDict(g.forward),
+                              statsDict(g.backward));
+      },
+      py::arg("crane"), py::arg("x0"), py::arg("t_grid"), py::arg("U"), py::arg("cost"),
+      py::arg("options"));
+  m.def(
+      "transfer_scenario",
+      [](int N, double T) {
+        const Scenario s = transferScenario(N, T);
+        return py::make_tuple(s.params, s.x0, s.t_grid, s.U, s.cost, s.options);
+      },
+      py::arg("N") = 100, py::arg("T") = 5.0);
+
+  // Crane.step: the discrete-time model, one row (8,) or a batch (N, 8).
+  auto crane_cls = py::reinterpret_borrow<py::class_<Crane>>(m.attr("Crane"));
+  crane_cls.def(
+      "step",
+      [](const Crane& c, ArrayLike x, ArrayLike u, double dt, bool sensitivities,
+         bool param_sensitivities, const std::string& method, double rtol, double atol,
+         long max_steps) -> py::object {
+        SolverOptions o;
+        o.method = methodFromName(method);
+        o.rtol = rtol;
+        o.atol = atol;
+        o.max_steps = max_steps;
+        detail::validateOptions(o);
+        const auto which = param_sensitivities ? erk::StepSensitivity::all
+                           : sensitivities     ? erk::StepSensitivity::state_control
+                                               : erk::StepSensitivity::none;
+        if (which != erk::StepSensitivity::none && !isExplicit(o.method))
+          throw py::value_error("step sensitivities need method 'dop853' or 'dopri5', not '" +
+                                method + "'");
+        const Rows xr = rows(x, kNx, "x"), ur = rows(u, kNu, "u");
+        matchRows(xr, ur, "x", "u");
+        const bool single = xr.single, u_single = ur.single;
+        const py::ssize_t n = xr.n;
+        auto shape = [&](std::vector<py::ssize_t> tail) {
+          if (!single) tail.insert(tail.begin(), n);
+          return py::array_t<double>(tail);
+        };
+        py::array_t<double> xp = shape({kNx});
+        py::array_t<double> A, B, P;
+        if (which != erk::StepSensitivity::none) {
+          A = shape({kNx, kNx});
+          B = shape({kNx, kNu});
+        }
+        if (which == erk::StepSensitivity::all) P = shape({kNx, kNp});
+        const double* X = xr.data;
+        const double* Uu = ur.data;
+        double* out_x = xp.mutable_data();
+        const bool sens = which != erk::StepSensitivity::none;
+        double* out_a = sens ? A.mutable_data() : nullptr;
+        double* out_b = sens ? B.mutable_data() : nullptr;
+        double* out_p = which == erk::StepSensitivity::all ? P.mutable_data() : nullptr;
+        {
+          py::gil_scoped_release release;
+          // a step is microseconds of work: threads pay from a few dozen rows
+          batch::parallelFor(n, 32, [&](std::ptrdiff_t i) {
+            const State xi = Eigen::Map<const State>(X + kNx * i);
+            const Control ui = Eigen::Map<const Control>(Uu + (u_single ? 0 : kNu * i));
+            erk::StepResult r;
+            try {
+              r = crane3d::step(c.model(), xi, ui, dt, o, which);
+            } catch (const IntegrationDomainError&) {
+              throw;
+            } catch (const DomainError& e) {
+              throw BatchDomainError{e.status(), single ? -1 : static_cast<long>(i)};
+            }
+            Eigen::Map<State>(out_x + kNx * i) = r.x;
+            using RM8 = Eigen::Matrix<double, kNx, kNx, Eigen::RowMajor>;
+            using RM2 = Eigen::Matrix<double, kNx, kNu, Eigen::RowMajor>;
+            using RMP = Eigen::Matrix<double, kNx, kNp, Eigen::RowMajor>;
+            if (out_a) Eigen::Map<RM8>(out_a + kNx * kNx * i) = r.dx_dx;
+            if (out_b) Eigen::Map<RM2>(out_b + kNx * kNu * i) = r.dx_du;
+            if (out_p) Eigen::Map<RMP>(out_p + kNx * kNp * i) = r.dx_dp;
+          });
+        }
+        if (which == erk::StepSensitivity::none) return std::move(xp);
+        if (which == erk::StepSensitivity::state_control) return py::make_tuple(xp, A, B);
+        return py::make_tuple(xp, A, B, P);
+      },
+      py::arg("x"), py::arg("u"), py::arg("dt"), py::kw_only(), py::arg("sensitivities") = false,
+      py::arg("param_sensitivities") = false, py::arg("method") = "dop853", py::arg("rtol") = 1e-8,
+      py::arg("atol") = 1e-10, py::arg("max_steps") = 100000,
+      R"doc(The discrete-time model x+ = Phi(x, u, dt): u held over dt from x.
+
+x (8,) with u (2,), or a batch x (N, 8) with u (N, 2) or (2,) (rows on several threads,
+the GIL released). Returns x+, or with sensitivities=True the tuple (x+, dx+/dx, dx+/du)
+((8, 8) and (8, 2), with a leading N for a batch), and with param_sensitivities=True also
+dx+/dp (columns Crane.param_names). The sensitivities are the forward mode of the
+explicit Runge-Kutta method (exact for the computed x+), so they need method 'dop853' or
+'dopri5'; 'bdf' and 'adams' give x+ only.)doc");
+}
+
+}  // namespace bind
