@@ -13,6 +13,10 @@ option(CRANE3D_BUILD_BENCH "Build the Google Benchmark suite" ${CRANE3D_TOP_LEVE
 option(CRANE3D_BUILD_APPS "Build the programs under src/" ${CRANE3D_TOP_LEVEL})
 option(CRANE3D_WITH_CVODES "Build and install the CVODES integration layer (crane3d::cvodes)" ON)
 option(CRANE3D_BUILD_PYTHON "Build the Python module crane3d._core (pip install . sets it)" OFF)
+# .ci/sanitize.sh turns these on in a build directory of its own; never in the Release build
+# that valgrind checks (ASan and valgrind cannot share a binary).
+option(CRANE3D_SANITIZE "Build this project's targets with AddressSanitizer and UBSan" OFF)
+option(CRANE3D_BUILD_FUZZ "Build the fuzz target tests/fuzz (always sanitized; needs CVODES)" OFF)
 # A wheel carries the Python package only, not the C++ headers and CMake files.
 if(SKBUILD)
   set(_crane3d_install_default OFF)
@@ -50,6 +54,17 @@ if(CRANE3D_WITH_CVODES)
     SUNDIALS::cvodes SUNDIALS::nvecserial SUNDIALS::sunmatrixdense SUNDIALS::sunlinsoldense)
 endif()
 
+if(CRANE3D_SANITIZE)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+    message(FATAL_ERROR "CRANE3D_SANITIZE needs GCC or Clang")
+  endif()
+  # float-cast-overflow: part of -fsanitize=undefined in Clang but not in GCC.
+  set(CRANE3D_SANITIZER_FLAGS -fsanitize=address,undefined,float-cast-overflow
+    -fno-sanitize-recover=undefined,float-cast-overflow -fno-omit-frame-pointer)
+  add_compile_options(${CRANE3D_SANITIZER_FLAGS})
+  add_link_options(${CRANE3D_SANITIZER_FLAGS})
+endif()
+
 # Warnings for this project's own targets (not imposed on consumers).
 add_library(crane3d_warnings INTERFACE)
 target_compile_options(crane3d_warnings INTERFACE
@@ -81,6 +96,13 @@ endif()
 if(CRANE3D_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+if(CRANE3D_BUILD_FUZZ)
+  if(NOT CRANE3D_WITH_CVODES)
+    message(FATAL_ERROR "CRANE3D_BUILD_FUZZ needs CRANE3D_WITH_CVODES")
+  endif()
+  enable_testing()
+  add_subdirectory(tests/fuzz)
 endif()
 if(CRANE3D_BUILD_BENCH)
   add_subdirectory(bench)

@@ -1,6 +1,7 @@
 // Sensor angles (4)-(5) and the payload position (10): relations checked directly,
 // Jacobians against AD.
 #include <catch2/catch.hpp>
+#include <limits>
 
 #include "support.hpp"
 
@@ -53,4 +54,48 @@ TEST_CASE("The payload hangs one rope length below and beside the cart") {
     for (int i = 0; i < 3; ++i) Jad.row(i) = pa[i].derivatives().transpose();
     CHECK(relErr(J, Jad) < 1e-12);
   }
+}
+
+// Found by tests/fuzz: inputs at the edge of what the checks accept.
+TEST_CASE("Sensors and payload position stay finite at the edge of the domain") {
+  // ss rounds to just below 1 while sin(ax) / cos(ay) rounds to just above 1 in magnitude
+  const double ax = -0.19332181281233632, ay = 1.3774745139825604;
+  Eigen::Matrix2d J;
+  const Eigen::Vector2d beta = crane3d::sensorFromState(ax, ay, &J);
+  CHECK(beta.allFinite());
+  CHECK(J.allFinite());
+  CHECK(std::abs(beta[0]) <= 1.5707963267948966);
+
+  Eigen::Matrix<double, 3, 8> Jp;
+  crane3d::State x = crane3d::State::Zero();
+  x[0] = std::nan("");
+  CHECK_THROWS_AS(crane3d::payloadPosition(x, 0.5, &Jp), crane3d::DomainError);
+  x[0] = 0.0;
+  x[1] = std::numeric_limits<double>::infinity();
+  CHECK_THROWS_AS(crane3d::payloadPosition(x, 0.5, &Jp), crane3d::DomainError);
+  x[1] = 1.7e308;
+  x[3] = 1.5;  // l sin(a_y) added to a cart position near DBL_MAX overflows
+  CHECK_THROWS_AS(crane3d::payloadPosition(x, 1e308, &Jp), crane3d::DomainError);
+  x[1] = 0.0;
+  x[2] = ax;
+  x[3] = ay;  // l / cos(a) overflows for an absurd rope length at the edge
+  CHECK_THROWS_AS(crane3d::payloadPosition(x, 1e305, &Jp), crane3d::DomainError);
+  CHECK(crane3d::payloadPosition(x, 0.5, &Jp).allFinite());
+  CHECK(Jp.allFinite());
+}
+
+TEST_CASE("tryCalcDiffParams reports an overflowing dF/dp that tryCalc cannot see") {
+  crane3d::Params p;
+  p.rope_length = 1e-300;
+  const CraneModel model(p);
+  crane3d::State x = crane3d::State::Zero();
+  x[2] = 0.3;
+  const Vec2 u(1.0, -1.0);
+  CraneData d;
+  REQUIRE(model.tryCalc(d, x, u));
+  const crane3d::DomainStatus st = model.tryCalcDiffParams(d, x, u);
+  CHECK(st.condition == crane3d::DomainCondition::non_finite_result);
+  const CraneModel lab;
+  CHECK(lab.tryCalcDiffParams(d, x, u));
+  CHECK(d.df_dp.allFinite());
 }

@@ -478,6 +478,22 @@ class CraneModelTpl {
     return st;
   }
 
+  // calc() + calcDiffParams() behind the domain checks, with dF/dp checked finite: for
+  // extreme but valid parameters (a rope of 1e-300 m) or near N2 = 0 the derivative of a
+  // finite F can overflow, so a successful tryCalc does not make calcDiffParams finite.
+  template <class DX, class DU>
+  DomainStatus tryCalcDiffParams(Data& d, const Eigen::MatrixBase<DX>& x,
+                                 const Eigen::MatrixBase<DU>& u) const noexcept {
+    DomainStatus st = tryCalc(d, x, u);
+    if (!st) return st;
+    calcDiffParams(d, x, u);
+    for (int i = 0; i < kNx; ++i)
+      for (int j = 0; j < kNp; ++j)
+        if (!std::isfinite(valueOf(d.df_dp(i, j))))
+          return fail(DomainCondition::non_finite_result, i * kNp + j, 0);
+    return st;
+  }
+
   // Throwing forms: DomainError carries the DomainStatus.
   template <class DX, class DU>
   void calcChecked(Data& d, const Eigen::MatrixBase<DX>& x, const Eigen::MatrixBase<DU>& u) const {

@@ -29,6 +29,21 @@ inline DomainStatus anglesStatus(double ax, double ay, double ss) {
   }
   return st;
 }
+
+inline DomainStatus nonFinite(int i, double v) {
+  DomainStatus st;
+  st.condition = DomainCondition::non_finite_state;
+  st.values = {{static_cast<double>(i), v}};
+  return st;
+}
+
+// An output entry overflowed (the index counts the outputs in order).
+inline DomainStatus overflow(int i, double v) {
+  DomainStatus st;
+  st.condition = DomainCondition::non_finite_result;
+  st.values = {{static_cast<double>(i), v}};
+  return st;
+}
 }  // namespace detail
 
 // (a_x, a_y) -> (b_x, b_y). J_beta_alpha, if given, receives d(b)/d(a).
@@ -45,7 +60,12 @@ Eigen::Matrix<Scalar, 2, 1> sensorFromState(const Scalar& ax, const Scalar& ay,
   const DomainStatus st = detail::anglesStatus(valueOf(ax), valueOf(ay), valueOf(ss));
   if (!st) throw DomainError(st);
   Eigen::Matrix<Scalar, 2, 1> beta;
-  beta << asin(s3 / c4), ay;
+  // |s3| < c4 holds exactly inside the domain, but next to its edge the rounded quotient
+  // can exceed 1 (ss = 1 - 1e-16 passes the check) and asin would return NaN.
+  Scalar r = s3 / c4;
+  if (r > Scalar(1)) r = Scalar(1);
+  if (r < Scalar(-1)) r = Scalar(-1);
+  beta << asin(r), ay;
   if (J_beta_alpha) {
     // cos b_x = sqrt(c4^2 - s3^2) / c4 = T / c4 with T = cos(a)
     const Scalar T = sqrt(Scalar(1) - ss);
@@ -78,7 +98,8 @@ Eigen::Matrix<Scalar, 2, 1> stateFromSensor(const Scalar& bx, const Scalar& by,
 }
 
 // World position of the payload for state x and rope length l. J_pos_x, if given,
-// receives d(position)/dx (3 x 8). Throws DomainError outside the domain.
+// receives d(position)/dx (3 x 8). Throws DomainError outside the domain, for a non-finite
+// cart position, and when an output overflows (an absurd l).
 template <typename Scalar, class DX>
 Eigen::Matrix<Scalar, 3, 1> payloadPosition(const Eigen::MatrixBase<DX>& x, const Scalar& l,
                                             Eigen::Matrix<Scalar, 3, kNx>* J_pos_x = nullptr) {
@@ -90,9 +111,13 @@ Eigen::Matrix<Scalar, 3, 1> payloadPosition(const Eigen::MatrixBase<DX>& x, cons
   const Scalar ss = s3 * s3 + s4 * s4;
   const DomainStatus st = detail::anglesStatus(valueOf(x[2]), valueOf(x[3]), valueOf(ss));
   if (!st) throw DomainError(st);
+  for (int i = 0; i < 2; ++i)
+    if (!std::isfinite(valueOf(x[i]))) throw DomainError(detail::nonFinite(i, valueOf(x[i])));
   const Scalar T = sqrt(Scalar(1) - ss);
   Eigen::Matrix<Scalar, 3, 1> pos;
   pos << x[0] + l * s3, x[1] + l * s4, -l * T;
+  for (int i = 0; i < 3; ++i)
+    if (!std::isfinite(valueOf(pos[i]))) throw DomainError(detail::overflow(i, valueOf(pos[i])));
   if (J_pos_x) {
     J_pos_x->setZero();
     (*J_pos_x)(0, 0) = Scalar(1);
@@ -101,6 +126,10 @@ Eigen::Matrix<Scalar, 3, 1> payloadPosition(const Eigen::MatrixBase<DX>& x, cons
     (*J_pos_x)(1, 3) = l * c4;
     (*J_pos_x)(2, 2) = l * s3 * c3 / T;
     (*J_pos_x)(2, 3) = l * s4 * c4 / T;
+    // l / T overflows for an absurd rope length right at the rope-horizontal boundary
+    for (int j = 2; j < 4; ++j)
+      if (!std::isfinite(valueOf((*J_pos_x)(2, j))))
+        throw DomainError(detail::overflow(3 + j, valueOf((*J_pos_x)(2, j))));
   }
   return pos;
 }
