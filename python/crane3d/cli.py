@@ -1,10 +1,20 @@
-"""crane3d command line: simulate the crane and write its trajectory and a plot."""
+"""crane3d command line: simulate the crane and write its trajectory and a plot.
+
+Every input is checked before anything is computed; a user error is one line on stderr
+(``crane3d: error: ...``) with exit code 2, a failure during the run (solver, domain)
+exit code 1. Outputs are written to temporary files next to their destination and moved
+into place only when the whole run has succeeded.
+"""
 
 from __future__ import annotations
 
 import argparse
+import difflib
 import json
+import math
+import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -12,120 +22,446 @@ import numpy as np
 
 from . import _core
 from .errors import DomainError, ParameterError, SolverError
-from .integrate import QuadraticCost, simulate, transfer_scenario
+
+# Bounds that keep a mistyped number from exhausting memory or running for hours; far
+# beyond anything the lab crane needs.
+MAX_N = 100_000
+MAX_SAMPLES = 1_000_000
+MAX_T = 1.0e5
+MAX_TRANSFER_N = 10_000
+MAX_TRANSFER_T = 1.0e3
+MAX_SETTLE = 1.0e3
+
+CONFIG_KEYS = ("params", "x0", "T", "N", "U", "t_grid", "method", "rtol", "atol", "x_ref")
+METHODS = ("bdf", "adams")
+FRICTIONS = ("none", "viscous", "coulomb_viscous")
 
 
-def _load_config(path: Path) -> dict:
-    text = path.read_text()
-    if path.suffix.lower() == ".json":
-        return json.loads(text)
+class UsageError(Exception):
+    """Bad input: exit code 2."""
+
+
+class RunError(Exception):
+    """The run failed after its input was accepted: exit code 1."""
+
+
+def _version() -> str:
+    from . import __version__
+
+    return __version__
+
+
+# ---- scalar checks ------------------------------------------------------------------------
+def _is_real(v) -> bool:
+    # bool is an int subclass, but true/false for a number is always a typo.
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _real(name: str, v, lo: float | None = None, hi: float | None = None, open_lo=True):
+    if not _is_real(v):
+        raise UsageError(f"{name} must be a number, got {_show(v)}")
+    x = float(v)
+    if not math.isfinite(x):
+        raise UsageError(f"{name} must be finite, got {_show(v)}")
+    if lo is not None and (x <= lo if open_lo else x < lo):
+        raise UsageError(f"{name} must be {'>' if open_lo else '>='} {lo:g}, got {x:g}")
+    if hi is not None and x > hi:
+        raise UsageError(f"{name} must be <= {hi:g}, got {x:g}")
+    return x
+
+
+def _integer(name: str, v, lo: int, hi: int) -> int:
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise UsageError(f"{name} must be an integer, got {_show(v)}")
+    if not lo <= v <= hi:
+        raise UsageError(f"{name} must be between {lo} and {hi}, got {v}")
+    return int(v)
+
+
+def _show(v) -> str:
+    if isinstance(v, float):
+        s = f"{v:g}"
+    elif isinstance(v, str) or not _jsonable(v):
+        s = repr(v)
+    else:
+        s = json.dumps(v)
+    return s if len(s) <= 60 else s[:57] + "..."
+
+
+def _jsonable(v) -> bool:
     try:
-        import tomllib
-    except ModuleNotFoundError:  # Python < 3.11
-        try:
-            import tomli as tomllib
-        except ModuleNotFoundError as e:
-            raise SystemExit("reading TOML needs Python >= 3.11 or the 'tomli' package") from e
-    return tomllib.loads(text)
+        json.dumps(v)
+        return True
+    except (TypeError, ValueError, RecursionError):
+        return False
+
+
+def _array(name: str, v, shape_msg: str, ndim: int, width: int | None = None) -> np.ndarray:
+    """A finite float array of ndim dimensions (rows of `width` when ndim == 2)."""
+    if not isinstance(v, list):
+        raise UsageError(f"{name} must be {shape_msg}, got {_show(v)}")
+    rows = v if ndim == 2 else [v]
+    for row in rows:
+        if not isinstance(row, list) or (width is not None and len(row) != width):
+            raise UsageError(f"{name} must be {shape_msg}, got {_show(v)}")
+        for e in row:
+            if not _is_real(e):
+                raise UsageError(f"{name} must hold numbers only, got {_show(e)}")
+            if not math.isfinite(float(e)):
+                raise UsageError(f"{name} must be finite, got {_show(e)}")
+    return np.asarray(v, dtype=float)
+
+
+def _unknown(kind: str, key, known) -> UsageError:
+    hint = difflib.get_close_matches(str(key), known, n=1)
+    more = f" (did you mean '{hint[0]}'?)" if hint else f"; known: {', '.join(known)}"
+    return UsageError(f"unknown {kind} {_show(key)}{more}")
+
+
+# ---- crane parameters ---------------------------------------------------------------------
+def _param_names() -> tuple:
+    return tuple(_core.Params().to_dict())
+
+
+def _check_param(name: str, v, where: str):
+    names = _param_names()
+    if name not in names:
+        raise _unknown(f"crane parameter{where}", name, names)
+    if name == "friction":
+        if v not in FRICTIONS:
+            raise UsageError(f"friction must be one of {', '.join(FRICTIONS)}; got {_show(v)}")
+        return v
+    if name == "actuator":
+        if not isinstance(v, bool):
+            raise UsageError(f"actuator must be true or false, got {_show(v)}")
+        return v
+    return _real(name, v)
 
 
 def _parse_set(items) -> dict:
     out = {}
     for item in items or []:
         name, sep, value = item.partition("=")
-        if not sep:
-            raise SystemExit(f"--set expects name=value, got '{item}'")
-        v = value.strip()
-        if v.lower() in ("true", "false"):
-            out[name.strip()] = v.lower() == "true"
+        name, v = name.strip(), value.strip()
+        if not sep or not name:
+            raise UsageError(f"--set expects NAME=VALUE, got '{item}'")
+        if name == "actuator":
+            if v.lower() not in ("true", "false"):
+                raise UsageError(f"--set actuator must be true or false, got '{v}'")
+            parsed = v.lower() == "true"
+        elif name == "friction":
+            parsed = v
         else:
             try:
-                out[name.strip()] = float(v)
+                parsed = float(v)
             except ValueError:
-                out[name.strip()] = v
-        continue
+                parsed = v  # _check_param says why (or that the name is unknown)
+        out[name] = _check_param(name, parsed, " in --set")
     return out
 
 
+def _make_crane(params: dict):
+    try:
+        return _core.Crane(**params)
+    except ParameterError as e:
+        raise UsageError(str(e)) from None
+
+
+# ---- the config file ----------------------------------------------------------------------
+def _load_config(path_text: str) -> dict:
+    path = Path(path_text)
+    suffix = path.suffix.lower()
+    if suffix not in (".toml", ".json"):
+        raise UsageError(f"config '{path}' must be a .toml or .json file")
+    if not path.exists():
+        raise UsageError(f"config '{path}' does not exist")
+    if path.is_dir():
+        raise UsageError(f"config '{path}' is a directory, not a file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise UsageError(f"cannot read config '{path}': {_oneline(e)}") from None
+    try:
+        if suffix == ".json":
+            cfg = json.loads(text, parse_constant=_reject_constant)
+        else:
+            cfg = _toml().loads(text)
+    except RecursionError:
+        raise UsageError(f"config '{path}' is nested too deeply") from None
+    except ValueError as e:  # JSONDecodeError and TOMLDecodeError are ValueErrors
+        raise UsageError(
+            f"config '{path}' is not valid {suffix[1:].upper()}: {_oneline(e)}"
+        ) from None
+    if not isinstance(cfg, dict):
+        raise UsageError(f"config '{path}' must be a table of settings, got a {type(cfg).__name__}")
+    for key in cfg:
+        if key not in CONFIG_KEYS:
+            raise _unknown("config key", key, CONFIG_KEYS)
+    return cfg
+
+
+def _reject_constant(name: str):
+    raise ValueError(f"{name} is not a number JSON allows")
+
+
+def _toml():
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python < 3.11
+        try:
+            import tomli as tomllib
+        except ModuleNotFoundError:
+            raise UsageError("reading TOML needs Python >= 3.11 or the 'tomli' package") from None
+    return tomllib
+
+
+def _oneline(e: BaseException) -> str:
+    return " ".join(str(e).split())
+
+
+# ---- the simulate problem -----------------------------------------------------------------
 def _build_problem(args) -> dict:
-    """The lab 'transfer' scenario, changed by a config file, then by flags."""
-    cfg = _load_config(Path(args.config)) if args.config else {}
-    T = float(args.T if args.T is not None else cfg.get("T", 5.0))
-    N = int(args.N if args.N is not None else cfg.get("N", 100))
+    """The lab 'transfer' scenario, changed by a config file, then by flags; every value
+    checked, and T, N, U and t_grid consistent with each other."""
+    from .integrate import QuadraticCost, transfer_scenario
+
+    cfg = _load_config(args.config) if args.config else {}
+
+    cfg_params = cfg.get("params", {})
+    if not isinstance(cfg_params, dict):
+        raise UsageError(f"params in the config must be a table, got {_show(cfg_params)}")
+    params = {k: _check_param(k, v, " in the config") for k, v in cfg_params.items()}
+    params.update(_parse_set(args.set))
+
+    T = args.T if args.T is not None else cfg.get("T")
+    T_from = "--T" if args.T is not None else "T"
+    if T is not None:
+        T = _real(T_from, T, lo=0.0, hi=MAX_T)
+    N = args.N if args.N is not None else cfg.get("N")
+    N_from = "--N" if args.N is not None else "N"
+    if N is not None:
+        N = _integer(N_from, N, 1, MAX_N)
+
+    U = None
+    if "U" in cfg:
+        U = _array("U", cfg["U"], "a list of rows [u_x, u_y]", 2, width=2)
+        if len(U) == 0 or len(U) > MAX_N:
+            raise UsageError(f"U must have between 1 and {MAX_N} rows, got {len(U)}")
+        if N is not None and len(U) != N:
+            raise UsageError(f"U has {len(U)} rows but {N_from} = {N}")
+        N = len(U)
+
+    t_grid = None
+    if "t_grid" in cfg:
+        t_grid = _array("t_grid", cfg["t_grid"], "a list of N + 1 times", 1)
+        if not 2 <= len(t_grid) <= MAX_N + 1:
+            raise UsageError(f"t_grid must have between 2 and {MAX_N + 1} times, got {len(t_grid)}")
+        if np.any(np.diff(t_grid) <= 0):
+            raise UsageError("t_grid must be strictly increasing")
+        if N is not None and len(t_grid) != N + 1:
+            raise UsageError(f"t_grid has {len(t_grid)} times but N = {N} needs {N + 1}")
+        N = len(t_grid) - 1
+        span = float(t_grid[-1] - t_grid[0])
+        if T is not None and not math.isclose(T, span, rel_tol=1e-9, abs_tol=1e-12):
+            raise UsageError(f"{T_from} = {T:g} s but t_grid spans {span:g} s")
+        if span > MAX_T:
+            raise UsageError(f"t_grid must span at most {MAX_T:g} s, got {span:g}")
+
+    N = 100 if N is None else N
+    T = (5.0 if t_grid is None else float(t_grid[-1] - t_grid[0])) if T is None else T
     sc = transfer_scenario(N, T)
-    params = {**sc.params.to_dict(), **cfg.get("params", {}), **_parse_set(args.set)}
-    x0 = np.asarray(cfg.get("x0", sc.x0), dtype=float)
-    U = np.asarray(cfg["U"], dtype=float) if "U" in cfg else sc.U
-    if U.shape != (N, 2):
-        raise SystemExit(f"U in the config must have shape ({N}, 2), got {U.shape}")
-    t_grid = np.asarray(cfg["t_grid"], dtype=float) if "t_grid" in cfg else sc.t_grid
+    if t_grid is None:
+        t_grid = sc.t_grid
+
+    if params.get("actuator") and U is None:
+        raise UsageError(
+            "with actuator=true the controls are normalised motor signals (about -1..1), but "
+            "the default scenario's controls are forces in newtons: give U in a config file"
+        )
+    crane = _make_crane({**sc.params.to_dict(), **params})
+
+    x0 = sc.x0
+    if "x0" in cfg:
+        x0 = _array("x0", cfg["x0"], "a list of 8 numbers", 1)
+        if x0.shape != (8,):
+            raise UsageError(f"x0 must have 8 entries, got {x0.size}")
+        try:
+            crane.rhs(x0, np.zeros(2))
+        except DomainError as e:
+            raise UsageError(f"x0 is outside the model's domain: {_oneline(e)}") from None
+
+    cost = sc.cost
+    if "x_ref" in cfg:
+        ref = _array(
+            "x_ref", cfg["x_ref"], "8 numbers or rows of 8", 2 if _nested(cfg["x_ref"]) else 1
+        )
+        ref = ref.reshape(-1, 8) if ref.ndim == 1 and ref.size == 8 else ref
+        if ref.ndim != 2 or ref.shape[1] != 8 or len(ref) not in (1, N, N + 1):
+            raise UsageError(f"x_ref must be 8 numbers, or {N} or {N + 1} rows of 8")
+        cost = QuadraticCost(sc.cost.Q, sc.cost.R, sc.cost.Qf, ref)
+
+    method = args.method if args.method is not None else cfg.get("method", "bdf")
+    if method not in METHODS:
+        raise UsageError(f"method must be one of {', '.join(METHODS)}; got {_show(method)}")
+    rtol = args.rtol if args.rtol is not None else cfg.get("rtol", sc.rtol)
+    rtol = _real("--rtol" if args.rtol is not None else "rtol", rtol, lo=0.0, hi=0.1)
+    if rtol < 1e-14:  # below what double precision can deliver: CVODES would only grind
+        raise UsageError(f"rtol must be >= 1e-14, got {rtol:g}")
+    atol = args.atol if args.atol is not None else cfg.get("atol", sc.atol)
+    atol = _real("--atol" if args.atol is not None else "atol", atol, lo=0.0, hi=1.0)
+
     return {
-        "crane": _core.Crane(**params),
+        "crane": crane,
         "x0": x0,
-        "t_grid": t_grid,
-        "U": U,
-        "method": args.method or cfg.get("method", "bdf"),
-        "rtol": float(args.rtol if args.rtol is not None else cfg.get("rtol", sc.rtol)),
-        "atol": float(args.atol if args.atol is not None else cfg.get("atol", sc.atol)),
-        "cost": sc.cost
-        if "x_ref" not in cfg
-        else QuadraticCost(sc.cost.Q, sc.cost.R, sc.cost.Qf, cfg["x_ref"]),
+        "t_grid": np.asarray(t_grid, dtype=float),
+        "U": sc.U if U is None else U,
+        "method": method,
+        "rtol": rtol,
+        "atol": atol,
+        "cost": cost,
     }
 
 
-def _write_trajectory(path: Path, r, fmt: str) -> Path:
+def _nested(v) -> bool:
+    return isinstance(v, list) and len(v) > 0 and isinstance(v[0], list)
+
+
+# ---- outputs ------------------------------------------------------------------------------
+class _Outputs:
+    """Files written to temporaries in the output directory and moved into place together
+    by commit(); abort() removes the temporaries and any directory made for them."""
+
+    def __init__(self, out: str):
+        self.dir = Path(out)
+        self._made: list[Path] = []
+        self._staged: list[tuple[Path, Path]] = []
+        self._check()
+
+    def _check(self):
+        d = self.dir
+        if d.exists() and not d.is_dir():
+            raise UsageError(f"--out '{d}' exists and is not a directory")
+        missing = []
+        p = d
+        while not p.exists():
+            missing.append(p)
+            if p.parent == p:
+                break
+            p = p.parent
+        if p.exists() and not p.is_dir():
+            raise UsageError(f"--out '{d}': '{p}' is not a directory")
+        try:
+            for m in reversed(missing):
+                m.mkdir()
+                self._made.append(m)
+            fd, probe = tempfile.mkstemp(dir=d, prefix=".crane3d-probe-")
+            os.close(fd)
+            os.unlink(probe)
+        except OSError as e:
+            self.abort()
+            raise UsageError(f"--out '{d}' is not writable: {e.strerror or _oneline(e)}") from None
+
+    def stage(self, name: str) -> Path:
+        """A temporary path with the final name's suffix (writers pick the format by it)."""
+        final = self.dir / name
+        fd, tmp = tempfile.mkstemp(dir=self.dir, prefix=f".{final.stem}-", suffix=final.suffix)
+        os.close(fd)
+        self._staged.append((Path(tmp), final))
+        return Path(tmp)
+
+    def commit(self) -> list[Path]:
+        umask = os.umask(0)
+        os.umask(umask)
+        for tmp, final in self._staged:
+            os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes files private
+            os.replace(tmp, final)
+        done = [final for _, final in self._staged]
+        self._staged = []
+        return done
+
+    def abort(self):
+        for tmp, _ in self._staged:
+            try:
+                tmp.unlink()
+            except OSError:
+                pass
+        self._staged = []
+        for m in reversed(self._made):
+            try:
+                m.rmdir()
+            except OSError:
+                pass
+        self._made = []
+
+
+TRAJECTORY_COLUMNS = [
+    "t",
+    "x_M",
+    "y_M",
+    "alpha_x",
+    "alpha_y",
+    "xdot_M",
+    "ydot_M",
+    "alphadot_x",
+    "alphadot_y",
+    "u_x",
+    "u_y",
+]
+
+
+def _write_trajectory(path: Path, r, fmt: str):
     t, x = r.t_eval, r.x_eval
     k = np.clip(np.searchsorted(r.t, t, side="right") - 1, 0, len(r.U) - 1)
     u = r.U[k]
-    names = [
-        "t",
-        "x_M",
-        "y_M",
-        "alpha_x",
-        "alpha_y",
-        "xdot_M",
-        "ydot_M",
-        "alphadot_x",
-        "alphadot_y",
-        "u_x",
-        "u_y",
-    ]
     if fmt == "npz":
-        out = path.with_suffix(".npz")
-        np.savez(out, t=t, x=x, u=u, t_grid=r.t, U=r.U, columns=np.array(names))
+        with open(path, "wb") as f:
+            np.savez(f, t=t, x=x, u=u, t_grid=r.t, U=r.U, columns=np.array(TRAJECTORY_COLUMNS))
     else:
-        out = path.with_suffix(".csv")
         np.savetxt(
-            out,
+            path,
             np.column_stack([t, x, u]),
             delimiter=",",
-            header=",".join(names),
+            header=",".join(TRAJECTORY_COLUMNS),
             comments="",
             fmt="%.10g",
         )
-    return out
 
 
+# ---- commands -----------------------------------------------------------------------------
 def cmd_simulate(args) -> int:
+    from .integrate import simulate
+
+    samples = _integer("--samples", args.samples, 2, MAX_SAMPLES)
     prob = _build_problem(args)
-    crane = prob["crane"]
-    t_grid = prob["t_grid"]
-    t_eval = np.linspace(t_grid[0], t_grid[-1], args.samples)
-    t0 = time.perf_counter()
-    r = simulate(
-        crane,
-        prob["x0"],
-        t_grid,
-        prob["U"],
-        t_eval=t_eval,
-        method=prob["method"],
-        rtol=prob["rtol"],
-        atol=prob["atol"],
-    )
-    wall = time.perf_counter() - t0
-    out_dir = Path(args.out)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    traj = _write_trajectory(out_dir / "trajectory", r, args.format)
+    out = _Outputs(args.out)
+    try:
+        crane = prob["crane"]
+        t_grid = prob["t_grid"]
+        t_eval = np.linspace(t_grid[0], t_grid[-1], samples)
+        t0 = time.perf_counter()
+        try:
+            r = simulate(
+                crane,
+                prob["x0"],
+                t_grid,
+                prob["U"],
+                t_eval=t_eval,
+                method=prob["method"],
+                rtol=prob["rtol"],
+                atol=prob["atol"],
+            )
+        except (DomainError, SolverError) as e:
+            raise RunError(_oneline(e)) from None
+        wall = time.perf_counter() - t0
+        _write_trajectory(out.stage(f"trajectory.{args.format}"), r, args.format)
+        if not args.no_plot:
+            from .plots import plot_trajectory
+
+            plot_trajectory(r, out.stage("trajectory.png"), title="crane3d simulate")
+        written = out.commit()
+    except BaseException:
+        out.abort()
+        raise
     xf = r.x[-1]
     load = crane.payload_position(xf)
     sway = np.degrees(np.max(np.abs(r.x_eval[:, 2:4])))
@@ -141,80 +477,114 @@ def cmd_simulate(args) -> int:
         f"  solver                {r.stats['steps']} steps, {r.stats['rhs_evals']} F evals, "
         f"{wall * 1e3:.1f} ms"
     )
-    print(f"  wrote                 {traj}")
-    if not args.no_plot:
-        from .plots import plot_trajectory
-
-        png = out_dir / "trajectory.png"
-        plot_trajectory(r, png, title="crane3d simulate")
-        print(f"  wrote                 {png}")
+    for path in written:
+        print(f"  wrote                 {path}")
     return 0
 
 
 def cmd_transfer(args) -> int:
     from .transfer import compare_transfers, default_u_max
 
-    params = {**_core.Params().to_dict(), **_parse_set(args.set)}
-    crane = _core.Crane(**params)
-    u_max = args.u_max if args.u_max is not None else default_u_max(crane)
-    N = args.N if args.N is not None else max(2, int(round(args.T * 10)))
-    print(
-        f"crane3d transfer: ({args.start[0]:g}, {args.start[1]:g}) m -> "
-        f"({args.target[0]:g}, {args.target[1]:g}) m in T = {args.T:g} s, N = {N}, "
-        f"|u| <= {u_max:g}, settling window {args.settle:g} s"
-    )
-    t0 = time.perf_counter()
-    cmp = compare_transfers(
-        crane,
-        args.start,
-        args.target,
-        args.T,
-        N,
-        u_max,
-        settle=args.settle,
-        progress=not args.quiet,
-    )
-    print()
-    print(cmp.table())
-    opt = cmp.results["optimal (L-BFGS-B)"]
-    print(
-        f"\noptimiser: {opt.iterations} iterations, {opt.function_evals} cost+gradient "
-        f"evaluations, {opt.wall_time:.2f} s; {opt.message}"
-    )
-    out_dir = Path(args.out)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    if not args.no_plot:
-        from .plots import animate_transfer, plot_trajectory
+    start = [_real("--start", v) for v in args.start]
+    target = [_real("--target", v) for v in args.target]
+    T = _real("--T", args.T, lo=0.0, hi=MAX_TRANSFER_T)
+    settle = _real("--settle", args.settle, lo=0.0, hi=MAX_SETTLE)
+    if args.N is not None:
+        N = _integer("--N", args.N, 2, MAX_TRANSFER_N)
+    else:
+        N = max(2, int(round(T * 10)))  # <= MAX_TRANSFER_N, since T <= MAX_TRANSFER_T
+    if args.animation is not None and (args.no_plot or args.no_animation):
+        why = "--no-plot" if args.no_plot else "--no-animation"
+        raise UsageError(f"--animation cannot apply with {why}")
+    crane = _make_crane({**_core.Params().to_dict(), **_parse_set(args.set)})
+    u_max = default_u_max(crane)
+    if args.u_max is not None:
+        u_max = _real("--u-max", args.u_max, lo=0.0)
+    out = _Outputs(args.out)
+    try:
+        print(
+            f"crane3d transfer: ({start[0]:g}, {start[1]:g}) m -> "
+            f"({target[0]:g}, {target[1]:g}) m in T = {T:g} s, N = {N}, "
+            f"|u| <= {u_max:g}, settling window {settle:g} s"
+        )
+        t0 = time.perf_counter()
+        try:
+            cmp = compare_transfers(
+                crane, start, target, T, N, u_max, settle=settle, progress=not args.quiet
+            )
+        except (DomainError, SolverError, ValueError) as e:
+            # ValueError: TransferInfeasibleError, found by simulating the request
+            raise RunError(_oneline(e)) from None
+        print()
+        print(cmp.table())
+        opt = cmp.results["optimal (L-BFGS-B)"]
+        print(
+            f"\noptimiser: {opt.iterations} iterations, {opt.function_evals} cost+gradient "
+            f"evaluations, {opt.wall_time:.2f} s; {opt.message}"
+        )
+        if not args.no_plot:
+            from .plots import animate_transfer, plot_trajectory
 
-        runs = {}
-        for label, r in cmp.results.items():
-            runs[label] = r.run
-        png = out_dir / "transfer.png"
-        plot_trajectory(runs, png, title=f"transfer in T = {args.T:g} s, |u| <= {u_max:g}")
-        print(f"wrote {png}")
-        if not args.no_animation:
-            pick = {
-                k: cmp.results[k] for k in ("bang-coast-bang", "ZV shaped", "optimal (L-BFGS-B)")
-            }
-            from matplotlib import animation
+            runs = {label: r.run for label, r in cmp.results.items()}
+            plot_trajectory(
+                runs,
+                out.stage("transfer.png"),
+                title=f"transfer in T = {T:g} s, |u| <= {u_max:g}",
+            )
+            if not args.no_animation:
+                pick = {
+                    k: cmp.results[k]
+                    for k in ("bang-coast-bang", "ZV shaped", "optimal (L-BFGS-B)")
+                }
+                from matplotlib import animation
 
-            path = out_dir / "transfer.gif"
-            if args.animation == "mp4":
-                if animation.writers.is_available("ffmpeg"):
-                    path = out_dir / "transfer.mp4"
-                else:
-                    print("no MP4 writer (ffmpeg) found: writing a GIF instead")
-            print(f"wrote {animate_transfer(pick, crane, path)}")
+                name = "transfer.gif"
+                if args.animation == "mp4":
+                    if animation.writers.is_available("ffmpeg"):
+                        name = "transfer.mp4"
+                    else:
+                        print("no MP4 writer (ffmpeg) found: writing a GIF instead")
+                animate_transfer(pick, crane, out.stage(name))
+        written = out.commit()
+    except BaseException:
+        out.abort()
+        raise
+    for path in written:
+        print(f"wrote {path}")
     print(f"total {time.perf_counter() - t0:.1f} s")
     return 0
 
 
+# ---- the parser ---------------------------------------------------------------------------
+class _Parser(argparse.ArgumentParser):
+    """argparse's errors as one line (`crane3d: error: ...`), raised as UsageError so
+    main() returns instead of exiting."""
+
+    def error(self, message):
+        raise UsageError(f"{_oneline(message)} (see '{self.prog} --help')")
+
+
+def _int_arg(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: '{text}'") from None
+
+
+def _float_arg(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: '{text}'") from None
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="crane3d",
         description="Dynamics of a 3D overhead crane: simulate it, optimise its moves.",
     )
-    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    p.add_argument("--version", action="version", version=f"crane3d {_version()}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     s = sub.add_parser(
         "simulate",
         help="simulate a scenario and write its trajectory and a plot",
@@ -222,26 +592,37 @@ def build_parser() -> argparse.ArgumentParser:
             "Simulate the crane under piecewise-constant controls. Without options: the lab "
             "crane on the 'transfer' scenario (T = 5 s, N = 100 intervals, "
             "U_k = [12 sin(2 pi k/N) + 4, 8 cos(2 pi k/N)] N). A config file (TOML or JSON) "
-            "may set params (a table of Params fields), x0, T, N, U (N rows of 2), t_grid, "
-            "method, rtol, atol; flags override it."
+            "may set params (a table of Params fields), x0, T, N, U (N rows of 2), t_grid "
+            "(N + 1 increasing times spanning T), x_ref, method, rtol, atol; flags override "
+            "it. Unknown keys, wrong types and inconsistent T / N / U / t_grid are errors. "
+            "With --set actuator=true the controls are normalised signals, so U must be "
+            "given."
         ),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     s.add_argument("--config", help="TOML or JSON file describing the scenario")
-    s.add_argument("--T", type=float, help="horizon [s] (default 5)")
-    s.add_argument("--N", type=int, help="number of control intervals (default 100)")
+    s.add_argument("--T", type=_float_arg, help="horizon [s] (default 5)")
+    s.add_argument(
+        "--N", type=_int_arg, help=f"number of control intervals, 1..{MAX_N} (default 100)"
+    )
     s.add_argument(
         "--set",
         action="append",
         metavar="NAME=VALUE",
         help="override a crane parameter, e.g. --set m_load=2 (repeatable)",
     )
-    s.add_argument("--method", choices=["bdf", "adams"], help="integration method (default bdf)")
-    s.add_argument("--rtol", type=float, help="relative tolerance (default 1e-8)")
-    s.add_argument("--atol", type=float, help="absolute tolerance (default 1e-10)")
-    s.add_argument("--samples", type=int, default=501, help="output times, evenly spaced")
-    s.add_argument("--out", default="crane3d-out", help="output directory")
-    s.add_argument("--format", choices=["csv", "npz"], default="csv", help="trajectory file")
+    s.add_argument("--method", choices=METHODS, help="integration method (default bdf)")
+    s.add_argument("--rtol", type=_float_arg, help="relative tolerance (default 1e-8)")
+    s.add_argument("--atol", type=_float_arg, help="absolute tolerance (default 1e-10)")
+    s.add_argument(
+        "--samples",
+        type=_int_arg,
+        default=501,
+        help=f"output times, evenly spaced, 2..{MAX_SAMPLES} (default 501)",
+    )
+    s.add_argument("--out", default="crane3d-out", help="output directory (default crane3d-out)")
+    s.add_argument(
+        "--format", choices=["csv", "npz"], default="csv", help="trajectory file (default csv)"
+    )
     s.add_argument("--no-plot", action="store_true", help="do not write the PNG plot")
     s.set_defaults(func=cmd_simulate)
 
@@ -256,46 +637,58 @@ def build_parser() -> argparse.ArgumentParser:
             "settling window after T. Prints the table, writes transfer.png and an "
             "animation transfer.gif."
         ),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     tr.add_argument(
         "--start",
-        type=float,
+        type=_float_arg,
         nargs=2,
         default=(0.0, 0.0),
         metavar=("X", "Y"),
-        help="start cart position [m]",
+        help="start cart position [m] (default 0 0)",
     )
     tr.add_argument(
         "--target",
-        type=float,
+        type=_float_arg,
         nargs=2,
         default=(1.0, 0.5),
         metavar=("X", "Y"),
-        help="target cart position [m]",
+        help="target cart position [m] (default 1 0.5)",
     )
-    tr.add_argument("--T", type=float, default=5.0, help="transfer time [s]")
-    tr.add_argument("--N", type=int, help="control intervals (default: 10 per second)")
+    tr.add_argument(
+        "--T",
+        type=_float_arg,
+        default=5.0,
+        help=f"transfer time [s], up to {MAX_TRANSFER_T:g} (default 5)",
+    )
+    tr.add_argument(
+        "--N",
+        type=_int_arg,
+        help=f"control intervals, 2..{MAX_TRANSFER_N} (default 10 per second)",
+    )
     tr.add_argument(
         "--u-max",
-        type=float,
+        type=_float_arg,
         dest="u_max",
         help="bound on |u| per axis (default 30 N, or 1.0 for actuator signals)",
     )
-    tr.add_argument("--settle", type=float, default=5.0, help="free settling window [s]")
+    tr.add_argument(
+        "--settle",
+        type=_float_arg,
+        default=5.0,
+        help=f"free settling window [s], up to {MAX_SETTLE:g} (default 5)",
+    )
     tr.add_argument(
         "--set",
         action="append",
         metavar="NAME=VALUE",
         help="override a crane parameter (repeatable), e.g. --set actuator=true",
     )
-    tr.add_argument("--out", default="crane3d-out", help="output directory")
+    tr.add_argument("--out", default="crane3d-out", help="output directory (default crane3d-out)")
     tr.add_argument("--no-plot", action="store_true", help="write no pictures")
     tr.add_argument(
         "--animation",
         choices=["gif", "mp4"],
-        default="gif",
-        help="animation format (MP4 needs ffmpeg; GIF uses Pillow)",
+        help="animation format (default gif; MP4 needs ffmpeg, GIF uses Pillow)",
     )
     tr.add_argument("--no-animation", action="store_true", help="skip the animation")
     tr.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -303,17 +696,36 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _fail(message: str, code: int) -> int:
+    print(f"crane3d: error: {_oneline(message)}", file=sys.stderr)
+    return code
+
+
 def main(argv=None) -> int:
+    """Runs the CLI on argv (sys.argv[1:] when None) and returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except UsageError as e:
+        return _fail(str(e), 2)
+    except SystemExit as e:  # --help and --version
+        return e.code if isinstance(e.code, int) else 0
     if not getattr(args, "func", None):
-        parser.print_help()
-        return 2
+        return _fail("a command is required: simulate or transfer (see 'crane3d --help')", 2)
     try:
         return args.func(args)
-    except (DomainError, ParameterError, SolverError, ValueError, TypeError) as e:
-        print(f"crane3d {args.command}: error: {e}", file=sys.stderr)
-        return 1
+    except UsageError as e:
+        return _fail(str(e), 2)
+    except RunError as e:
+        return _fail(str(e), 1)
+    except (DomainError, SolverError, ParameterError) as e:
+        return _fail(str(e), 1)
+    except OSError as e:
+        return _fail(f"cannot write the output: {e}", 1)
+    except MemoryError:
+        return _fail("out of memory", 1)
+    except KeyboardInterrupt:
+        return _fail("interrupted", 130)
 
 
 if __name__ == "__main__":

@@ -61,7 +61,7 @@ def test_config_file_and_npz(tmp_path):
 
 
 def test_bad_input_is_an_error_message(tmp_path, capsys):
-    assert main(["simulate", "--set", "m_load=-1", "--out", str(tmp_path)]) == 1
+    assert main(["simulate", "--set", "m_load=-1", "--out", str(tmp_path)]) == 2
     assert "m_load" in capsys.readouterr().err
 
 
