@@ -101,6 +101,8 @@ def _array(name: str, v, shape_msg: str, ndim: int, width: int | None = None) ->
     if not isinstance(v, list):
         raise UsageError(f"{name} must be {shape_msg}, got {_show(v)}")
     rows = v if ndim == 2 else [v]
+    if ndim == 2 and width is None and rows and isinstance(rows[0], list):
+        width = len(rows[0])  # ragged rows are not a matrix
     for row in rows:
         if not isinstance(row, list) or (width is not None and len(row) != width):
             raise UsageError(f"{name} must be {shape_msg}, got {_show(v)}")
@@ -332,6 +334,8 @@ class _Outputs:
     by commit(); abort() removes the temporaries and any directory made for them."""
 
     def __init__(self, out: str):
+        if not out.strip():  # Path("") would quietly mean the current directory
+            raise UsageError(f"--out must be a directory name, got {out!r}")
         self.dir = Path(out)
         self._made: list[Path] = []
         self._staged: list[tuple[Path, Path]] = []
@@ -339,6 +343,7 @@ class _Outputs:
 
     def _check(self):
         d = self.dir
+
         if d.exists() and not d.is_dir():
             raise UsageError(f"--out '{d}' exists and is not a directory")
         missing = []

@@ -177,11 +177,13 @@ CASES = [
         2,
         "x_ref must be 8 numbers, or 4 or 5 rows",
     ),
+    ("x_ref-ragged", cfg("c.json", '{"x_ref": [[0,0,0,0,0,0,0,0],[0,0]]}'), 2, "x_ref must be"),
     ("x_ref-string", cfg("c.toml", 'x_ref = ["a"]'), 2, "x_ref must hold numbers"),
     # where the outputs go
     ("out-is-file", (sim("--out", "{d}/f"), {"f": "x"}), 2, "exists and is not a directory"),
     ("out-under-file", (sim("--out", "{d}/f/sub"), {"f": "x"}), 2, "is not a directory"),
     ("out-proc", sim("--out", "/proc/crane3d-test/out"), 2, "is not writable"),
+    ("out-empty", sim("--out", ""), 2, "--out must be a directory name"),
     ("out-dev-null", sim("--out", "/dev/null"), 2, "exists and is not a directory"),
     # transfer
     ("tr-T-zero", tr("--T", "0"), 2, "--T must be > 0"),
