@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Every test: set up, build with warnings as errors, run the unit tests, install the
-# package and build the consumer project against the installed copy.
+# package and build the consumer project against the installed copy, sanitizers and fuzzing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash .ci/build.sh
@@ -25,6 +25,9 @@ cmake --build build/lqr >/dev/null
 echo "== leak check of the integration layer (valgrind)"
 valgrind --quiet --leak-check=full --errors-for-leak-kinds=definite,indirect,possible \
   --error-exitcode=1 ./build/tests/crane3d_cvodes_tests "[memcheck]"
+
+echo "== sanitizers: ASan + UBSan build of the C++ tests, bounded fuzz pass (build-asan/)"
+bash .ci/sanitize.sh
 
 echo "== Python tests (pytest)"
 .venv/bin/python -m pytest -q -p no:cacheprovider
