@@ -62,6 +62,9 @@ if(CRANE3D_SANITIZE)
   set(CRANE3D_SANITIZER_FLAGS -fsanitize=address,undefined,float-cast-overflow
     -fno-sanitize-recover=undefined,float-cast-overflow -fno-omit-frame-pointer)
   add_compile_options(${CRANE3D_SANITIZER_FLAGS})
+  # GCC's instrumentation makes -Wmaybe-uninitialized fire inside libstdc++ (std::regex,
+  # through Catch2's main); the uninstrumented Release build keeps the warning.
+  add_compile_options($<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>)
   add_link_options(${CRANE3D_SANITIZER_FLAGS})
 endif()
 

@@ -32,7 +32,7 @@ MAX_TRANSFER_N = 10_000
 MAX_TRANSFER_T = 1.0e3
 MAX_SETTLE = 1.0e3
 
-CONFIG_KEYS = ("params", "x0", "T", "N", "U", "t_grid", "method", "rtol", "atol", "x_ref")
+CONFIG_KEYS = ("params", "x0", "T", "N", "U", "t_grid", "method", "rtol", "atol")
 METHODS = ("bdf", "adams")
 FRICTIONS = ("none", "viscous", "coulomb_viscous")
 
@@ -197,6 +197,8 @@ def _load_config(path_text: str) -> dict:
     if not isinstance(cfg, dict):
         raise UsageError(f"config '{path}' must be a table of settings, got a {type(cfg).__name__}")
     for key in cfg:
+        if key == "x_ref":
+            raise UsageError("config key 'x_ref' does not apply: simulate evaluates no cost")
         if key not in CONFIG_KEYS:
             raise _unknown("config key", key, CONFIG_KEYS)
     return cfg
@@ -225,9 +227,9 @@ def _oneline(e: BaseException) -> str:
 def _build_problem(args) -> dict:
     """The lab 'transfer' scenario, changed by a config file, then by flags; every value
     checked, and T, N, U and t_grid consistent with each other."""
-    from .integrate import QuadraticCost, transfer_scenario
+    from .integrate import transfer_scenario
 
-    cfg = _load_config(args.config) if args.config else {}
+    cfg = _load_config(args.config) if args.config is not None else {}
 
     cfg_params = cfg.get("params", {})
     if not isinstance(cfg_params, dict):
@@ -288,19 +290,9 @@ def _build_problem(args) -> dict:
         if x0.shape != (8,):
             raise UsageError(f"x0 must have 8 entries, got {x0.size}")
         try:
-            crane.rhs(x0, np.zeros(2))
+            crane.rhs(x0, (sc.U if U is None else U)[0])
         except DomainError as e:
             raise UsageError(f"x0 is outside the model's domain: {_oneline(e)}") from None
-
-    cost = sc.cost
-    if "x_ref" in cfg:
-        ref = _array(
-            "x_ref", cfg["x_ref"], "8 numbers or rows of 8", 2 if _nested(cfg["x_ref"]) else 1
-        )
-        ref = ref.reshape(-1, 8) if ref.ndim == 1 and ref.size == 8 else ref
-        if ref.ndim != 2 or ref.shape[1] != 8 or len(ref) not in (1, N, N + 1):
-            raise UsageError(f"x_ref must be 8 numbers, or {N} or {N + 1} rows of 8")
-        cost = QuadraticCost(sc.cost.Q, sc.cost.R, sc.cost.Qf, ref)
 
     method = args.method if args.method is not None else cfg.get("method", "bdf")
     if method not in METHODS:
@@ -320,12 +312,7 @@ def _build_problem(args) -> dict:
         "method": method,
         "rtol": rtol,
         "atol": atol,
-        "cost": cost,
     }
-
-
-def _nested(v) -> bool:
-    return isinstance(v, list) and len(v) > 0 and isinstance(v[0], list)
 
 
 # ---- outputs ------------------------------------------------------------------------------
@@ -598,7 +585,7 @@ def build_parser() -> argparse.ArgumentParser:
             "crane on the 'transfer' scenario (T = 5 s, N = 100 intervals, "
             "U_k = [12 sin(2 pi k/N) + 4, 8 cos(2 pi k/N)] N). A config file (TOML or JSON) "
             "may set params (a table of Params fields), x0, T, N, U (N rows of 2), t_grid "
-            "(N + 1 increasing times spanning T), x_ref, method, rtol, atol; flags override "
+            "(N + 1 increasing times spanning T), method, rtol, atol; flags override "
             "it. Unknown keys, wrong types and inconsistent T / N / U / t_grid are errors. "
             "With --set actuator=true the controls are normalised signals, so U must be "
             "given."
