@@ -314,6 +314,10 @@ void fuzzIntegration(Input& in) {
   x0[2] = (in.unit() * 2 - 1) * 0.5;
   x0[3] = (in.unit() * 2 - 1) * 0.5;
   x0[4] = (in.unit() * 2 - 1);
+  // The cart positions do not enter F, so any finite value is a valid start; far out the
+  // quadratic cost overflows.
+  if (in.byte() < 16)
+    x0[in.byte() & 1] = (in.byte() & 1 ? 1 : -1) * std::pow(10.0, in.unit() * 308);
   crane3d::SolverOptions o;
   o.method = in.byte() & 1 ? crane3d::Method::adams : crane3d::Method::bdf;
   o.rtol = std::pow(10.0, -3.0 - in.unit() * 7.0);
