@@ -37,7 +37,8 @@ inline DomainStatus nonFinite(int i, double v) {
   return st;
 }
 
-// An output entry overflowed (the index counts the outputs in order).
+// An output entry overflowed. Index: the position's entries 0..2, then 3 + the row-major
+// index into the Jacobian.
 inline DomainStatus overflow(int i, double v) {
   DomainStatus st;
   st.condition = DomainCondition::non_finite_result;
@@ -129,7 +130,7 @@ Eigen::Matrix<Scalar, 3, 1> payloadPosition(const Eigen::MatrixBase<DX>& x, cons
     // l / T overflows for an absurd rope length right at the rope-horizontal boundary
     for (int j = 2; j < 4; ++j)
       if (!std::isfinite(valueOf((*J_pos_x)(2, j))))
-        throw DomainError(detail::overflow(3 + j, valueOf((*J_pos_x)(2, j))));
+        throw DomainError(detail::overflow(3 + 2 * kNx + j, valueOf((*J_pos_x)(2, j))));
   }
   return pos;
 }
