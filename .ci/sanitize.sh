@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
 # AddressSanitizer + UBSan: the whole C++ test suite (ctest) and a bounded fuzz pass, in
 # build-asan/ (never the Release build/, which valgrind checks: the two tools cannot share
-# a binary). FUZZ_MODEL / FUZZ_INTEGRATIONS size the pass.
+# a binary). -O1 -g1: line numbers in reports at a fraction of the compile time of -g.
+# FUZZ_MODEL / FUZZ_INTEGRATIONS size the pass.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BUILD_DIR=${ASAN_BUILD_DIR:-build-asan}
 FUZZ_MODEL=${FUZZ_MODEL:-1000000}
 FUZZ_INTEGRATIONS=${FUZZ_INTEGRATIONS:-1000}
 cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g" -DCMAKE_COMPILE_WARNING_AS_ERROR=ON \
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1" -DCMAKE_COMPILE_WARNING_AS_ERROR=ON \
   -DCRANE3D_SANITIZE=ON -DCRANE3D_BUILD_FUZZ=ON \
   -DCRANE3D_BUILD_BENCH=OFF -DCRANE3D_BUILD_APPS=OFF -DCRANE3D_INSTALL=OFF >/dev/null
 cmake --build "$BUILD_DIR" --parallel 2
