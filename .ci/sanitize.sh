@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # AddressSanitizer + UBSan: the whole C++ test suite (ctest) and a bounded fuzz pass, in
 # build-asan/ (never the Release build/, which valgrind checks: the two tools cannot share
-# a binary). -O1 -g1: line numbers in reports at a fraction of the compile time of -g.
+# a binary). -O1 -g1: line numbers in reports, cheaper to compile than full -g.
 # FUZZ_MODEL / FUZZ_INTEGRATIONS size the pass.
 set -euo pipefail
 cd "$(dirname "$0")/.."
