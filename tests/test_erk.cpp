@@ -463,3 +463,30 @@ TEST_CASE("step: x+ and its sensitivities against central differences", "[erk]")
   bad[3] = 2.0;
   CHECK_THROWS_AS(crane3d::step(model, bad, u, dt, bdf), crane3d::DomainError);
 }
+
+TEST_CASE("Outputs that overflow are errors on every back end, never results", "[erk]") {
+  // a cart 1e200 m out is a valid state (positions do not enter F), but its terminal cost
+  // (1e200)^2 is not a number a caller can use
+  const crane3d::Scenario sc = crane3d::transferScenario(5, 0.25);
+  const CraneModel model(sc.params);
+  const crane3d::QuadraticCost terminal_only(Mat8(Mat8::Zero()),
+                                             Eigen::Matrix2d(Eigen::Matrix2d::Zero()),
+                                             Mat8(Mat8::Identity()), Vec8(Vec8::Zero()));
+  Vec8 far = sc.x0;
+  far[0] = 1e200;
+  for (auto m : {crane3d::Method::bdf, crane3d::Method::adams, crane3d::Method::dop853,
+                 crane3d::Method::dopri5}) {
+    SolverOptions o = sc.options;
+    o.method = m;
+    INFO(crane3d::methodName(m));
+    CHECK(crane3d::simulate(model, far, sc.t_grid, sc.U, o).x.allFinite());
+    try {
+      crane3d::evaluateCost(model, far, sc.t_grid, sc.U, terminal_only, o);
+      FAIL("an infinite J was returned");
+    } catch (const crane3d::SolverError& e) {
+      CHECK(e.flagName() == "NON_FINITE_OUTPUT");
+    }
+    CHECK_THROWS_AS(crane3d::costGradient(model, far, sc.t_grid, sc.U, terminal_only, o),
+                    crane3d::SolverError);
+  }
+}

@@ -22,6 +22,37 @@
 
 namespace crane3d {
 
+namespace detail {
+// The last line of defence against silent inf: an output that overflowed (a cart position
+// near DBL_MAX, a cost whose square overflows) is an error, never a result.
+template <class M>
+void requireFiniteOutput(const Eigen::MatrixBase<M>& m, const char* what, double t) {
+  if (!m.allFinite())
+    throw SolverError(-20, "NON_FINITE_OUTPUT", t,
+                      std::string(what) + " overflowed (inputs or costs far too large)");
+}
+inline void requireFiniteOutput(double v, const char* what, double t) {
+  if (!std::isfinite(v))
+    throw SolverError(-20, "NON_FINITE_OUTPUT", t,
+                      std::string(what) + " overflowed (inputs or costs far too large)");
+}
+inline void checkOutputs(const Trajectory& r) {
+  requireFiniteOutput(r.x, "the trajectory", r.t[r.t.size() - 1]);
+  requireFiniteOutput(r.x_eval, "the dense output", r.t[r.t.size() - 1]);
+}
+inline void checkOutputs(const CostResult& r, double T) {
+  requireFiniteOutput(r.x, "the trajectory", T);
+  requireFiniteOutput(r.J, "the cost J", T);
+}
+inline void checkOutputs(const CostGradient& r, double T) {
+  requireFiniteOutput(r.x, "the trajectory", T);
+  requireFiniteOutput(r.J, "the cost J", T);
+  requireFiniteOutput(r.dJ_dU, "the gradient dJ/dU", T);
+  requireFiniteOutput(r.dJ_dx0, "the gradient dJ/dx0", T);
+  requireFiniteOutput(r.dJ_dp, "the gradient dJ/dp", T);
+}
+}  // namespace detail
+
 // Integrates from x0 over t_grid (N + 1 points) with U (N x 2); t_eval (non-decreasing,
 // within [t_0, t_N]) adds dense output.
 inline Trajectory simulate(const CraneModel& model, const State& x0,
@@ -31,14 +62,19 @@ inline Trajectory simulate(const CraneModel& model, const State& x0,
                            const Eigen::VectorXd& t_eval = Eigen::VectorXd()) {
   detail::validateProblem(model, x0, t_grid, U, opts);
   detail::validateTimes(t_grid, t_eval);
+  Trajectory r;
   switch (opts.method) {
     case Method::dop853:
-      return erk::simulate<erk::Dop853Tableau>(model, x0, t_grid, U, opts, t_eval);
+      r = erk::simulate<erk::Dop853Tableau>(model, x0, t_grid, U, opts, t_eval);
+      break;
     case Method::dopri5:
-      return erk::simulate<erk::Dopri5Tableau>(model, x0, t_grid, U, opts, t_eval);
+      r = erk::simulate<erk::Dopri5Tableau>(model, x0, t_grid, U, opts, t_eval);
+      break;
     default:
-      return cvodes::simulate(model, x0, t_grid, U, opts, t_eval);
+      r = cvodes::simulate(model, x0, t_grid, U, opts, t_eval);
   }
+  detail::checkOutputs(r);
+  return r;
 }
 
 // J alone: one forward pass with the running cost as a quadrature.
@@ -48,14 +84,19 @@ inline CostResult evaluateCost(const CraneModel& model, const State& x0,
                                const SolverOptions& opts = SolverOptions()) {
   detail::validateProblem(model, x0, t_grid, U, opts);
   cost.validate(static_cast<int>(U.rows()));
+  CostResult r;
   switch (opts.method) {
     case Method::dop853:
-      return erk::evaluateCost<erk::Dop853Tableau>(model, x0, t_grid, U, cost, opts);
+      r = erk::evaluateCost<erk::Dop853Tableau>(model, x0, t_grid, U, cost, opts);
+      break;
     case Method::dopri5:
-      return erk::evaluateCost<erk::Dopri5Tableau>(model, x0, t_grid, U, cost, opts);
+      r = erk::evaluateCost<erk::Dopri5Tableau>(model, x0, t_grid, U, cost, opts);
+      break;
     default:
-      return cvodes::evaluateCost(model, x0, t_grid, U, cost, opts);
+      r = cvodes::evaluateCost(model, x0, t_grid, U, cost, opts);
   }
+  detail::checkOutputs(r, t_grid[t_grid.size() - 1]);
+  return r;
 }
 
 // J and its gradient: the CVODES adjoint (bdf, adams) or the discrete adjoint of the
@@ -66,14 +107,19 @@ inline CostGradient costGradient(const CraneModel& model, const State& x0,
                                  const SolverOptions& opts = SolverOptions()) {
   detail::validateProblem(model, x0, t_grid, U, opts);
   cost.validate(static_cast<int>(U.rows()));
+  CostGradient r;
   switch (opts.method) {
     case Method::dop853:
-      return erk::costGradient<erk::Dop853Tableau>(model, x0, t_grid, U, cost, opts);
+      r = erk::costGradient<erk::Dop853Tableau>(model, x0, t_grid, U, cost, opts);
+      break;
     case Method::dopri5:
-      return erk::costGradient<erk::Dopri5Tableau>(model, x0, t_grid, U, cost, opts);
+      r = erk::costGradient<erk::Dopri5Tableau>(model, x0, t_grid, U, cost, opts);
+      break;
     default:
-      return cvodes::costGradient(model, x0, t_grid, U, cost, opts);
+      r = cvodes::costGradient(model, x0, t_grid, U, cost, opts);
   }
+  detail::checkOutputs(r, t_grid[t_grid.size() - 1]);
+  return r;
 }
 
 // x+ = Phi(x, u, dt) with u held over dt, and on request dx+/dx, dx+/du (and dx+/dp):
@@ -90,11 +136,18 @@ inline erk::StepResult step(const CraneModel& model, const State& x, const Contr
   t << 0.0, dt;
   const RowMatrixX2 U = u.transpose();
   detail::validateProblem(model, x, t, U, opts);
+  auto checked = [dt](erk::StepResult r) {
+    detail::requireFiniteOutput(r.x, "x+", dt);
+    detail::requireFiniteOutput(r.dx_dx, "dx+/dx", dt);
+    detail::requireFiniteOutput(r.dx_du, "dx+/du", dt);
+    detail::requireFiniteOutput(r.dx_dp, "dx+/dp", dt);
+    return r;
+  };
   switch (opts.method) {
     case Method::dop853:
-      return erk::step<erk::Dop853Tableau>(model, x, u, dt, opts, which);
+      return checked(erk::step<erk::Dop853Tableau>(model, x, u, dt, opts, which));
     case Method::dopri5:
-      return erk::step<erk::Dopri5Tableau>(model, x, u, dt, opts, which);
+      return checked(erk::step<erk::Dopri5Tableau>(model, x, u, dt, opts, which));
     default: {
       if (which != erk::StepSensitivity::none)
         throw std::invalid_argument(
@@ -104,7 +157,7 @@ inline erk::StepResult step(const CraneModel& model, const State& x, const Contr
       erk::StepResult r;
       r.x = tr.x.row(1).transpose();
       r.stats = tr.stats;
-      return r;
+      return checked(r);
     }
   }
 }

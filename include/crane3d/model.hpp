@@ -478,8 +478,9 @@ class CraneModelTpl {
     return st;
   }
 
-  // calc() + calcDiffParams() behind the domain checks, dF/dp checked finite too (entries
-  // numbered after those of tryCalcDiff: kNx (kNx + 1 + kNu) + i kNp + j).
+  // calc() + calcDiffParams() behind the domain checks, with dF/dp checked finite: for
+  // extreme but valid parameters (a rope of 1e-300 m) or near N2 = 0 the derivative of a
+  // finite F can overflow, so a successful tryCalc does not make calcDiffParams finite.
   template <class DX, class DU>
   DomainStatus tryCalcDiffParams(Data& d, const Eigen::MatrixBase<DX>& x,
                                  const Eigen::MatrixBase<DU>& u) const noexcept {

@@ -29,6 +29,22 @@ inline DomainStatus anglesStatus(double ax, double ay, double ss) {
   }
   return st;
 }
+
+inline DomainStatus nonFinite(int i, double v) {
+  DomainStatus st;
+  st.condition = DomainCondition::non_finite_state;
+  st.values = {{static_cast<double>(i), v}};
+  return st;
+}
+
+// An output entry overflowed. Index: the position's entries 0..2, then 3 + the row-major
+// index into the Jacobian.
+inline DomainStatus overflow(int i, double v) {
+  DomainStatus st;
+  st.condition = DomainCondition::non_finite_result;
+  st.values = {{static_cast<double>(i), v}};
+  return st;
+}
 }  // namespace detail
 
 // (a_x, a_y) -> (b_x, b_y). J_beta_alpha, if given, receives d(b)/d(a).
@@ -89,7 +105,8 @@ Eigen::Matrix<Scalar, 2, 1> stateFromSensor(const Scalar& bx, const Scalar& by,
 }
 
 // World position of the payload for state x and rope length l. J_pos_x, if given,
-// receives d(position)/dx (3 x 8). Throws DomainError outside the domain.
+// receives d(position)/dx (3 x 8). Throws DomainError outside the domain, for a non-finite
+// cart position, and when an output overflows (an absurd l).
 template <typename Scalar, class DX>
 Eigen::Matrix<Scalar, 3, 1> payloadPosition(const Eigen::MatrixBase<DX>& x, const Scalar& l,
                                             Eigen::Matrix<Scalar, 3, kNx>* J_pos_x = nullptr) {
@@ -101,9 +118,13 @@ Eigen::Matrix<Scalar, 3, 1> payloadPosition(const Eigen::MatrixBase<DX>& x, cons
   const Scalar ss = s3 * s3 + s4 * s4;
   const DomainStatus st = detail::anglesStatus(valueOf(x[2]), valueOf(x[3]), valueOf(ss));
   if (!st) throw DomainError(st);
+  for (int i = 0; i < 2; ++i)
+    if (!std::isfinite(valueOf(x[i]))) throw DomainError(detail::nonFinite(i, valueOf(x[i])));
   const Scalar T = sqrt(Scalar(1) - ss);
   Eigen::Matrix<Scalar, 3, 1> pos;
   pos << x[0] + l * s3, x[1] + l * s4, -l * T;
+  for (int i = 0; i < 3; ++i)
+    if (!std::isfinite(valueOf(pos[i]))) throw DomainError(detail::overflow(i, valueOf(pos[i])));
   if (J_pos_x) {
     J_pos_x->setZero();
     (*J_pos_x)(0, 0) = Scalar(1);
@@ -112,6 +133,10 @@ Eigen::Matrix<Scalar, 3, 1> payloadPosition(const Eigen::MatrixBase<DX>& x, cons
     (*J_pos_x)(1, 3) = l * c4;
     (*J_pos_x)(2, 2) = l * s3 * c3 / T;
     (*J_pos_x)(2, 3) = l * s4 * c4 / T;
+    // l / T overflows for an absurd rope length right at the rope-horizontal boundary
+    for (int j = 2; j < 4; ++j)
+      if (!std::isfinite(valueOf((*J_pos_x)(2, j))))
+        throw DomainError(detail::overflow(3 + 2 * kNx + j, valueOf((*J_pos_x)(2, j))));
   }
   return pos;
 }
