@@ -61,43 +61,49 @@ struct Failure {
   explicit operator bool() const noexcept { return row >= 0; }
 };
 
+namespace detail {
+// Splits [0, n) into k contiguous chunks and calls run(begin, end, j) for chunk j, chunk 0
+// on the calling thread; returns once every thread has joined (also when starting one
+// fails: no thread may outlive this frame, they use its workspace).
+template <class Run>
+void splitChunks(std::ptrdiff_t n, int k, Run&& run) {
+  if (k <= 1) {
+    run(std::ptrdiff_t{0}, n, 0);
+    return;
+  }
+  std::vector<std::thread> pool;
+  pool.reserve(static_cast<std::size_t>(k - 1));
+  auto bound = [n, k](int j) { return n * j / k; };
+  try {
+    for (int j = 1; j < k; ++j)
+      pool.emplace_back([&run, &bound, j] { run(bound(j), bound(j + 1), j); });
+  } catch (...) {
+    for (auto& t : pool) t.join();
+    throw;
+  }
+  run(std::ptrdiff_t{0}, bound(1), 0);
+  for (auto& t : pool) t.join();
+}
+}  // namespace detail
+
 // Calls body(data, i) -> DomainStatus for every row i in [0, n) with one CraneData per
 // thread, in contiguous chunks; body must not throw (it may run on another thread). Each chunk
 // stops at its first failure; the failure of the lowest row is returned, so the result does not
 // depend on the thread count.
 template <class Body>
 Failure forRows(std::ptrdiff_t n, Body&& body) {
-  auto run = [&body](std::ptrdiff_t begin, std::ptrdiff_t end, Failure& out) {
+  const int k = threadsFor(n);
+  std::vector<Failure> fails(static_cast<std::size_t>(k));
+  detail::splitChunks(n, k, [&](std::ptrdiff_t begin, std::ptrdiff_t end, int j) {
     CraneData d;
     for (std::ptrdiff_t i = begin; i < end; ++i) {
       const DomainStatus s = body(d, i);
       if (!s) {
-        out.row = i;
-        out.status = s;
+        fails[static_cast<std::size_t>(j)] = Failure{i, s};
         return;
       }
     }
-  };
-  const int k = threadsFor(n);
-  std::vector<Failure> fails(static_cast<std::size_t>(k));
-  if (k == 1) {
-    run(0, n, fails[0]);
-  } else {
-    std::vector<std::thread> pool;
-    pool.reserve(static_cast<std::size_t>(k - 1));
-    auto bound = [n, k](int j) { return n * j / k; };
-    try {
-      for (int j = 1; j < k; ++j)
-        pool.emplace_back(run, bound(j), bound(j + 1),
-                          std::ref(fails[static_cast<std::size_t>(j)]));
-    } catch (...) {
-      // no thread may outlive this frame: they use its workspace and body
-      for (auto& t : pool) t.join();
-      throw;
-    }
-    run(0, bound(1), fails[0]);
-    for (auto& t : pool) t.join();
-  }
+  });
   for (const Failure& f : fails)
     if (f) return f;
   return Failure{};
@@ -109,44 +115,22 @@ Failure forRows(std::ptrdiff_t n, Body&& body) {
 // joined, so the outcome does not depend on the thread count.
 template <class Body>
 void parallelFor(std::ptrdiff_t n, std::ptrdiff_t min_per_thread, Body&& body) {
-  struct Fail {
-    std::ptrdiff_t i = -1;
-    std::exception_ptr e;
-  };
-  auto run = [&body](std::ptrdiff_t begin, std::ptrdiff_t end, Fail& out) noexcept {
+  const std::ptrdiff_t by_size =
+      std::max<std::ptrdiff_t>(1, n / std::max<std::ptrdiff_t>(1, min_per_thread));
+  const int k = std::max(1, static_cast<int>(std::min<std::ptrdiff_t>(numThreads(), by_size)));
+  std::vector<std::exception_ptr> fails(static_cast<std::size_t>(k));
+  detail::splitChunks(n, k, [&](std::ptrdiff_t begin, std::ptrdiff_t end, int j) noexcept {
     for (std::ptrdiff_t i = begin; i < end; ++i) {
       try {
         body(i);
       } catch (...) {
-        out.i = i;
-        out.e = std::current_exception();
+        fails[static_cast<std::size_t>(j)] = std::current_exception();
         return;
       }
     }
-  };
-  const std::ptrdiff_t by_size =
-      std::max<std::ptrdiff_t>(1, n / std::max<std::ptrdiff_t>(1, min_per_thread));
-  const int k = static_cast<int>(std::min<std::ptrdiff_t>(numThreads(), by_size));
-  std::vector<Fail> fails(static_cast<std::size_t>(std::max(1, k)));
-  if (k <= 1) {
-    run(0, n, fails[0]);
-  } else {
-    std::vector<std::thread> pool;
-    pool.reserve(static_cast<std::size_t>(k - 1));
-    auto bound = [n, k](int j) { return n * j / k; };
-    try {
-      for (int j = 1; j < k; ++j)
-        pool.emplace_back(run, bound(j), bound(j + 1),
-                          std::ref(fails[static_cast<std::size_t>(j)]));
-    } catch (...) {
-      for (auto& t : pool) t.join();
-      throw;
-    }
-    run(0, bound(1), fails[0]);
-    for (auto& t : pool) t.join();
-  }
-  for (const Fail& f : fails)
-    if (f.e) std::rethrow_exception(f.e);
+  });
+  for (const auto& e : fails)
+    if (e) std::rethrow_exception(e);
 }
 
 }  // namespace batch
