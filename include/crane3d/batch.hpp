@@ -32,7 +32,10 @@ inline std::atomic<int>& threadSetting() {
 }  // namespace detail
 
 inline int hardwareThreads() noexcept {
-  return static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  // cached: hardware_concurrency() reads /sys on every call (glibc), which cost 5 us a call
+  // and made one-row evaluations from Python 7x slower
+  static const int n = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  return n;
 }
 
 // The number of threads a large batch is split over.
