@@ -178,7 +178,7 @@ def build_report(r: dict) -> tuple[str, list]:
     ]
     for name, v, bound, unit in targets:
         lines.append(
-            f"| {name} | {v:.3g} {unit} | ≤ {bound:g} {unit} | "
+            f"| {name} | {v:.4g} {unit} | ≤ {bound:g} {unit} | "
             f"{'yes' if v <= bound else '**no**'} |"
         )
     rows_s = py["rhs_batch_rows_per_s"] / 1e6
