@@ -27,7 +27,6 @@
 #include <vector>
 
 #include "crane3d/integration/cvodes_callbacks.hpp"
-#include "crane3d/integration/erk.hpp"  // MemoryLimitError, checkMemory
 
 namespace crane3d {
 namespace detail {

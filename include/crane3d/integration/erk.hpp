@@ -39,36 +39,6 @@
 
 namespace crane3d {
 
-// A request whose fixed part (interval starts, outputs) exceeds SolverOptions::memory_limit.
-class MemoryLimitError : public std::bad_alloc {
- public:
-  explicit MemoryLimitError(std::string msg) : msg_(std::move(msg)) {}
-  const char* what() const noexcept override { return msg_.c_str(); }
-
- private:
-  std::string msg_;
-};
-
-namespace detail {
-inline std::string formatBytes(double b) {
-  char buf[48];
-  if (b >= 1048576.0) {
-    std::snprintf(buf, sizeof buf, "%.1f MB", b / 1048576.0);
-  } else if (b >= 1024.0) {
-    std::snprintf(buf, sizeof buf, "%.1f KB", b / 1024.0);
-  } else {
-    std::snprintf(buf, sizeof buf, "%.0f bytes", b);
-  }
-  return buf;
-}
-
-inline void checkMemory(double bytes, const SolverOptions& o, const char* what) {
-  if (bytes > o.memory_limit)
-    throw MemoryLimitError(std::string(what) + " need at least " + formatBytes(bytes) +
-                           ", more than memory_limit = " + formatBytes(o.memory_limit));
-}
-}  // namespace detail
-
 namespace erk {
 
 // The accepted step n: it starts at t with state x and has length h.

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <new>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -165,6 +166,36 @@ class IntegrationDomainError : public SolverError {
  private:
   DomainStatus status_;
 };
+
+// A request whose fixed part (interval starts, outputs) exceeds SolverOptions::memory_limit.
+class MemoryLimitError : public std::bad_alloc {
+ public:
+  explicit MemoryLimitError(std::string msg) : msg_(std::move(msg)) {}
+  const char* what() const noexcept override { return msg_.c_str(); }
+
+ private:
+  std::string msg_;
+};
+
+namespace detail {
+inline std::string formatBytes(double b) {
+  char buf[48];
+  if (b >= 1048576.0) {
+    std::snprintf(buf, sizeof buf, "%.1f MB", b / 1048576.0);
+  } else if (b >= 1024.0) {
+    std::snprintf(buf, sizeof buf, "%.1f KB", b / 1024.0);
+  } else {
+    std::snprintf(buf, sizeof buf, "%.0f bytes", b);
+  }
+  return buf;
+}
+
+inline void checkMemory(double bytes, const SolverOptions& o, const char* what) {
+  if (bytes > o.memory_limit)
+    throw MemoryLimitError(std::string(what) + " need at least " + formatBytes(bytes) +
+                           ", more than memory_limit = " + formatBytes(o.memory_limit));
+}
+}  // namespace detail
 
 struct Trajectory {
   Eigen::VectorXd t;       // the grid t_0..t_N
