@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "crane3d/crane3d.hpp"
+#include "crane3d/integration/types.hpp"
 
 namespace testing {
 
@@ -190,6 +191,20 @@ inline Aux auxRef(const Params& p, const Vec8& x, const Vec2& u) {
   a.B1 = p.m_load * sx * a.S;
   a.B2 = p.m_load * sy * a.S;
   return a;
+}
+
+// Fixed steps h: tolerances so loose that no step is rejected, h_max = h_init = h and no
+// shrink at the interval starts. The steps are then independent of the inputs (frozen).
+inline crane3d::SolverOptions fixedSteps(crane3d::Method m, double h) {
+  crane3d::SolverOptions o;
+  o.method = m;
+  o.rtol = 1e6;
+  o.atol = 1e6;
+  o.h_init = h;
+  o.h_max = h;
+  o.restart_factor = 1.0;
+  o.horizontal_margin = 0.0;
+  return o;
 }
 
 }  // namespace testing

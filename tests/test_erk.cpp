@@ -108,20 +108,6 @@ Vec8 oscExact(const Oscillators& m, const Vec8& x0, double t) {
   return x;
 }
 
-// Fixed steps h: tolerances so loose that no step is rejected, h_max = h_init = h and no
-// shrink at the interval starts. The steps are then independent of the inputs (frozen).
-SolverOptions fixedSteps(crane3d::Method m, double h) {
-  SolverOptions o;
-  o.method = m;
-  o.rtol = 1e6;
-  o.atol = 1e6;
-  o.h_init = h;
-  o.h_max = h;
-  o.restart_factor = 1.0;
-  o.horizontal_margin = 0.0;
-  return o;
-}
-
 template <class Tab>
 double oscError(int steps_per_interval, double* dense_err) {
   const Oscillators m;

@@ -23,19 +23,6 @@
 namespace crane3d {
 
 namespace detail {
-// The last line of defence against silent inf: an output that overflowed (a cart position
-// near DBL_MAX, a cost whose square overflows) is an error, never a result.
-template <class M>
-void requireFiniteOutput(const Eigen::MatrixBase<M>& m, const char* what, double t) {
-  if (!m.allFinite())
-    throw SolverError(-20, "NON_FINITE_OUTPUT", t,
-                      std::string(what) + " overflowed (inputs or costs far too large)");
-}
-inline void requireFiniteOutput(double v, const char* what, double t) {
-  if (!std::isfinite(v))
-    throw SolverError(-20, "NON_FINITE_OUTPUT", t,
-                      std::string(what) + " overflowed (inputs or costs far too large)");
-}
 inline void checkOutputs(const Trajectory& r) {
   requireFiniteOutput(r.x, "the trajectory", r.t[r.t.size() - 1]);
   requireFiniteOutput(r.x_eval, "the dense output", r.t[r.t.size() - 1]);

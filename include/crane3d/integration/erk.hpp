@@ -105,9 +105,12 @@ class Integrator {
   // Integrates interval k from (t0, x, q) to t1 with control u; cp holds the controller
   // state on entry and on exit. tape (optional) receives every accepted step, dense(t_old,
   // h, this) is called after each one so that interpolate() can serve output times.
+  // jump_follows: the control may jump at t1, so the next interval starts at
+  // restart_factor times the carried step; a piece of an interval (split at a measurement
+  // time) carries it whole.
   template <class Dense>
   void interval(int k, double t0, double t1, const Control& u, State& x, double& q, Checkpoint& cp,
-                std::vector<StepRecord>* tape, Dense&& dense) {
+                std::vector<StepRecord>* tape, Dense&& dense, bool jump_follows = true) {
     double t = t0;
     double h = std::min(cp.h, hmax(t1 - t0));
     if (!eval(t, k, x, u, K_[0], G_[0])) domainFail(t);
@@ -168,7 +171,7 @@ class Integrator {
       h = std::min(hnew, hmax(span));
       if (last) break;
     }
-    cp.h = h * o_.restart_factor;
+    cp.h = jump_follows ? h * o_.restart_factor : h;
   }
 
   // The state at t_old + theta h of the last accepted step (continuous extension).

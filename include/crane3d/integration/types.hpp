@@ -241,6 +241,20 @@ inline double baseGradientBytes(Eigen::Index N) {
   return static_cast<double>(N + 1) * (2 * kNx + kNu + 4) * sizeof(double);
 }
 
+// The last line of defence against silent inf: an output that overflowed (a cart position
+// near DBL_MAX, a cost whose square overflows) is an error, never a result.
+template <class M>
+void requireFiniteOutput(const Eigen::MatrixBase<M>& m, const char* what, double t) {
+  if (!m.allFinite())
+    throw SolverError(-20, "NON_FINITE_OUTPUT", t,
+                      std::string(what) + " overflowed (inputs or costs far too large)");
+}
+inline void requireFiniteOutput(double v, const char* what, double t) {
+  if (!std::isfinite(v))
+    throw SolverError(-20, "NON_FINITE_OUTPUT", t,
+                      std::string(what) + " overflowed (inputs or costs far too large)");
+}
+
 inline void validateOptions(const SolverOptions& o) {
   auto positive = [](double v, const char* name) {
     if (!(std::isfinite(v) && v > 0))
