@@ -1,7 +1,9 @@
 // crane3d._core: the integration layer (include/crane3d/integrate.hpp, every back end):
 // solver options, the quadratic cost, simulate, evaluate_cost, cost_gradient, step,
-// transfer_scenario.
+// transfer_scenario, and the sampled-measurement least squares
+// (include/crane3d/measurements.hpp) behind crane3d.identify.
 #include "common.hpp"
+#include "crane3d/measurements.hpp"
 
 namespace bind {
 
@@ -185,6 +187,56 @@ the GIL released). Returns x+, or with sensitivities=True the tuple (x+, dx+/dx,
 dx+/dp (columns Crane.param_names). The sensitivities are the forward mode of the
 explicit Runge-Kutta method (exact for the computed x+), so they need method 'dop853' or
 'dopri5'; 'bdf' and 'adams' give x+ only.)doc");
+  // Sampled measurements (crane3d.identify); the Python side checks shapes and names.
+  auto measurements = [](const Eigen::VectorXd& tm, const RowMatrixXd& y,
+                         const std::vector<std::string>& names, const Eigen::VectorXd& w) {
+    std::vector<Output> outs;
+    for (const std::string& n : names) outs.push_back(outputFromName(n));
+    return Measurements(tm, y, outs, w);
+  };
+  m.def(
+      "measurement_residuals",
+      [measurements](const Crane& c, const State& x0, const Grid& t, const Controls& U,
+                     const Eigen::VectorXd& tm, const RowMatrixXd& y,
+                     const std::vector<std::string>& outputs, const Eigen::VectorXd& weights,
+                     const SolverOptions& o, bool jacobian, bool x0_columns,
+                     const std::vector<int>& params) {
+        const Measurements meas = measurements(tm, y, outputs, weights);
+        JacobianColumns cols;
+        cols.x0 = x0_columns;
+        cols.params = params;
+        ResidualResult r;
+        {
+          py::gil_scoped_release release;
+          r = crane3d::measurementResiduals(c.model(), x0, t, U, meas, o, jacobian, cols);
+        }
+        return py::make_tuple(r.r, r.x, r.J, r.dr_dx0, r.dr_dp, statsDict(r.stats));
+      },
+      py::arg("crane"), py::arg("x0"), py::arg("t_grid"), py::arg("U"), py::arg("t"), py::arg("y"),
+      py::arg("outputs"), py::arg("weights"), py::arg("options"), py::arg("jacobian"),
+      py::arg("x0_columns") = true, py::arg("params") = std::vector<int>(),
+      "(r (K, m), x (K, 8), J, dr/dx0 (K m, 8), dr/dp (K m, len(params) or 16), stats): "
+      "residuals w (h(x(t_k)) - y_k) at the measurement times; params: column indices "
+      "into Crane.param_names (empty: all)");
+  m.def(
+      "measurement_cost_gradient",
+      [measurements](const Crane& c, const State& x0, const Grid& t, const Controls& U,
+                     const Eigen::VectorXd& tm, const RowMatrixXd& y,
+                     const std::vector<std::string>& outputs, const Eigen::VectorXd& weights,
+                     const SolverOptions& o) {
+        const Measurements meas = measurements(tm, y, outputs, weights);
+        CostGradient g;
+        {
+          py::gil_scoped_release release;
+          g = crane3d::measurementCostGradient(c.model(), x0, t, U, meas, o);
+        }
+        return py::make_tuple(g.J, g.dJ_dU, g.dJ_dx0, g.dJ_dp, g.x, statsDict(g.forward),
+                              statsDict(g.backward));
+      },
+      py::arg("crane"), py::arg("x0"), py::arg("t_grid"), py::arg("U"), py::arg("t"), py::arg("y"),
+      py::arg("outputs"), py::arg("weights"), py::arg("options"),
+      "(J, dJ/dU, dJ/dx0, dJ/dp, x, forward stats, backward stats) for J = 1/2 |r|^2, by the "
+      "discrete adjoint");
 }
 
 }  // namespace bind

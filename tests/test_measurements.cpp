@@ -166,6 +166,19 @@ TEST_CASE("dr/dx0 and dr/dp equal central differences of the residuals (steps fr
       epn = std::max(epn, 1.0);
     }
     CHECK(r.dr_dx0.rows() == n);
+    // a subset of the columns is those columns of the full Jacobian
+    crane3d::JacobianColumns cols;
+    cols.x0 = false;
+    cols.params = {crane3d::kFcy, crane3d::kMLoad};
+    const crane3d::ResidualResult rs = crane3d::measurementResiduals(
+        CraneModel(sc.params), x0, sc.t_grid, sc.U, meas, o, true, cols);
+    CHECK(rs.dr_dx0.size() == 0);
+    REQUIRE(rs.dr_dp.cols() == 2);
+    CHECK((rs.dr_dp.col(0) - r.dr_dp.col(crane3d::kFcy)).cwiseAbs().maxCoeff() <=
+          1e-13 * r.dr_dp.col(crane3d::kFcy).cwiseAbs().maxCoeff());
+    CHECK((rs.dr_dp.col(1) - r.dr_dp.col(crane3d::kMLoad)).cwiseAbs().maxCoeff() <=
+          1e-13 * r.dr_dp.col(crane3d::kMLoad).cwiseAbs().maxCoeff());
+    CHECK(rs.r == r.r);
     INFO(crane3d::methodName(m) << ": dr/dx0 " << ex / exn << ", dr/dp " << ep);
     CHECK(ex <= 1e-7 * exn);
     CHECK(ep <= 1e-6);

@@ -160,9 +160,16 @@ class Measurements {
   Eigen::VectorXd w_;
 };
 
+// Which columns of the residual Jacobian to compute: dr/dx0 or not, and dr/dp for the
+// parameters listed (ParamIndex values; empty: all kNp, in paramNames() order).
+struct JacobianColumns {
+  bool x0 = true;
+  std::vector<int> params;
+};
+
 // Residuals r (K x m, row k at t_k), the states x(t_k) (K x 8), J = 1/2 |r|^2, and with
-// jacobian = true dr/dx0 ((K m) x 8) and dr/dp ((K m) x kNp, columns paramNames()), the
-// row k m + j for r_kj.
+// jacobian = true dr/dx0 ((K m) x 8, empty if not asked for) and dr/dp ((K m) x the
+// parameters asked for), the row k m + j for r_kj.
 struct ResidualResult {
   RowMatrixXd r;
   RowMatrixX8 x;
@@ -230,11 +237,11 @@ inline void validateMeasurementProblem(const CraneModel& model, const State& x0,
 }
 
 // The residuals of the samples [seg_first, seg_last) at state x into out.r (and dr/dx0,
-// dr/dp from the sensitivity S = [dx/dx0 | dx/du | dx/dp] when given).
+// dr/dp from the sensitivity S = [dx/dx0 (x0c columns) | dx/dp (the rest)] when given).
 template <class Sens>
 void sampleResiduals(const Measurements& meas, Eigen::Index first, Eigen::Index last,
                      const State& x, ResidualResult& out, const Sens* S, RowMatrixXd& H,
-                     Eigen::VectorXd& h) {
+                     Eigen::VectorXd& h, Eigen::Index x0c = 0) {
   const Eigen::Index m = meas.width();
   if (first == last) return;
   measurementOutputs(meas.outputs(), x, h, S ? &H : nullptr);
@@ -244,8 +251,8 @@ void sampleResiduals(const Measurements& meas, Eigen::Index first, Eigen::Index 
     out.r.row(i) = (w.array() * (h - meas.y().row(i).transpose()).array()).transpose();
     if (S) {
       const RowMatrixXd WH = w.asDiagonal() * H;
-      out.dr_dx0.middleRows(i * m, m) = WH * S->template leftCols<kNx>();
-      out.dr_dp.middleRows(i * m, m) = WH * S->template rightCols<kNp>();
+      if (x0c > 0) out.dr_dx0.middleRows(i * m, m) = WH * S->leftCols(x0c);
+      out.dr_dp.middleRows(i * m, m) = WH * S->rightCols(S->cols() - x0c);
     }
   }
 }
@@ -258,12 +265,17 @@ template <class Tab, class Model>
 ResidualResult measurementResiduals(const Model& model, const State& x0,
                                     const Eigen::Ref<const Eigen::VectorXd>& t_grid,
                                     const Eigen::Ref<const RowMatrixX2>& U,
-                                    const Measurements& meas, const SolverOptions& o,
-                                    bool jacobian) {
+                                    const Measurements& meas, const SolverOptions& o, bool jacobian,
+                                    const JacobianColumns& columns) {
   const Eigen::Index K = meas.samples(), m = meas.width();
+  std::vector<int> params = columns.params;
+  if (params.empty())
+    for (int i = 0; i < kNp; ++i) params.push_back(i);
+  const auto np = static_cast<Eigen::Index>(params.size());
+  const Eigen::Index x0c = columns.x0 ? kNx : 0;
   // r, x and the two Jacobians; the tape holds one piece at a time
   const double bytes = static_cast<double>(K) *
-                       static_cast<double>(m + kNx + (jacobian ? m * (kNx + kNp) : 0)) *
+                       static_cast<double>(m + kNx + (jacobian ? m * (x0c + np) : 0)) *
                        sizeof(double);
   detail::checkMemory(bytes, o, "the residuals and their Jacobians");
   Eigen::Index at_start = 0;
@@ -272,16 +284,16 @@ ResidualResult measurementResiduals(const Model& model, const State& x0,
   out.r.resize(K, m);
   out.x.resize(K, kNx);
   if (jacobian) {
-    out.dr_dx0.resize(K * m, kNx);
-    out.dr_dp.resize(K * m, kNp);
+    out.dr_dx0.resize(K * m, x0c);
+    out.dr_dp.resize(K * m, np);
   }
-  using Sens = Eigen::Matrix<double, kNx, kNx + kNu + kNp>;
-  Sens S = Sens::Zero();
-  S.template leftCols<kNx>().setIdentity();
+  using Sens = Eigen::Matrix<double, kNx, Eigen::Dynamic, 0, kNx, kNx + kNp>;
+  Sens S = Sens::Zero(kNx, x0c + np);
+  S.leftCols(x0c).setIdentity();
   const Sens* Sp = jacobian ? &S : nullptr;
   RowMatrixXd H;
   Eigen::VectorXd h(m);
-  detail::sampleResiduals(meas, 0, at_start, x0, out, Sp, H, h);
+  detail::sampleResiduals(meas, 0, at_start, x0, out, Sp, H, h, x0c);
 
   Integrator<Tab, Model> in(model, o, nullptr);
   Integrator<Tab, Model> tan(model, o, nullptr);
@@ -297,10 +309,9 @@ ResidualResult measurementResiduals(const Model& model, const State& x0,
     tape.clear();
     in.interval(sg.k, sg.t0, sg.t1, u, x, q, cp, jacobian ? &tape : nullptr, NoDense{},
                 sg.control_jump_after);
-    // the control columns of S are dx/du for a u held since t_0: not a quantity of this
-    // problem, and left to run
-    for (const StepRecord& rec : tape) tan.tangentStep(rec, u, S);
-    detail::sampleResiduals(meas, sg.first, sg.last, x, out, Sp, H, h);
+    for (const StepRecord& rec : tape)
+      tan.tangentStepColumns(rec, u, S, static_cast<int>(x0c), params.data(), static_cast<int>(np));
+    detail::sampleResiduals(meas, sg.first, sg.last, x, out, Sp, H, h, x0c);
   }
   out.J = 0.5 * out.r.squaredNorm();
   out.stats = in.stats;
@@ -329,7 +340,7 @@ CostGradient measurementCostGradient(const Model& model, const State& x0,
   res.x.resize(K, kNx);
   RowMatrixXd H;
   Eigen::VectorXd h(m);
-  using NoSens = Eigen::Matrix<double, kNx, kNx + kNu + kNp>;
+  using NoSens = Eigen::Matrix<double, kNx, Eigen::Dynamic, 0, kNx, kNx + kNp>;
   detail::sampleResiduals<NoSens>(meas, 0, at_start, x0, res, nullptr, H, h);
 
   Integrator<Tab, Model> in(model, o, nullptr);
@@ -407,23 +418,30 @@ R checkedMeasurementResult(R r, double T) {
 }
 }  // namespace detail
 
-// The residuals of meas along the run (x0, t_grid, U), with dr/dx0 and dr/dp if
-// jacobian. Throws what simulate throws, and std::invalid_argument for measurements
+// The residuals of meas along the run (x0, t_grid, U), with the Jacobian columns asked for
+// if jacobian. Throws what simulate throws, and std::invalid_argument for measurements
 // outside the horizon or an implicit method.
 inline ResidualResult measurementResiduals(const CraneModel& model, const State& x0,
                                            const Eigen::Ref<const Eigen::VectorXd>& t_grid,
                                            const Eigen::Ref<const RowMatrixX2>& U,
                                            const Measurements& meas,
                                            const SolverOptions& opts = SolverOptions(),
-                                           bool jacobian = true) {
+                                           bool jacobian = true,
+                                           const JacobianColumns& columns = JacobianColumns()) {
   detail::validateMeasurementProblem(model, x0, t_grid, U, meas, opts);
+  for (int p : columns.params)
+    if (p < 0 || p >= kNp)
+      throw std::invalid_argument("JacobianColumns: parameter index " + std::to_string(p) +
+                                  " outside [0, " + std::to_string(kNp) + ")");
   const double T = t_grid[t_grid.size() - 1];
   if (opts.method == Method::dopri5)
     return detail::checkedMeasurementResult(
-        erk::measurementResiduals<erk::Dopri5Tableau>(model, x0, t_grid, U, meas, opts, jacobian),
+        erk::measurementResiduals<erk::Dopri5Tableau>(model, x0, t_grid, U, meas, opts, jacobian,
+                                                      columns),
         T);
-  return detail::checkedMeasurementResult(
-      erk::measurementResiduals<erk::Dop853Tableau>(model, x0, t_grid, U, meas, opts, jacobian), T);
+  return detail::checkedMeasurementResult(erk::measurementResiduals<erk::Dop853Tableau>(
+                                              model, x0, t_grid, U, meas, opts, jacobian, columns),
+                                          T);
 }
 
 // J = 1/2 sum_kj r_kj^2 and its gradient by the discrete adjoint.

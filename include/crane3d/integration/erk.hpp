@@ -217,6 +217,34 @@ class Integrator {
     ++stats.steps;
   }
 
+  // The same tangent for chosen columns only, Sx = [dx/dx0 (x0_cols = 0 or 8) | dx/dp_c for
+  // c in params[0..np)]: identification needs a few parameters' columns, and each column
+  // costs an 8 x 8 product per stage (Block has fixed maximum size: no heap).
+  template <class Block>
+  void tangentStepColumns(const StepRecord& r, const Control& u, Block& Sx, int x0_cols,
+                          const int* params, int np) {
+    const double h = r.h;
+    backwardStages(r.x, h, u, std::make_integer_sequence<int, S>());
+    stats.rhs_evals += S;
+    stats.jac_evals += S;
+    const Eigen::Index cols = Sx.cols();
+    Block dK[S];
+    Block acc = Block::Zero(kNx, cols);
+    for (int i = 0; i < S; ++i) {
+      Block dY = Sx;
+      for (int j = 0; j < i; ++j)
+        if (Tab::a[i][j] != 0.0) dY += (h * Tab::a[i][j]) * dK[j];
+      dK[i].noalias() = data_[i].df_dx.lazyProduct(dY);
+      if (np > 0) {
+        model_.calcDiffParams(data_[i], Y_[i], u);
+        for (int c = 0; c < np; ++c) dK[i].col(x0_cols + c) += data_[i].df_dp.col(params[c]);
+      }
+      if (Tab::a[S][i] != 0.0) acc += Tab::a[S][i] * dK[i];
+    }
+    Sx += h * acc;
+    ++stats.steps;
+  }
+
   // The discrete adjoint of one recorded step (see the header comment): lam is
   // lambda_{n+1} on entry and lambda_n on exit; dU and dp accumulate.
   void adjointStep(const StepRecord& r, int k, const Control& u, State& lam, Control& dU,

@@ -1,0 +1,683 @@
+"""Identification of the crane's parameters from a logged run.
+
+A log (``Measurements``) holds the controls u at sample times t, held until the next
+sample, and measured outputs y among the cart positions ``x_M``, ``y_M``, their velocities
+``xdot_M``, ``ydot_M`` and the encoder angles ``beta_x``, ``beta_y`` of eq. (4).
+``identify`` fits chosen ``Params`` fields (and optionally the initial state) by weighted
+least squares on residuals taken at the sample times. The residuals, their Jacobian
+dr/dp, dr/dx0 (forward sensitivities of the explicit Runge-Kutta scheme) and the states
+come from the C++ core (include/crane3d/measurements.hpp) in one call per evaluation.
+
+The solver is SciPy's ``least_squares`` (trust-region reflective) with that analytic
+Jacobian: a well-kept, bounded Gauss-Newton/Levenberg-Marquardt-type method. Its Python
+overhead per iteration is microseconds against the milliseconds of one integration with
+sensitivities, so an LM loop in C++ would buy nothing measurable.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import _core
+from ._core import Crane
+from .errors import DomainError, SolverError
+from .integrate import solver_options
+
+__all__ = [
+    "OUTPUTS",
+    "Measurements",
+    "MeasurementError",
+    "IdentificationError",
+    "IdentifiabilityError",
+    "IdentificationResult",
+    "load_measurements",
+    "simulate_measurements",
+    "excitation",
+    "identify",
+]
+
+OUTPUTS = ("x_M", "y_M", "xdot_M", "ydot_M", "beta_x", "beta_y")
+UNITS = {"x_M": "m", "y_M": "m", "xdot_M": "m/s", "ydot_M": "m/s", "beta_x": "rad", "beta_y": "rad"}
+# Typical sensor noise, only for weighting the first pass when no noise level is given
+# (the second pass re-weights with the residuals' own spread).
+_NOMINAL_STD = {"x_M": 1e-3, "y_M": 1e-3, "xdot_M": 1e-2, "ydot_M": 1e-2}
+_NOMINAL_STD.update(beta_x=1e-3, beta_y=1e-3)
+_GROUPS = {"pos": ("x_M", "y_M"), "vel": ("xdot_M", "ydot_M"), "angle": ("beta_x", "beta_y")}
+DEFAULT_FIT = ("m_load", "c_x", "c_y", "fc_x", "fc_y")
+
+
+class MeasurementError(ValueError):
+    """Measurement data that cannot be used: missing columns, times not strictly
+    increasing, NaN or Inf, wrong shapes. The message names the offending entries."""
+
+
+class IdentificationError(RuntimeError):
+    """The fit could not be carried out (its start leaves the model's domain, too few
+    samples, the solver failed)."""
+
+
+class IdentifiabilityError(IdentificationError):
+    """The data cannot determine some fitted parameters: the residual Jacobian is
+    (numerically) rank deficient. ``parameters`` names those involved, ``correlation``
+    is the matrix of the fitted parameters (None if a column is zero)."""
+
+    def __init__(self, message: str, parameters: tuple, correlation=None):
+        super().__init__(message)
+        self.parameters = parameters
+        self.correlation = correlation
+
+
+def _finite_1d(a, name: str) -> np.ndarray:
+    arr = np.asarray(a)
+    if arr.dtype.kind not in "biuf":
+        raise MeasurementError(f"{name} must hold real numbers, got dtype {arr.dtype}")
+    return np.ascontiguousarray(arr, dtype=np.float64)
+
+
+def _check_finite(arr: np.ndarray, name: str, columns=None):
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        idx = np.argwhere(bad)[0]
+        row = int(idx[0])
+        where = f"row {row}" if arr.ndim == 1 else f"row {row}, column {columns[int(idx[1])]}"
+        raise MeasurementError(f"{name} is not finite at {where} (value {arr[tuple(idx)]})")
+
+
+@dataclass(frozen=True)
+class Measurements:
+    """A logged run: times t (K,), controls u (K, 2) [N, or motor signals with the
+    actuator model] held from each sample to the next, measured outputs y (K, m) for the
+    names in ``outputs`` (SI units, angles in rad)."""
+
+    t: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    outputs: tuple
+
+    def __post_init__(self):
+        t = _finite_1d(self.t, "t")
+        u = _finite_1d(self.u, "u")
+        y = _finite_1d(self.y, "y")
+        outputs = tuple(self.outputs)
+        if t.ndim != 1 or t.size < 2:
+            raise MeasurementError(f"t must be one-dimensional with >= 2 samples, got {t.shape}")
+        K = t.size
+        if u.shape != (K, 2):
+            raise MeasurementError(f"u must have shape ({K}, 2), got {u.shape}")
+        for name in outputs:
+            if name not in OUTPUTS:
+                raise MeasurementError(f"unknown output '{name}'; known: {', '.join(OUTPUTS)}")
+        if len(set(outputs)) != len(outputs):
+            raise MeasurementError(f"outputs are listed twice: {outputs}")
+        if not outputs:
+            raise MeasurementError("no outputs: at least one of " + ", ".join(OUTPUTS))
+        if y.ndim == 1 and len(outputs) == 1:
+            y = y.reshape(-1, 1)
+        if y.shape != (K, len(outputs)):
+            raise MeasurementError(f"y must have shape ({K}, {len(outputs)}), got {y.shape}")
+        _check_finite(t, "t")
+        _check_finite(u, "u", ("u_x", "u_y"))
+        _check_finite(y, "y", outputs)
+        dt = np.diff(t)
+        if not (dt > 0).all():
+            k = int(np.argmax(~(dt > 0))) + 1
+            raise MeasurementError(
+                f"t must be strictly increasing: t[{k}] = {t[k]!r} <= t[{k - 1}] = {t[k - 1]!r}"
+            )
+        for name, v in (("t", t), ("u", u), ("y", y), ("outputs", outputs)):
+            object.__setattr__(self, name, v)
+        for a in (t, u, y):
+            a.setflags(write=False)
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+    def output(self, name: str) -> np.ndarray:
+        """The measured column of one output."""
+        if name not in self.outputs:
+            raise KeyError(f"'{name}' is not measured here; measured: {', '.join(self.outputs)}")
+        return self.y[:, self.outputs.index(name)]
+
+    def select(self, outputs) -> Measurements:
+        """The same run with a subset of the outputs."""
+        outputs = tuple(outputs)
+        return Measurements(self.t, self.u, np.stack([self.output(n) for n in outputs], 1), outputs)
+
+    def to_csv(self, path) -> Path:
+        """Writes the CSV that ``load_measurements`` reads (header t,u_x,u_y,<outputs>)."""
+        path = Path(path)
+        table = np.column_stack([self.t, self.u, self.y])
+        header = ",".join(("t", "u_x", "u_y") + self.outputs)
+        tmp = path.with_name(path.name + ".part")
+        np.savetxt(tmp, table, delimiter=",", header=header, comments="", fmt="%.17g")
+        tmp.replace(path)
+        return path
+
+    def to_npz(self, path) -> Path:
+        path = Path(path)
+        arrays = {"t": self.t, "u_x": self.u[:, 0], "u_y": self.u[:, 1]}
+        arrays.update({n: self.output(n) for n in self.outputs})
+        with open(path.with_name(path.name + ".part"), "wb") as f:
+            np.savez(f, **arrays)
+        path.with_name(path.name + ".part").replace(path)
+        return path
+
+
+def _from_columns(columns: dict, source: str) -> Measurements:
+    missing = [c for c in ("t", "u_x", "u_y") if c not in columns]
+    if missing:
+        raise MeasurementError(
+            f"{source}: missing column(s) {', '.join(missing)}; found {', '.join(columns) or 'none'}"
+            " (required: t, u_x, u_y; outputs among " + ", ".join(OUTPUTS) + ")"
+        )
+    outputs = tuple(n for n in OUTPUTS if n in columns)
+    if not outputs:
+        raise MeasurementError(
+            f"{source}: no output columns; found {', '.join(columns)}, expected some of "
+            + ", ".join(OUTPUTS)
+        )
+    t = columns["t"]
+    return Measurements(
+        t=t,
+        u=np.column_stack([columns["u_x"], columns["u_y"]]),
+        y=np.column_stack([columns[n] for n in outputs]),
+        outputs=outputs,
+    )
+
+
+def load_measurements(path) -> Measurements:
+    """Reads a log: CSV with a header row naming the columns t,u_x,u_y and any of
+    x_M,y_M,xdot_M,ydot_M,beta_x,beta_y (SI units, angles in rad; other columns are
+    ignored), or an .npz with arrays of those names."""
+    path = Path(path)
+    if not path.is_file():
+        raise MeasurementError(f"{path}: no such file")
+    if path.suffix.lower() == ".npz":
+        with np.load(path, allow_pickle=False) as z:
+            cols = {k: np.asarray(z[k]).ravel() for k in z.files}
+        lengths = {k: v.size for k, v in cols.items() if k in ("t", "u_x", "u_y") + OUTPUTS}
+        if len(set(lengths.values())) > 1:
+            raise MeasurementError(f"{path}: arrays of different lengths {lengths}")
+        return _from_columns(cols, str(path))
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    rows = [r for r in rows if r and any(c.strip() for c in r)]
+    if not rows:
+        raise MeasurementError(f"{path}: empty file")
+    header = [c.strip() for c in rows[0]]
+    if len(set(header)) != len(header):
+        raise MeasurementError(f"{path}: repeated column names in the header {header}")
+    wanted = {n: i for i, n in enumerate(header) if n in ("t", "u_x", "u_y") + OUTPUTS}
+    data = {n: np.empty(len(rows) - 1) for n in wanted}
+    for line, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            raise MeasurementError(
+                f"{path}, line {line}: {len(row)} fields, the header has {len(header)}"
+            )
+        for n, i in wanted.items():
+            try:
+                data[n][line - 2] = float(row[i])
+            except ValueError:
+                raise MeasurementError(
+                    f"{path}, line {line}, column {n}: not a number: {row[i]!r}"
+                ) from None
+    if len(rows) < 3:
+        raise MeasurementError(f"{path}: fewer than two samples")
+    try:
+        return _from_columns(data, str(path))
+    except MeasurementError as e:
+        if str(e).startswith(str(path)):
+            raise
+        raise MeasurementError(f"{path}: {e}") from None
+
+
+def _noise_std(noise, outputs) -> dict:
+    """Per-output standard deviations from {output or group ('pos', 'vel', 'angle'): std}."""
+    if noise is None:
+        return {}
+    if not isinstance(noise, dict):
+        raise TypeError("noise must be a dict {output or 'pos'/'vel'/'angle': std}")
+    std = {}
+    for key, v in noise.items():
+        names = _GROUPS.get(key, (key,))
+        if names[0] not in OUTPUTS:
+            raise ValueError(
+                f"noise: unknown key '{key}'; use pos, vel, angle or one of {', '.join(OUTPUTS)}"
+            )
+        v = float(v)
+        if not (math.isfinite(v) and v >= 0):
+            raise ValueError(f"noise: {key} must be finite and >= 0, got {v}")
+        for n in names:
+            std[n] = v
+    return {n: s for n, s in std.items() if n in outputs}
+
+
+def _options(method, rtol, atol):
+    o = solver_options(method, rtol, atol)
+    if o.method not in ("dop853", "dopri5"):
+        raise ValueError(
+            f"method '{method}': identification needs the forward sensitivities of an explicit "
+            "method, 'dop853' or 'dopri5'"
+        )
+    return o
+
+
+def simulate_measurements(
+    crane: Crane,
+    t,
+    u,
+    x0=None,
+    outputs=("x_M", "y_M", "beta_x", "beta_y"),
+    noise=None,
+    seed=None,
+    method: str = "dop853",
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+) -> Measurements:
+    """What the crane's sensors would log for controls u (K, 2) held between the sample
+    times t (K,): the outputs at t, with Gaussian noise of the given standard deviations
+    (``noise={'pos': 0.5e-3, 'angle': np.deg2rad(0.1)}``, or by output name)."""
+    outputs = tuple(outputs)
+    clean = Measurements(t, u, np.zeros((np.size(t), len(outputs))), outputs)
+    x0 = np.zeros(8) if x0 is None else np.asarray(x0, dtype=np.float64)
+    o = _options(method, rtol, atol)
+    r, *_ = _core.measurement_residuals(
+        crane, x0, clean.t, clean.u[:-1], clean.t, clean.y, list(outputs),
+        np.ones(len(outputs)), o, False,
+    )  # fmt: skip
+    y = np.array(r)
+    std = _noise_std(noise, outputs)
+    if std:
+        rng = np.random.default_rng(seed)
+        for j, n in enumerate(outputs):
+            if std.get(n, 0.0) > 0:
+                y[:, j] += rng.normal(0.0, std[n], size=y.shape[0])
+    return Measurements(clean.t, clean.u, y, outputs)
+
+
+def excitation(
+    T: float = 10.0,
+    dt: float = 0.01,
+    u_max=15.0,
+    kind: str = "multisine",
+    band=(0.1, 2.0),
+    seed=0,
+):
+    """A persistently exciting input for identification: (t (K,), u (K, 2)) on a grid of
+    step dt over [0, T], |u| <= u_max per axis.
+
+    ``multisine``: a sum of sines at the harmonics of 1/T inside ``band`` [Hz] with
+    Schroeder phases (low crest factor), the two axes on interleaved harmonics so that
+    their effects separate; it moves the carts back and forth through zero velocity
+    (Coulomb friction) at many speeds and drives the pendulum near its natural frequency.
+    ``prbs``: a random binary signal +-u_max held for at least 1 / band[1] s."""
+    T = float(T)
+    dt = float(dt)
+    if not (math.isfinite(T) and T > 0 and math.isfinite(dt) and 0 < dt <= T / 2):
+        raise ValueError(f"need T > 0 and 0 < dt <= T / 2, got T = {T}, dt = {dt}")
+    um = np.broadcast_to(np.asarray(u_max, dtype=np.float64), (2,))
+    if not (np.isfinite(um).all() and (um > 0).all()):
+        raise ValueError(f"u_max must be finite and > 0, got {u_max}")
+    f_lo, f_hi = (float(b) for b in band)
+    if not (0 < f_lo < f_hi <= 0.5 / dt):
+        raise ValueError(
+            f"band must satisfy 0 < low < high <= the Nyquist frequency {0.5 / dt} Hz, got {band}"
+        )
+    K = int(round(T / dt)) + 1
+    t = np.arange(K) * dt
+    u = np.empty((K, 2))
+    if kind == "multisine":
+        harmonics = np.arange(max(1, math.ceil(f_lo * T)), math.floor(f_hi * T) + 1)
+        if harmonics.size < 2:
+            raise ValueError(f"band {band} holds fewer than two harmonics of 1/T = {1 / T} Hz")
+        for axis in range(2):
+            h = harmonics[axis::2] if harmonics.size >= 4 else harmonics
+            n = h.size
+            phase = -np.pi * np.arange(1, n + 1) * np.arange(n) / n  # Schroeder
+            s = np.sin(2 * np.pi * np.outer(t, h / T) + phase).sum(axis=1)
+            u[:, axis] = um[axis] * s / np.abs(s).max()
+    elif kind == "prbs":
+        rng = np.random.default_rng(seed)
+        hold = max(1, int(round(1.0 / (f_hi * dt))))
+        for axis in range(2):
+            levels = rng.choice([-1.0, 1.0], size=K // hold + 1)
+            u[:, axis] = um[axis] * np.repeat(levels, hold)[:K]
+    else:
+        raise ValueError(f"kind must be 'multisine' or 'prbs', got {kind!r}")
+    return t, u
+
+
+@dataclass
+class IdentificationResult:
+    """What ``identify`` found.
+
+    crane: a Crane with the fitted parameters; estimates, std_errors: dicts by parameter
+    name (standard errors from the Gauss-Newton covariance s^2 (J'J)^-1 of the weighted
+    residuals, s^2 their variance); correlation: (p, p) in the order of ``names``;
+    residual_rms: per output, in its unit; noise_std: the standard deviation each output
+    was weighted with (given, or estimated from the residuals); x0 (and x0_std_errors
+    and x0_std_errors by state for the fitted ones); y_fit: the model's outputs at the estimate; iterations (Jacobian
+    evaluations), wall_time [s], cost (1/2 sum of squared weighted residuals)."""
+
+    crane: Crane
+    names: tuple
+    estimates: dict
+    std_errors: dict
+    correlation: np.ndarray
+    residual_rms: dict
+    noise_std: dict
+    x0: np.ndarray
+    x0_std_errors: dict | None
+    y_fit: np.ndarray
+    data: Measurements
+    iterations: int
+    evaluations: int
+    wall_time: float
+    cost: float
+    success: bool
+    message: str
+    start: dict = field(default_factory=dict)
+
+    def relative_std_errors(self) -> dict:
+        return {n: self.std_errors[n] / abs(v) if v else math.inf for n, v in self.estimates.items()}
+
+    def table(self) -> str:
+        lines = [f"{'parameter':<12} {'start':>12} {'estimate':>12} {'std error':>11} {'relative':>9}"]
+        rel = self.relative_std_errors()
+        for n in self.names:
+            lines.append(
+                f"{n:<12} {self.start.get(n, math.nan):>12.6g} {self.estimates[n]:>12.6g}"
+                f" {self.std_errors[n]:>11.3g} {rel[n]:>8.2%}"
+            )
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        return {
+            "estimates": self.estimates,
+            "std_errors": self.std_errors,
+            "relative_std_errors": self.relative_std_errors(),
+            "start": self.start,
+            "correlation": {"names": list(self.names), "matrix": self.correlation.tolist()},
+            "residual_rms": self.residual_rms,
+            "noise_std": self.noise_std,
+            "x0": self.x0.tolist(),
+            "x0_std_errors": self.x0_std_errors,
+            "iterations": self.iterations,
+            "evaluations": self.evaluations,
+            "wall_time": self.wall_time,
+            "cost": self.cost,
+            "success": self.success,
+            "message": self.message,
+            "samples": len(self.data),
+            "outputs": list(self.data.outputs),
+        }
+
+
+def _param_bounds(names, start, bounds) -> tuple:
+    constraint = {f["name"]: f["constraint"] for f in _core.Params.fields()}
+    lo, hi = [], []
+    for n in names:
+        if n in bounds:
+            a, b = (float(v) for v in bounds[n])
+            if not (a < b) or math.isnan(a) or math.isnan(b):
+                raise ValueError(f"bounds for {n}: need low < high, got ({a}, {b})")
+            if constraint[n] == "> 0" and a <= 0:
+                raise ValueError(f"bounds for {n}: {n} must stay > 0, so low must be > 0, got {a}")
+            if constraint[n] == ">= 0" and a < 0:
+                raise ValueError(f"bounds for {n}: {n} must stay >= 0, so low must be >= 0, got {a}")
+        else:
+            # a positive field may not reach 0; 1e-6 of its start is far below any physical
+            # value and keeps the model well defined
+            a = 1e-6 * abs(start[n]) if constraint[n] == "> 0" else 0.0
+            b = math.inf
+        if not (a <= start[n] <= b):
+            raise ValueError(f"the start value {n} = {start[n]} lies outside its bounds ({a}, {b})")
+        lo.append(a)
+        hi.append(b)
+    return np.array(lo), np.array(hi)
+
+
+def _default_x0(data: Measurements) -> np.ndarray:
+    """At rest at the first measured position (a log normally starts with the crane
+    still; the angles' first samples are noise, not a swing)."""
+    x0 = np.zeros(8)
+    for i, n in ((0, "x_M"), (1, "y_M")):
+        if n in data.outputs:
+            x0[i] = data.output(n)[0]
+    return x0
+
+
+def _rank_check(Jw: np.ndarray, names: tuple, what: str):
+    """Raises IdentifiabilityError when the columns of the weighted Jacobian are (nearly)
+    dependent, naming the parameters that the weakest direction mixes."""
+    norms = np.linalg.norm(Jw, axis=0)
+    dead = [n for n, v in zip(names, norms) if not v > 0]
+    if dead:
+        raise IdentifiabilityError(
+            f"{what}: the data do not depend on {', '.join(dead)} at all (their columns of the "
+            "residual Jacobian are zero): excite the axis they act on, measure the outputs they "
+            "move, or leave them out of fit",
+            tuple(dead),
+        )
+    Jn = Jw / norms
+    _, s, vt = np.linalg.svd(Jn, full_matrices=False)
+    if s[-1] < 1e-7 * s[0]:
+        v = vt[-1]
+        involved = tuple(n for n, c in zip(names, v) if abs(c) > 0.2)
+        cov = np.linalg.pinv(Jn.T @ Jn)
+        d = np.sqrt(np.clip(np.diag(cov), 1e-300, None))
+        corr = cov / np.outer(d, d)
+        raise IdentifiabilityError(
+            f"{what}: the data cannot tell apart {', '.join(involved)} (the residual Jacobian is "
+            f"rank deficient: singular values {s[0]:.3g} ... {s[-1]:.3g}); fix some of them, "
+            "or use an input that excites them differently (crane3d.excitation)",
+            involved,
+            corr,
+        )
+
+
+def identify(
+    crane: Crane,
+    data: Measurements,
+    fit=DEFAULT_FIT,
+    x0=None,
+    fit_x0=None,
+    noise=None,
+    bounds=None,
+    method: str = "dop853",
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    max_iterations: int = 100,
+    xtol: float = 1e-10,
+    progress=None,
+) -> IdentificationResult:
+    """Fits the ``Params`` fields named in ``fit`` (and with ``fit_x0`` the initial state)
+    to a logged run by weighted least squares on the outputs at the sample times, starting
+    from ``crane``'s parameters.
+
+    Each output is weighted by 1 / its noise standard deviation: ``noise`` gives it
+    ({'pos': 0.5e-3, 'angle': np.deg2rad(0.1)} or by output name); without it a first fit
+    with nominal weights estimates it from the residuals and a second fit re-weights.
+    ``x0`` defaults to rest at the first measured position, with the cart positions of
+    the measured axes fitted; ``fit_x0`` = True fits all 8 states of x0, False none, a
+    list those state indices (with x0 given the default is none). ``bounds`` ({name: (low,
+    high)}) narrow the physical ones (masses > 0, friction >= 0). ``progress`` is called
+    after every iteration with a dict (stage, iteration, cost, params).
+
+    Raises MeasurementError (unusable data), ValueError (unknown or repeated parameter
+    names, bad bounds or options), IdentifiabilityError (the data cannot determine some
+    fitted parameters: says which), IdentificationError (the start leaves the model's
+    domain, fewer residuals than unknowns)."""
+    from scipy.optimize import least_squares
+
+    t_start = time.perf_counter()
+    if not isinstance(data, Measurements):
+        raise TypeError(f"data must be crane3d.Measurements, got {type(data).__name__}")
+    names = tuple(fit)
+    known = Crane.param_names
+    for n in names:
+        if n not in known:
+            raise ValueError(f"unknown parameter '{n}' in fit; identifiable: {', '.join(known)}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"fit lists a parameter twice: {names}")
+    if not names and not fit_x0:
+        raise ValueError("nothing to fit: give parameter names in fit, or fit_x0=True")
+    idx = [known.index(n) for n in names]
+    p0 = {n: float(getattr(crane.params, n)) for n in names}
+    lo, hi = _param_bounds(names, p0, dict(bounds or {}))
+    if fit_x0 is None:
+        # the cart's start on a measured axis is as uncertain as that first sample, and a
+        # position offset fixed at a noisy sample biases the friction estimates: fit it (it
+        # is nearly free, F does not depend on the positions)
+        fit_x0 = [i for i, n in ((0, "x_M"), (1, "y_M")) if n in data.outputs] if x0 is None else []
+    x0 = _default_x0(data) if x0 is None else np.asarray(x0, dtype=np.float64)
+    if x0.shape != (8,) or not np.isfinite(x0).all():
+        raise ValueError(f"x0 must be 8 finite numbers, got {x0!r}")
+    if fit_x0 is True:
+        x0_idx = list(range(8))
+    elif fit_x0 is False:
+        x0_idx = []
+    else:
+        x0_idx = sorted({int(i) for i in fit_x0})
+        if any(not 0 <= i < 8 for i in x0_idx):
+            raise ValueError(f"fit_x0: state indices must be in 0..7, got {fit_x0}")
+    fit_x0 = bool(x0_idx)
+    o = _options(method, rtol, atol)
+    if max_iterations < 1:
+        raise ValueError(f"max_iterations must be >= 1, got {max_iterations}")
+    n_theta = len(names) + len(x0_idx)
+    outputs = data.outputs
+    n_res = len(data) * len(outputs)
+    if n_res <= n_theta:
+        raise IdentificationError(
+            f"{len(data)} samples of {len(outputs)} outputs give {n_res} residuals, not more "
+            f"than the {n_theta} unknowns"
+        )
+    half_pi = math.pi / 2
+    x_lo = np.array([-np.inf, -np.inf, -half_pi, -half_pi] + [-np.inf] * 4)
+    lo = np.concatenate([lo, x_lo[x0_idx]])
+    hi = np.concatenate([hi, -x_lo[x0_idx]])
+    theta0 = np.concatenate([[p0[n] for n in names], x0[x0_idx]])
+    t_grid, U = data.t, np.ascontiguousarray(data.u[:-1])
+    labels = names + tuple(f"x0[{i}]" for i in x0_idx)
+
+    def x0_of(theta):
+        if not x0_idx:
+            return x0
+        xs = x0.copy()
+        xs[x0_idx] = theta[len(names) :]
+        return xs
+
+    cache = {}
+    counts = {"evaluations": 0, "iterations": 0}
+
+    def evaluate(theta, w, jacobian):
+        key = (theta.tobytes(), w.tobytes())
+        hit = cache.get(key)
+        if hit is not None and (hit[2] is not None or not jacobian):
+            return hit
+        c = crane.with_params(**dict(zip(names, theta[: len(names)].tolist())))
+        counts["evaluations"] += 1
+        r, _, J, dr_dx0, dr_dp = _core.measurement_residuals(
+            c, x0_of(theta), t_grid, U, data.t, data.y, list(outputs), w, o, jacobian,
+            bool(x0_idx), idx,
+        )[:5]  # fmt: skip
+        jac = None
+        if jacobian:
+            jac = np.hstack([dr_dp, dr_dx0[:, x0_idx]]) if x0_idx else dr_dp
+        cache.clear()
+        cache[key] = (r, J, jac)
+        return cache[key]
+
+    def solve(theta_start, w, stage):
+        def fun(theta):
+            try:
+                return evaluate(theta, w, False)[0].ravel()
+            except (DomainError, SolverError):
+                # a trial point whose run leaves the domain or defeats the solver: an
+                # infinite residual makes the trust region shrink back (SciPy's trf)
+                return np.full(n_res, np.inf)
+
+        def jac(theta):
+            r, J, Jr = evaluate(theta, w, True)
+            counts["iterations"] += 1
+            if progress is not None:
+                progress(
+                    {
+                        "stage": stage,
+                        "iteration": counts["iterations"],
+                        "cost": J,
+                        "params": dict(zip(names, theta[: len(names)].tolist())),
+                    }
+                )
+            return Jr
+
+        try:
+            _, _, Jr = evaluate(theta_start, w, True)
+        except (DomainError, SolverError) as e:
+            raise IdentificationError(
+                f"the starting point cannot be simulated over the log: {type(e).__name__}: {e}"
+            ) from e
+        _rank_check(Jr, labels, "at the starting point")
+        return least_squares(
+            fun, theta_start, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
+            xtol=xtol, ftol=1e-12, gtol=1e-12, max_nfev=max_iterations,
+        )  # fmt: skip
+
+    std = _noise_std(noise, outputs)
+    for n, v in std.items():
+        if not v > 0:
+            raise ValueError(f"noise for {n} is 0: it would weight {n} infinitely")
+    if len(std) < len(outputs):
+        # first pass: nominal weights, only to estimate the noise of the unknown outputs
+        w1 = np.array([1.0 / std.get(n, _NOMINAL_STD[n]) for n in outputs])
+        sol = solve(theta0, w1, 1)
+        r1 = evaluate(sol.x, w1, False)[0] / w1
+        dof = n_res / (n_res - n_theta)
+        for j, n in enumerate(outputs):
+            if n not in std:
+                # a floor far below any sensor keeps noise-free data finite
+                std[n] = max(float(np.sqrt(np.mean(r1[:, j] ** 2) * dof)), 1e-9 * _NOMINAL_STD[n])
+        theta_start = sol.x
+    else:
+        theta_start = theta0
+    w = np.array([1.0 / std[n] for n in outputs])
+    sol = solve(theta_start, w, 2)
+    r, J, Jr = evaluate(sol.x, w, True)
+    _rank_check(Jr, labels, "at the estimate")
+    s2 = float(np.sum(r**2)) / (n_res - n_theta)
+    cov = s2 * np.linalg.inv(Jr.T @ Jr)
+    se = np.sqrt(np.diag(cov))
+    corr = cov / np.outer(se, se)
+    theta = sol.x
+    est = dict(zip(names, theta[: len(names)].tolist()))
+    fitted = crane.with_params(**est)
+    xs = x0_of(theta).copy()
+    resid = r / w
+    y_fit = data.y + resid
+    return IdentificationResult(
+        crane=fitted,
+        names=names,
+        estimates=est,
+        std_errors=dict(zip(names, se[: len(names)].tolist())),
+        correlation=corr[: len(names), : len(names)],
+        residual_rms={n: float(np.sqrt(np.mean(resid[:, j] ** 2))) for j, n in enumerate(outputs)},
+        noise_std=dict(std),
+        x0=xs,
+        x0_std_errors=dict(zip(labels[len(names) :], se[len(names) :].tolist())) if fit_x0 else None,
+        y_fit=y_fit,
+        data=data,
+        iterations=counts["iterations"],
+        evaluations=counts["evaluations"],
+        wall_time=time.perf_counter() - t_start,
+        cost=float(J),
+        success=bool(sol.success),
+        message=str(sol.message),
+        start=p0,
+    )
