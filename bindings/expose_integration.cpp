@@ -35,6 +35,7 @@ void exposeIntegration(py::module_& m) {
       .def_readwrite("h_init", &SolverOptions::h_init)
       .def_readwrite("h_max", &SolverOptions::h_max)
       .def_readwrite("restart_factor", &SolverOptions::restart_factor)
+      .def_readwrite("stability_bound", &SolverOptions::stability_bound)
       .def_readwrite("horizontal_margin", &SolverOptions::horizontal_margin)
       .def_readwrite("memory_limit", &SolverOptions::memory_limit)
       .def_readwrite("checkpoint_steps", &SolverOptions::checkpoint_steps)

@@ -194,7 +194,8 @@ inline Aux auxRef(const Params& p, const Vec8& x, const Vec2& u) {
 }
 
 // Fixed steps h: tolerances so loose that no step is rejected, h_max = h_init = h and no
-// shrink at the interval starts. The steps are then independent of the inputs (frozen).
+// shrink at the interval starts, no stability bound. The steps are then independent of the
+// inputs (frozen).
 inline crane3d::SolverOptions fixedSteps(crane3d::Method m, double h) {
   crane3d::SolverOptions o;
   o.method = m;
@@ -204,6 +205,7 @@ inline crane3d::SolverOptions fixedSteps(crane3d::Method m, double h) {
   o.h_max = h;
   o.restart_factor = 1.0;
   o.horizontal_margin = 0.0;
+  o.stability_bound = false;
   return o;
 }
 

@@ -5,6 +5,7 @@
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <limits>
+#include <unsupported/Eigen/MatrixFunctions>
 #include <vector>
 
 #include "crane3d/integration/erk.hpp"
@@ -475,4 +476,60 @@ TEST_CASE("Outputs that overflow are errors on every back end, never results", "
     CHECK_THROWS_AS(crane3d::costGradient(model, far, sc.t_grid, sc.U, terminal_only, o),
                     crane3d::SolverError);
   }
+}
+
+TEST_CASE("At rest the step sensitivities are the matrix exponential of the linearisation",
+          "[erk]") {
+  // At an equilibrium the variational equation has constant coefficients, so dx+/dx =
+  // exp(A dt) and dx+/du = int_0^dt exp(A s) ds B exactly: the top blocks of exp(M dt) with
+  // M = [A B; 0 0]. The error estimate sees nothing there (x does not move); without the
+  // stability bound DOP853 took dt = 50 ms in one step, h rho = 36, and dx+/dx was off by
+  // 2.5e6. With it the stiff mode (-720 1/s) is integrated at h rho <= half the stability
+  // limit: accurate to ~1e-5 (DOP853) and ~1e-2 (DOPRI5) where it still matters (dt = 5
+  // ms), to rounding once it has decayed.
+  const CraneModel model{Params{}};
+  const Vec8 x = Vec8::Zero();
+  const Vec2 u = Vec2::Zero();
+  CraneData d;
+  model.calc(d, x, u);
+  model.calcDiff(d, x, u);
+  for (auto m : {crane3d::Method::dop853, crane3d::Method::dopri5})
+    for (double dt : {0.005, 0.02, 0.05, 0.2}) {
+      Eigen::Matrix<double, 10, 10> M = Eigen::Matrix<double, 10, 10>::Zero();
+      M.topLeftCorner<8, 8>() = d.df_dx;
+      M.topRightCorner<8, 2>() = d.df_du;
+      const Eigen::Matrix<double, 10, 10> E = (M * dt).exp();
+      SolverOptions o;
+      o.method = m;
+      const crane3d::erk::StepResult r =
+          crane3d::step(model, x, u, dt, o, crane3d::erk::StepSensitivity::state_control);
+      const double ex = (r.dx_dx - E.topLeftCorner<8, 8>()).cwiseAbs().maxCoeff();
+      const double eu = (r.dx_du - E.topRightCorner<8, 2>()).cwiseAbs().maxCoeff();
+      INFO(crane3d::methodName(m) << " dt " << dt << ": dx+/dx off by " << ex << ", dx+/du by "
+                                  << eu << " in " << r.stats.steps << " steps");
+      const bool d8 = m == crane3d::Method::dop853;
+      CHECK(r.x.cwiseAbs().maxCoeff() == 0.0);
+      CHECK(ex < (d8 ? 1e-5 : 1e-2));
+      CHECK(eu < (d8 ? 1e-8 : 1e-5));
+      if (dt >= 0.05) CHECK(ex < 1e-8);
+    }
+}
+
+TEST_CASE("A transfer that starts at rest: the discrete gradient agrees with CVODES", "[erk]") {
+  // the first second of controls is zero, so the crane sits at its equilibrium; the
+  // gradient with respect to those controls is where an unbounded step went wrong
+  crane3d::Scenario sc = crane3d::transferScenario(100, 5.0);
+  sc.U.topRows(20).setZero();
+  const CraneModel model(sc.params);
+  SolverOptions ref = sc.options;
+  ref.rtol = 1e-12;
+  ref.atol = 1e-14;
+  const crane3d::CostGradient g_ref =
+      crane3d::costGradient(model, sc.x0, sc.t_grid, sc.U, sc.cost, ref);
+  SolverOptions o = sc.options;
+  o.method = crane3d::Method::dop853;
+  const crane3d::CostGradient g = crane3d::costGradient(model, sc.x0, sc.t_grid, sc.U, sc.cost, o);
+  const double e = (g.dJ_dU - g_ref.dJ_dU).norm() / g_ref.dJ_dU.norm();
+  INFO("relative deviation of dJ/dU " << e);
+  CHECK(e < 1e-5);  // the gradient of a J computed at rtol 1e-8 (it was 3e128 unbounded)
 }

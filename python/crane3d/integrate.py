@@ -32,6 +32,7 @@ _OPTION_NAMES = (
     "h_init",
     "h_max",
     "restart_factor",
+    "stability_bound",
     "horizontal_margin",
     "memory_limit",
     "checkpoint_steps",

@@ -112,8 +112,9 @@ class Integrator {
   void interval(int k, double t0, double t1, const Control& u, State& x, double& q, Checkpoint& cp,
                 std::vector<StepRecord>* tape, Dense&& dense, bool jump_follows = true) {
     double t = t0;
-    double h = std::min(cp.h, hmax(t1 - t0));
     if (!eval(t, k, x, u, K_[0], G_[0])) domainFail(t);
+    const double h_cap = std::min(hmax(t1 - t0), stableStep(x, u, hmax(t1 - t0)));
+    double h = std::min(cp.h, h_cap);
     bool rejected = false;
     int domain_rejects = 0;
     const double span = t1 - t0;
@@ -148,11 +149,12 @@ class Integrator {
       // accepted
       ++stats.steps;
       domain_rejects = 0;
-      if (stiffAtStep(h)) ++stats.stiff_steps;
       const double fac11 = std::pow(err, Tab::kExponent);
       double fac = fac11 / std::pow(cp.err_old, Tab::kBeta);
       fac = std::max(1.0 / Tab::kFacMax, std::min(1.0 / Tab::kFacMin, fac / Tab::kSafety));
       double hnew = h / fac;
+      // a step that the stability bound held below what accuracy allowed is a stiff one
+      if (stiffAtStep(h) || (h_cap < span && h >= h_cap && hnew > h_cap)) ++stats.stiff_steps;
       cp.err_old = std::max(err, 1e-4);
       if (rejected) hnew = std::min(hnew, h);
       rejected = false;
@@ -168,7 +170,7 @@ class Integrator {
       dense(t_old, t, *this);
       K_[0] = K_[S];  // first same as last
       G_[0] = G_[S];
-      h = std::min(hnew, hmax(span));
+      h = std::min(hnew, h_cap);
       if (last) break;
     }
     cp.h = jump_follows ? h * o_.restart_factor : h;
@@ -428,6 +430,21 @@ class Integrator {
     dense_ready_ = true;
   }
 
+  // The largest step with h rho <= kStiffLimit / 2 at x (d_ holds calc at (x, u)), rho
+  // bounded from above by Gelfand's formula rho <= ||A^16||^(1/16) (four squarings of an
+  // 8 x 8 matrix; the plain norm overestimates the lab crane's rho at rest by 2x). Only
+  // evaluated where the norm says the bound could bind.
+  double stableStep(const State& x, const Control& u, double h) {
+    if (!o_.stability_bound) return h;
+    model_.calcDiff(d_, x, u);
+    const double n1 = d_.df_dx.cwiseAbs().rowwise().sum().maxCoeff();
+    const double limit = 0.5 * Tab::kStiffLimit;
+    if (!(h * n1 > limit) || !std::isfinite(n1)) return h;
+    Eigen::Matrix<double, kNx, kNx> P = d_.df_dx / n1;
+    for (int i = 0; i < 4; ++i) P = (P * P).eval();
+    const double rho = n1 * std::pow(P.cwiseAbs().rowwise().sum().maxCoeff(), 1.0 / 16);
+    return rho > 0 ? std::min(h, limit / rho) : h;
+  }
   double hmax(double span) const { return o_.h_max > 0 ? std::min(o_.h_max, span) : span; }
   static double minStep(double t) {
     return 16 * std::numeric_limits<double>::epsilon() * std::max(1.0, std::abs(t));

@@ -67,6 +67,13 @@ struct SolverOptions {
   // controller proposed at the end of the last one. Most rejected steps are an
   // interval's first (the control jump changes F); see docs/integration.md.
   double restart_factor = 0.15;
+  // Explicit methods: bound each interval's steps by half the method's stability limit
+  // over a bound on the spectral radius of dF/dx at the interval's start. The error
+  // estimate cannot see the stiff modes where nothing moves (at rest, or in any steady
+  // motion): there it would take the whole interval in one step, which gives the right
+  // x+ but step sensitivities and adjoint gradients that grow like |R(h lambda)|^n.
+  // Off only for tests that freeze the step sequence.
+  bool stability_bound = true;
   // The rope may not come closer to the horizontal than 1 - sin^2 a_x - sin^2 a_y =
   // cos^2 a >= horizontal_margin. There the angle coordinates are singular and a solver
   // would creep towards it with ever smaller steps; instead the pass ends with an
