@@ -11,14 +11,16 @@ ctest --test-dir build --output-on-failure --parallel 2
 echo "== installed package: find_package(crane3d) from a consumer project"
 rm -rf build/prefix build/consumer
 cmake --install build --prefix build/prefix >/dev/null
-cmake -S tests/consumer -B build/consumer -G Ninja -DCMAKE_PREFIX_PATH="$PWD/build/prefix" >/dev/null
+cmake -S tests/consumer -B build/consumer -G Ninja -DCMAKE_BUILD_TYPE=Release \
+  -DCMAKE_PREFIX_PATH="$PWD/build/prefix" >/dev/null
 cmake --build build/consumer >/dev/null
 ./build/consumer/crane3d_consumer
 ./build/consumer/crane3d_consumer_gradient
 
 echo "== the closed-loop example src/lqr_transfer, against the installed package"
 rm -rf build/lqr
-cmake -S src/lqr_transfer -B build/lqr -G Ninja -DCMAKE_PREFIX_PATH="$PWD/build/prefix" >/dev/null
+cmake -S src/lqr_transfer -B build/lqr -G Ninja -DCMAKE_BUILD_TYPE=Release \
+  -DCMAKE_PREFIX_PATH="$PWD/build/prefix" >/dev/null
 cmake --build build/lqr >/dev/null
 ./build/lqr/lqr_transfer
 
