@@ -1,0 +1,23 @@
+"""The Python examples of the documentation pages run as written (each page's blocks in
+order, in one namespace); their asserts check the figures the page quotes."""
+
+import re
+from pathlib import Path
+
+import pytest
+
+DOCS = Path(__file__).resolve().parents[2] / "docs"
+PAGES = ["control-design.md"]
+
+
+def blocks(page: str) -> list:
+    return re.findall(r"```python\n(.*?)```", (DOCS / page).read_text(), flags=re.S)
+
+
+@pytest.mark.parametrize("page", PAGES)
+def test_docs_examples_run(page, capsys):
+    code = blocks(page)
+    assert code, f"docs/{page} has no python examples"
+    namespace = {"__name__": "__docs__"}
+    for i, block in enumerate(code):
+        exec(compile(block, f"docs/{page} python block {i + 1}", "exec"), namespace)
