@@ -174,18 +174,11 @@ def run(quick: bool = False) -> list:
 
 
 # ---- CasADi (optional) -----------------------------------------------------------------------
-def casadi_rows(sc, J_ref: float, quick: bool) -> list:
-    try:
-        import casadi as ca
-    except ImportError:
-        return [
-            {
-                "name": "CasADi",
-                "kind": "skipped",
-                "note": "casadi not installed (pip install 'crane3d[bench]' or pip install casadi)",
-            }
-        ]
-    p = sc.params.to_dict()
+def casadi_symbolic_model(ca, p: dict):
+    """The crane model written symbolically in CasADi from the seed (corrected closed form,
+    force inputs, Coulomb + viscous friction), as a user would: (x, u, f) SX expressions.
+    Shared by the benchmarks here and in ocp_casadi.py, and the independent reference of
+    tests/python/test_casadi.py."""
     x = ca.SX.sym("x", 8)
     u = ca.SX.sym("u", 2)
     m, g, rope = p["m_load"], p["g"], p["rope_length"]
@@ -208,7 +201,21 @@ def casadi_rows(sc, J_ref: float, quick: bool) -> list:
     G = g * T + S * R
     a7 = x[6] ** 2 * s3 / ca.cos(x[2]) - (X + s3 * G) / (rope * ca.cos(x[2]))
     a8 = x[7] ** 2 * s4 / ca.cos(x[3]) - (Y + s4 * G) / (rope * ca.cos(x[3]))
-    f = ca.vertcat(x[4], x[5], x[6], x[7], X, Y, a7, a8)
+    return x, u, ca.vertcat(x[4], x[5], x[6], x[7], X, Y, a7, a8)
+
+
+def casadi_rows(sc, J_ref: float, quick: bool) -> list:
+    try:
+        import casadi as ca
+    except ImportError:
+        return [
+            {
+                "name": "CasADi",
+                "kind": "skipped",
+                "note": "casadi not installed (pip install 'crane3d[bench]' or pip install casadi)",
+            }
+        ]
+    x, u, f = casadi_symbolic_model(ca, sc.params.to_dict())
     Ffun = ca.Function("F", [x, u], [f])
     rows = []
     xs = np.array([0.1, 0.2, 0.05, -0.03, 0.1, -0.2, 0.3, 0.1])

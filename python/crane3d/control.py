@@ -1,0 +1,214 @@
+"""python-control systems of the crane (optional extra: ``control``).
+
+    >>> import crane3d, crane3d.control
+    >>> sys = crane3d.control.linear_system(crane3d.Crane())   # at rest, u = 0
+    >>> sys.output_labels
+    ['x_M', 'y_M', 'beta_x', 'beta_y']
+
+linear_system: the analytic linearisation (Crane.linearize) as a control.StateSpace with
+named states, inputs and outputs; nonlinear_system: the full model (Crane.rhs) as a
+control.NonlinearIOSystem for input_output_response and interconnect.
+
+Outputs are what a crane measures: the cart positions x_M, y_M and the encoder angles
+beta_x, beta_y of eq. (4) (crane3d.sensor_from_state), or any state by its name.
+
+Coulomb friction at rest: the model smooths Coulomb friction as fc tanh(v / v_eps), so at
+v = 0 its slope is fc / v_eps (500 N s/m along x on the lab crane, against the viscous
+c_x = 100 N s/m): the linearisation at rest sees a far more damped cart than any motion
+larger than v_eps does. linear_system says so with a CoulombSlopeWarning unless told which
+one is wanted: coulomb="smoothed" (the model's own derivative) or coulomb="viscous" (the
+Coulomb terms dropped, viscous friction only).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import control as ct
+import numpy as np
+
+from ._core import Crane, sensor_from_state
+
+__all__ = [
+    "STATE_NAMES",
+    "INPUT_NAMES",
+    "OUTPUT_NAMES",
+    "CoulombSlopeWarning",
+    "linear_system",
+    "nonlinear_system",
+]
+
+STATE_NAMES = (
+    "x_M",
+    "y_M",
+    "alpha_x",
+    "alpha_y",
+    "xdot_M",
+    "ydot_M",
+    "alphadot_x",
+    "alphadot_y",
+)
+INPUT_NAMES = ("u_x", "u_y")
+# beta_x, beta_y: the encoder angles of eq. (4); every state is an output too
+OUTPUT_NAMES = STATE_NAMES + ("beta_x", "beta_y")
+DEFAULT_OUTPUTS = ("x_M", "y_M", "beta_x", "beta_y")
+
+
+class CoulombSlopeWarning(UserWarning):
+    """The linearisation took the slope of the smoothed Coulomb friction (fc / v_eps at
+    v = 0), which changes A by more than 1 %: choose coulomb='smoothed' or 'viscous'."""
+
+
+def _check_crane(crane) -> None:
+    if not isinstance(crane, Crane):
+        raise TypeError(f"crane must be a crane3d.Crane, got {type(crane).__name__}")
+
+
+def _vector(v, size: int, name: str) -> np.ndarray:
+    a = np.asarray(v, dtype=float)
+    if a.shape != (size,):
+        raise ValueError(f"{name} must have shape ({size},), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite, got {a.tolist()}")
+    return a
+
+
+def _outputs(outputs) -> tuple:
+    if isinstance(outputs, str):
+        outputs = (outputs,)
+    outputs = tuple(outputs)
+    bad = [o for o in outputs if o not in OUTPUT_NAMES]
+    if bad or not outputs:
+        raise ValueError(
+            f"outputs must be a non-empty list of names from {list(OUTPUT_NAMES)}, "
+            f"got {list(outputs)}"
+        )
+    return outputs
+
+
+def _coulomb_free(crane: Crane) -> Crane:
+    return crane.with_params(fc_x=0.0, fc_y=0.0, rotor_fc_x=0.0, rotor_fc_y=0.0)
+
+
+def _sensor_jacobian(alpha: np.ndarray) -> np.ndarray:
+    """d(beta)/d(alpha) of eq. (4) at alpha, by central differences of sensor_from_state
+    (error ~1e-10: the map is smooth and O(1) inside the domain)."""
+    h = 1e-5
+    pts = np.array([alpha + h * e for e in np.eye(2)] + [alpha - h * e for e in np.eye(2)])
+    b = sensor_from_state(pts)
+    return ((b[:2] - b[2:]) / (2 * h)).T
+
+
+def linear_system(
+    crane: Crane,
+    x=None,
+    u=None,
+    outputs=DEFAULT_OUTPUTS,
+    *,
+    coulomb: str | None = None,
+    name: str = "crane",
+) -> ct.StateSpace:
+    """The linearisation dx' = A dx + B du, dy = C dx + D du at (x, u) as a StateSpace.
+
+    x (8,), u (2,): the operating point, the crane at rest with u = 0 by default. A, B are
+    the core's analytic Jacobians (Crane.linearize); C, D pick the outputs: any state by
+    its name (STATE_NAMES) and the encoder angles beta_x, beta_y (eq. 4, their
+    derivative at the operating point). The operating point (x, u, F(x, u) and the
+    outputs there) is kept in the attributes x0, u0, f0, y0 of the result.
+
+    coulomb: 'smoothed' linearises the model as it is, with the slope fc / v_eps of its
+    smoothed Coulomb friction near v = 0; 'viscous' linearises it with the Coulomb terms
+    removed (fc_x = fc_y = rotor_fc_x = rotor_fc_y = 0: at v = 0 that is exactly dropping
+    the slope, the other entries of A are unchanged). None (the default) is 'smoothed',
+    with a CoulombSlopeWarning if that slope changes A by more than 1 %.
+    Out-of-domain or non-finite points raise crane3d.DomainError / ValueError."""
+    _check_crane(crane)
+    if coulomb not in (None, "smoothed", "viscous"):
+        raise ValueError(f"coulomb must be None, 'smoothed' or 'viscous', got {coulomb!r}")
+    x = np.zeros(8) if x is None else _vector(x, 8, "x")
+    u = np.zeros(2) if u is None else _vector(u, 2, "u")
+    outputs = _outputs(outputs)
+    if not isinstance(name, str):
+        raise TypeError(f"name must be a string, got {type(name).__name__}")
+    model = _coulomb_free(crane) if coulomb == "viscous" else crane
+    A, B = model.linearize(x, u)
+    if coulomb is None:
+        A_visc, _ = _coulomb_free(crane).linearize(x, u)
+        dev = np.abs(A - A_visc)
+        if np.any(dev > 0.01 * np.maximum(np.abs(A_visc), 1e-300)):
+            i, j = np.unravel_index(np.argmax(dev), dev.shape)
+            warnings.warn(
+                f"the linearisation takes the slope of the smoothed Coulomb friction "
+                f"(fc / v_eps = {crane.params.fc_x / crane.params.v_eps:g} N s/m along x at "
+                f"v = 0): A[{i},{j}] = {A[i, j]:.4g}, against {A_visc[i, j]:.4g} with viscous "
+                "friction only; pass coulomb='smoothed' to keep it or coulomb='viscous' to "
+                "drop it",
+                CoulombSlopeWarning,
+                stacklevel=2,
+            )
+    C = np.zeros((len(outputs), 8))
+    y0 = np.zeros(len(outputs))
+    beta = sensor_from_state(x[2:4])
+    J_beta = None
+    for r, o in enumerate(outputs):
+        if o in STATE_NAMES:
+            C[r, STATE_NAMES.index(o)] = 1.0
+            y0[r] = x[STATE_NAMES.index(o)]
+        else:
+            if J_beta is None:
+                J_beta = _sensor_jacobian(x[2:4])
+            k = 0 if o == "beta_x" else 1
+            C[r, 2:4] = J_beta[k]
+            y0[r] = beta[k]
+    D = np.zeros((len(outputs), 2))
+    sys = ct.ss(
+        A,
+        B,
+        C,
+        D,
+        states=list(STATE_NAMES),
+        inputs=list(INPUT_NAMES),
+        outputs=list(outputs),
+        name=name,
+    )
+    sys.x0, sys.u0, sys.y0 = x, u, y0
+    sys.f0 = model.rhs(x, u)
+    return sys
+
+
+def nonlinear_system(
+    crane: Crane, outputs=DEFAULT_OUTPUTS, *, name: str = "crane"
+) -> ct.NonlinearIOSystem:
+    """The full model x' = F(x, u) (Crane.rhs) with the outputs as in linear_system, as a
+    control.NonlinearIOSystem (continuous time) for control.input_output_response and
+    control.interconnect. A state leaving the model's domain raises crane3d.DomainError
+    from inside the simulation."""
+    _check_crane(crane)
+    outputs = _outputs(outputs)
+    if not isinstance(name, str):
+        raise TypeError(f"name must be a string, got {type(name).__name__}")
+    state_rows = [r for r, o in enumerate(outputs) if o in STATE_NAMES]
+    idx = [STATE_NAMES.index(outputs[r]) for r in state_rows]
+    beta_rows = [(r, 0 if o == "beta_x" else 1) for r, o in enumerate(outputs) if r not in state_rows]
+
+    def updfcn(t, x, u, params):
+        return crane.rhs(x, u)
+
+    def outfcn(t, x, u, params):
+        x = np.asarray(x, dtype=float)
+        y = np.empty(len(outputs))
+        y[state_rows] = x[idx]
+        if beta_rows:
+            beta = sensor_from_state(x[2:4])
+            for r, k in beta_rows:
+                y[r] = beta[k]
+        return y
+
+    return ct.nlsys(
+        updfcn,
+        outfcn,
+        states=list(STATE_NAMES),
+        inputs=list(INPUT_NAMES),
+        outputs=list(outputs),
+        name=name,
+    )
