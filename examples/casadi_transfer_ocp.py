@@ -65,10 +65,11 @@ def transfer_ocp(
     lbx = np.concatenate([lbx_X.T.ravel(), np.full(2 * N, -u_max)])
     ubx = np.concatenate([ubx_X.T.ravel(), np.full(2 * N, u_max)])
     z0 = np.concatenate([X_guess.ravel(), guess.U.ravel()])
+    # IPOPT's tolerances are absolute: J is ~5e-4 at the optimum, so it gets J / w (~5)
     solver = ca.nlpsol(
         "transfer",
         "ipopt",
-        {"x": z, "f": J, "g": g},
+        {"x": z, "f": J / effort_weight, "g": g},
         {
             "print_time": False,
             "ipopt.print_level": print_level,
@@ -92,7 +93,7 @@ def transfer_ocp(
         "time_s": wall,
         "max_gap": float(np.abs(np.asarray(sol["g"])).max()),
     }
-    return Us, Xs, float(sol["f"]), stats
+    return Us, Xs, float(sol["f"]) * effort_weight, stats
 
 
 def main() -> int:

@@ -189,7 +189,9 @@ def nonlinear_system(
         raise TypeError(f"name must be a string, got {type(name).__name__}")
     state_rows = [r for r, o in enumerate(outputs) if o in STATE_NAMES]
     idx = [STATE_NAMES.index(outputs[r]) for r in state_rows]
-    beta_rows = [(r, 0 if o == "beta_x" else 1) for r, o in enumerate(outputs) if r not in state_rows]
+    beta_rows = [
+        (r, 0 if o == "beta_x" else 1) for r, o in enumerate(outputs) if r not in state_rows
+    ]
 
     def updfcn(t, x, u, params):
         return crane.rhs(x, u)
