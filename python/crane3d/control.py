@@ -135,14 +135,14 @@ def linear_system(
     if coulomb is None:
         A_visc, _ = _coulomb_free(crane).linearize(x, u)
         dev = np.abs(A - A_visc)
-        if np.any(dev > 0.01 * np.maximum(np.abs(A_visc), 1e-300)):
-            i, j = np.unravel_index(np.argmax(dev), dev.shape)
+        if np.any(dev > 0.01 * np.abs(A_visc)):
+            p = crane.params
             warnings.warn(
-                f"the linearisation takes the slope of the smoothed Coulomb friction "
-                f"(fc / v_eps = {crane.params.fc_x / crane.params.v_eps:g} N s/m along x at "
-                f"v = 0): A[{i},{j}] = {A[i, j]:.4g}, against {A_visc[i, j]:.4g} with viscous "
-                "friction only; pass coulomb='smoothed' to keep it or coulomb='viscous' to "
-                "drop it",
+                "the linearisation takes the slope of the smoothed Coulomb friction "
+                f"fc tanh(v / v_eps) (fc_x / v_eps = {p.fc_x / p.v_eps:g} N s/m at v = 0): "
+                f"A[4,4] = {A[4, 4]:.4g}, A[5,5] = {A[5, 5]:.4g}, against {A_visc[4, 4]:.4g}, "
+                f"{A_visc[5, 5]:.4g} with viscous friction only; pass coulomb='smoothed' to "
+                "keep it or coulomb='viscous' to drop it",
                 CoulombSlopeWarning,
                 stacklevel=2,
             )
