@@ -279,3 +279,17 @@ def test_bad_construction_arguments(crane, kwargs, err):
 def test_not_a_crane():
     with pytest.raises(TypeError, match="crane3d.Crane"):
         cc.rhs_function("crane")
+
+
+def test_docs_page_examples_run(capsys):
+    import re
+
+    text = (ROOT / "docs" / "casadi.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    assert len(blocks) == 2
+    for i, code in enumerate(blocks):
+        exec(compile(code, f"docs/casadi.md block {i}", "exec"), {})
+    out = capsys.readouterr().out
+    J = float(re.search(r"J = ([0-9.e-]+)", out).group(1))
+    ref = crane3d.optimize_transfer(crane3d.Crane(), tol=1e-16, max_iter=3000)
+    assert abs(J - ref.J) / ref.J < 1e-6

@@ -164,3 +164,14 @@ def test_not_a_crane():
         cctl.nonlinear_system(42)
     with pytest.raises(ValueError, match="'q'"):
         cctl.nonlinear_system(crane3d.Crane(), outputs="q")
+
+
+def test_docs_page_example_runs(capsys):
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2] / "docs" / "control.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    assert len(blocks) == 1
+    exec(compile(blocks[0], "docs/control.md", "exec"), {})
+    assert "-29.8" in capsys.readouterr().out
