@@ -23,8 +23,12 @@ of them in one C++ call (on several threads for large n): in multiple shooting, 
 N interval states together instead of calling a one-column function N times. Its
 Jacobian is block diagonal and declared sparse.
 
-Errors (a state outside the model's domain, a NaN, a failed step) surface as CasADi's own
-exception (RuntimeError) carrying crane3d's message; wrong input shapes are rejected by
+Errors (a state outside the model's domain, a NaN, a failed step): with on_error="raise"
+(the default) CasADi's own exception (RuntimeError) carrying crane3d's message; inside an
+expression graph or a solver, CasADi also prints the failing call's inputs and, in IPOPT,
+a warning per rejected trial point. on_error="fail" reports a failed evaluation without a
+message and prints nothing: IPOPT takes it as a rejected trial point and backs off, a
+direct call raises CasADi's "Evaluation failed". Wrong input shapes are rejected by
 CasADi when the function is called.
 """
 
@@ -65,8 +69,8 @@ def _blockdiag(n: int, rows: int, cols: int) -> ca.Sparsity:
 class _Model:
     """What a function evaluates: values and Jacobians of n columns, through the core."""
 
-    def __init__(self, crane: Crane, n: int, value, jac):
-        self.crane, self.n = crane, n
+    def __init__(self, crane: Crane, n: int, value, jac, on_error: str = "raise"):
+        self.crane, self.n, self.on_error = crane, n, on_error
         self._value, self._jac = value, jac
 
     def value(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
@@ -172,6 +176,8 @@ class _Value(_Base):
         try:
             return self._eval(arg, res)
         except Exception as e:  # noqa: BLE001 - every error goes back through CasADi
+            if self.model.on_error == "fail":
+                return 1  # a failed evaluation, without a message
             _raise_quietly(e)
 
     def _eval(self, arg, res):
@@ -269,6 +275,8 @@ class _Jacobian(_Base):
         try:
             return self._eval(arg, res)
         except Exception as e:  # noqa: BLE001
+            if self.model.on_error == "fail":
+                return 1  # a failed evaluation, without a message
             _raise_quietly(e)
 
     def _eval(self, arg, res):
@@ -351,6 +359,8 @@ class _SecondDerivative(_Base):
         try:
             return self._eval(arg, res)
         except Exception as e:  # noqa: BLE001
+            if self.model.on_error == "fail":
+                return 1  # a failed evaluation, without a message
             _raise_quietly(e)
 
     def _eval(self, arg, res):
@@ -372,23 +382,30 @@ class _SecondDerivative(_Base):
         return 0
 
 
-def _check(crane, n) -> int:
+def _check(crane, n, on_error) -> int:
     if not isinstance(crane, Crane):
         raise TypeError(f"crane must be a crane3d.Crane, got {type(crane).__name__}")
+    if on_error not in ("raise", "fail"):
+        raise ValueError(f"on_error must be 'raise' or 'fail', got {on_error!r}")
     if not isinstance(n, numbers.Integral) or isinstance(n, bool) or n < 1:
         raise ValueError(f"n must be an integer >= 1, got {n!r}")
     return int(n)
 
 
 def rhs_function(
-    crane: Crane, n: int = 1, *, name: str = "crane_rhs", second_order: bool = True
+    crane: Crane,
+    n: int = 1,
+    *,
+    name: str = "crane_rhs",
+    second_order: bool = True,
+    on_error: str = "raise",
 ) -> ca.Function:
     """F(x, u) -> x' as a casadi.Function, x (8, n), u (2, n), backed by Crane.rhs.
 
     Jacobian: Crane.linearize (analytic); forward and reverse derivatives: products with
     it; second derivatives: central differences of it (second_order=False: an error).
-    With n > 1, the n columns are evaluated in one call."""
-    n = _check(crane, n)
+    With n > 1, the n columns are evaluated in one call. on_error: see the module doc."""
+    n = _check(crane, n, on_error)
 
     def value(X, U):
         return crane.rhs(X, U)
@@ -396,7 +413,7 @@ def rhs_function(
     def jac(X, U):
         return crane.linearize(X, U)
 
-    return _Value(name, _Model(crane, n, value, jac), second_order, {})
+    return _Value(name, _Model(crane, n, value, jac, on_error), second_order, {})
 
 
 def step_function(
@@ -410,6 +427,7 @@ def step_function(
     max_steps: int = 100_000,
     name: str = "crane_step",
     second_order: bool = True,
+    on_error: str = "raise",
 ) -> ca.Function:
     """The discrete step x+ = Phi(x, u, dt) (u held over dt) as a casadi.Function, x (8, n),
     u (2, n), backed by Crane.step, for multiple shooting.
@@ -417,8 +435,9 @@ def step_function(
     Jacobian: the step's forward sensitivities (dx+/dx, dx+/du, exact for the computed x+);
     second derivatives: central differences of them. method: 'dop853' or 'dopri5' (the
     sensitivities need an explicit Runge-Kutta method). With n > 1 the n intervals are
-    stepped in one call (one C++ batch, on several threads for large n)."""
-    n = _check(crane, n)
+    stepped in one call (one C++ batch, on several threads for large n). on_error: see
+    the module doc."""
+    n = _check(crane, n, on_error)
     if not isinstance(dt, numbers.Real) or isinstance(dt, bool) or not np.isfinite(dt) or dt <= 0:
         raise ValueError(f"dt must be a finite number > 0 [s], got {dt!r}")
     if method not in ("dop853", "dopri5"):
@@ -437,4 +456,4 @@ def step_function(
         _, A, B = crane.step(X, U, dt, sensitivities=True, **kw)
         return A, B
 
-    return _Value(name, _Model(crane, n, value, jac), second_order, {})
+    return _Value(name, _Model(crane, n, value, jac, on_error), second_order, {})

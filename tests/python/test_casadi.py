@@ -238,6 +238,42 @@ def test_domain_errors_are_casadi_exceptions_and_print_nothing(crane, capfd):
     assert "Traceback" not in out.err
 
 
+def ipopt_through_the_domain_edge(F):
+    """IPOPT's first trial point is alpha_x = 2.4 rad, outside the domain: a failed
+    evaluation it must back off from."""
+    a = ca.MX.sym("a")
+    x = ca.vertcat(0, 0, a, 0, 0, 0, 0, 0)
+    nlp = {"x": a, "f": (a - 1.2) ** 2 + 1e-6 * ca.sumsqr(F(x, ca.DM.zeros(2)))}
+    opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"}
+    opts["ipopt.hessian_approximation"] = "limited-memory"
+    solver = ca.nlpsol("s", "ipopt", nlp, opts)
+    sol = solver(x0=0.0)
+    return solver.stats(), float(sol["x"])
+
+
+def test_on_error_fail_is_a_silent_failed_evaluation(crane, capfd):
+    F = cc.rhs_function(crane, on_error="fail")
+    stats, a = ipopt_through_the_domain_edge(F)
+    assert stats["success"] and abs(a - 1.2) < 1e-2
+    out = capfd.readouterr()
+    assert out.err == "" and out.out == ""
+    with pytest.raises(RuntimeError, match="Evaluation failed"):
+        F([0, 0, 2.0, 0, 0, 0, 0, 0], U0)
+    x = ca.MX.sym("x", 8)
+    nested = ca.Function("nested", [x], [2 * F(x, U0)])
+    with pytest.raises(RuntimeError, match="Evaluation failed"):
+        nested([0, 0, 2.0, 0, 0, 0, 0, 0])
+    assert capfd.readouterr().err == ""
+
+
+def test_on_error_raise_inside_ipopt_is_a_rejected_trial_point(crane, capfd):
+    stats, a = ipopt_through_the_domain_edge(cc.rhs_function(crane))
+    assert stats["success"] and abs(a - 1.2) < 1e-2
+    err = capfd.readouterr().err
+    assert "angle_out_of_range" in err  # CasADi's warning carries crane3d's message
+    assert "Traceback" not in err
+
+
 def test_wrong_dimensions_are_casadi_exceptions(crane):
     F = cc.rhs_function(crane, 2)
     with pytest.raises(RuntimeError):
@@ -269,6 +305,7 @@ def test_null_outputs_are_not_written(crane):
         ({"dt": 0.1, "n": 0}, ValueError),
         ({"dt": 0.1, "method": "bdf"}, ValueError),
         ({"dt": 0.1, "rtol": -1.0}, ValueError),
+        ({"dt": 0.1, "on_error": "ignore"}, ValueError),
     ],
 )
 def test_bad_construction_arguments(crane, kwargs, err):
