@@ -26,6 +26,7 @@ import warnings
 
 import control as ct
 import numpy as np
+from scipy.linalg import expm
 
 from ._core import Crane, sensor_from_state
 
@@ -99,6 +100,16 @@ def _sensor_jacobian(alpha: np.ndarray) -> np.ndarray:
     return ((b[:2] - b[2:]) / (2 * h)).T
 
 
+def _sampling(dt):
+    if dt is None:
+        return None
+    if not isinstance(dt, (int, float, np.integer, np.floating)) or isinstance(dt, bool):
+        raise TypeError(f"dt must be a number of seconds or None, got {type(dt).__name__}")
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be finite and > 0 [s], got {dt!r}")
+    return float(dt)
+
+
 def linear_system(
     crane: Crane,
     x=None,
@@ -106,6 +117,7 @@ def linear_system(
     outputs=DEFAULT_OUTPUTS,
     *,
     coulomb: str | None = None,
+    dt: float | None = None,
     name: str = "crane",
 ) -> ct.StateSpace:
     """The linearisation dx' = A dx + B du, dy = C dx + D du at (x, u) as a StateSpace.
@@ -121,6 +133,11 @@ def linear_system(
     removed (fc_x = fc_y = rotor_fc_x = rotor_fc_y = 0: at v = 0 that is exactly dropping
     the slope, the other entries of A are unchanged). None (the default) is 'smoothed',
     with a CoulombSlopeWarning if that slope changes A by more than 1 %.
+
+    dt: a sampling time [s] gives the discrete-time system dx+ = A_d dx + B_d du instead,
+    the zero-order hold of A, B (u held over dt): exp([[A, B], [0, 0]] dt). At an
+    equilibrium that is the Jacobian of the model's step over dt; f0 is then the step's
+    x+ (Crane.step, DOP853 at rtol 1e-10).
     Out-of-domain or non-finite points raise crane3d.DomainError / ValueError."""
     _check_crane(crane)
     if coulomb not in (None, "smoothed", "viscous"):
@@ -130,6 +147,7 @@ def linear_system(
     outputs = _outputs(outputs)
     if not isinstance(name, str):
         raise TypeError(f"name must be a string, got {type(name).__name__}")
+    dt = _sampling(dt)
     model = _coulomb_free(crane) if coulomb == "viscous" else crane
     A, B = model.linearize(x, u)
     if coulomb is None:
@@ -161,6 +179,18 @@ def linear_system(
             C[r, 2:4] = J_beta[k]
             y0[r] = beta[k]
     D = np.zeros((len(outputs), 2))
+    timebase = {}
+    if dt is None:
+        f0 = model.rhs(x, u)
+    else:
+        # Not the step's own sensitivities: at an equilibrium the step is not refined (x
+        # does not move), and its sensitivities are one Runge-Kutta step over dt.
+        M = np.zeros((10, 10))
+        M[:8, :8], M[:8, 8:] = A, B
+        E = expm(M * dt)
+        A, B = E[:8, :8], E[:8, 8:]
+        f0 = model.step(x, u, dt, rtol=1e-10, atol=1e-12)
+        timebase = {"dt": dt}
     sys = ct.ss(
         A,
         B,
@@ -170,19 +200,20 @@ def linear_system(
         inputs=list(INPUT_NAMES),
         outputs=list(outputs),
         name=name,
+        **timebase,
     )
-    sys.x0, sys.u0, sys.y0 = x, u, y0
-    sys.f0 = model.rhs(x, u)
+    sys.x0, sys.u0, sys.y0, sys.f0 = x, u, y0, f0
     return sys
 
 
 def nonlinear_system(
-    crane: Crane, outputs=DEFAULT_OUTPUTS, *, name: str = "crane"
+    crane: Crane, outputs=DEFAULT_OUTPUTS, *, dt: float | None = None, name: str = "crane"
 ) -> ct.NonlinearIOSystem:
     """The full model x' = F(x, u) (Crane.rhs) with the outputs as in linear_system, as a
     control.NonlinearIOSystem (continuous time) for control.input_output_response and
-    control.interconnect. A state leaving the model's domain raises crane3d.DomainError
-    from inside the simulation."""
+    control.interconnect. dt: a sampling time [s] gives the discrete-time system
+    x+ = Crane.step(x, u, dt) (u held over dt, DOP853 at rtol 1e-10). A state leaving the
+    model's domain raises crane3d.DomainError from inside the simulation."""
     _check_crane(crane)
     outputs = _outputs(outputs)
     if not isinstance(name, str):
@@ -193,8 +224,12 @@ def nonlinear_system(
         (r, 0 if o == "beta_x" else 1) for r, o in enumerate(outputs) if r not in state_rows
     ]
 
+    dt = _sampling(dt)
+
     def updfcn(t, x, u, params):
-        return crane.rhs(x, u)
+        if dt is None:
+            return crane.rhs(x, u)
+        return crane.step(x, u, dt, rtol=1e-10, atol=1e-12)
 
     def outfcn(t, x, u, params):
         x = np.asarray(x, dtype=float)
@@ -213,4 +248,5 @@ def nonlinear_system(
         inputs=list(INPUT_NAMES),
         outputs=list(outputs),
         name=name,
+        **({} if dt is None else {"dt": dt}),
     )

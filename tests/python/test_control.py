@@ -140,6 +140,40 @@ def test_lqr_on_the_linearisation_stabilises_the_nonlinear_crane():
     np.testing.assert_allclose(r.outputs[:4], rl.outputs[:4], atol=0.03)
 
 
+def test_discrete_linearisation_is_the_jacobian_of_the_step_at_rest(crane):
+    """At rest (an equilibrium) the zero-order hold of A, B is the Jacobian of the
+    model's step over dt: the reference is central differences of Crane.step (which
+    refines its steps once x moves), at rtol 1e-12."""
+    dt = 0.05
+    cont = cctl.linear_system(crane, coulomb="viscous")
+    disc = cctl.linear_system(crane, coulomb="viscous", dt=dt)
+    assert disc.dt == dt and disc.isdtime()
+    visc = crane.with_params(fc_x=0.0, fc_y=0.0, rotor_fc_x=0.0, rotor_fc_y=0.0)
+    h, z = 1e-6, np.zeros(10)
+
+    def step(z):
+        return visc.step(z[:8], z[8:], dt, rtol=1e-12, atol=1e-14)
+
+    fd = np.array([(step(z + h * e) - step(z - h * e)) / (2 * h) for e in np.eye(10)]).T
+    np.testing.assert_allclose(disc.A, fd[:, :8], rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(disc.B, fd[:, 8:], rtol=1e-7, atol=1e-10)
+    np.testing.assert_array_equal(disc.C, cont.C)
+    np.testing.assert_allclose(disc.f0, np.zeros(8), atol=1e-15)  # rest stays rest
+
+
+def test_discrete_nonlinear_system_steps_the_model(crane):
+    dt = 0.1
+    nl = cctl.nonlinear_system(crane, outputs=["x_M", "beta_y"], dt=dt)
+    assert nl.isdtime() and nl.dt == dt
+    t = np.arange(0, 21) * dt
+    U = np.vstack([np.where(t < 1.0, 10.0, 0.0), np.full(t.size, -4.0)])
+    r = ct.input_output_response(nl, t, U, np.zeros(8))
+    # the reference: simulate under the same held controls, by BDF
+    ref = crane3d.simulate(crane, np.zeros(8), t, U[:, :-1].T, rtol=1e-11, atol=1e-13)
+    np.testing.assert_allclose(r.states.T, ref.x, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(r.outputs[1], ref.x[:, 3], atol=1e-9)
+
+
 @pytest.mark.parametrize(
     "kwargs, err, match",
     [
@@ -149,6 +183,8 @@ def test_lqr_on_the_linearisation_stabilises_the_nonlinear_crane():
         ({"outputs": ["x_M", "z"]}, ValueError, "'z'"),
         ({"outputs": []}, ValueError, "non-empty"),
         ({"coulomb": "tanh"}, ValueError, "'tanh'"),
+        ({"dt": 0.0}, ValueError, "dt must be finite and > 0"),
+        ({"dt": "0.1"}, TypeError, "dt must be a number"),
         ({"x": [0, 0, 2.0, 0, 0, 0, 0, 0]}, crane3d.DomainError, "angle_out_of_range"),
     ],
 )
