@@ -1,7 +1,11 @@
 // crane3d._core: Crane (the model over rows of NumPy arrays), the sensor conversions and
 // the batch thread setting.
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <string>
+#include <unsupported/Eigen/AutoDiff>
 #include <vector>
 
 #include "common.hpp"
@@ -301,6 +305,76 @@ without out=.)doc")
           },
           py::arg("x"), py::arg("u"),
           "(A, B) = (dF/dx, dF/du) from one evaluation: the linearisation x' ~ A dx + B du")
+      .def(
+          "hessian",
+          [](const Crane& c, ArrayLike x, ArrayLike u) {
+            // Forward-mode AD (10 directions: x, u) through calc and the analytic
+            // calcDiff: the derivatives of the Jacobians, exact to rounding. At rest
+            // (S = 0) AD meets the 0/0 of d sqrt(S^2) that calcDiff resolves by its limit,
+            // and F is not twice differentiable there in every direction: central
+            // differences of the analytic Jacobian stand in. The double evaluation that
+            // map() runs first checks the domain and names failures.
+            constexpr int kNz = kNx + kNu;
+            using AD = Eigen::AutoDiffScalar<Eigen::Matrix<double, kNz, 1>>;
+            const Rows xr = rows(x, kNx, "x");
+            const Rows ur = rows(u, kNu, "u");
+            const CraneModel& model = c.model();
+            const CraneModelTpl<AD> ad_model = model.cast<AD>();
+            return map(c, xr, u, {kNx, kNz, kNz}, Eval::diff,
+                       [&](const CraneData&, std::ptrdiff_t i, double* o) {
+                         Eigen::Matrix<double, kNz, 1> z;
+                         z.head<kNx>() = Eigen::Map<const State>(xr.data + kNx * i);
+                         z.tail<kNu>() =
+                             Eigen::Map<const Control>(ur.data + (ur.single ? 0 : kNu * i));
+                         CraneDataTpl<AD> d;
+                         StateTpl<AD> xa;
+                         ControlTpl<AD> ua;
+                         for (int k = 0; k < kNx; ++k) xa[k] = AD(z[k], kNz, k);
+                         for (int k = 0; k < kNu; ++k) ua[k] = AD(z[kNx + k], kNz, kNx + k);
+                         ad_model.calc(d, xa, ua);
+                         ad_model.calcDiff(d, xa, ua);
+                         bool finite = true;
+                         for (int r = 0; r < kNx; ++r)
+                           for (int j = 0; j < kNz; ++j) {
+                             const AD& e = j < kNx ? d.df_dx(r, j) : d.df_du(r, j - kNx);
+                             for (int k = 0; k < kNz; ++k) {
+                               const double v = e.derivatives()[k];
+                               finite = finite && std::isfinite(v);
+                               o[(r * kNz + j) * kNz + k] = v;
+                             }
+                           }
+                         if (finite) return ok();
+                         CraneData dp, dm;
+                         for (int k = 0; k < kNz; ++k) {
+                           // about the cube root of the machine epsilon: truncation ~ rounding
+                           const double h = 6e-6 * std::max(1.0, std::abs(z[k]));
+                           Eigen::Matrix<double, kNz, 1> zp = z, zm = z;
+                           zp[k] += h;
+                           zm[k] -= h;
+                           DomainStatus st = model.tryCalcDiff(dp, zp.head<kNx>(), zp.tail<kNu>());
+                           if (st) st = model.tryCalcDiff(dm, zm.head<kNx>(), zm.tail<kNu>());
+                           if (!st) return st;
+                           for (int r = 0; r < kNx; ++r)
+                             for (int j = 0; j < kNz; ++j) {
+                               const double jp = j < kNx ? dp.df_dx(r, j) : dp.df_du(r, j - kNx);
+                               const double jm = j < kNx ? dm.df_dx(r, j) : dm.df_du(r, j - kNx);
+                               const double v = (jp - jm) / (2 * h);
+                               if (!std::isfinite(v)) {
+                                 DomainStatus bad;
+                                 bad.condition = DomainCondition::non_finite_result;
+                                 bad.values = {{static_cast<double>((r * kNz + j) * kNz + k), v}};
+                                 return bad;
+                               }
+                               o[(r * kNz + j) * kNz + k] = v;
+                             }
+                         }
+                         return ok();
+                       });
+          },
+          py::arg("x"), py::arg("u"),
+          "second derivatives d2F_i / dz_j dz_k, z = (x, u): (8, 10, 10) or (N, 8, 10, 10); "
+          "forward-mode AD through the analytic Jacobian, at rest (both rope angles 0) "
+          "central differences of it")
       .def(
           "payload_position",
           [](const Crane& c, ArrayLike xo) {

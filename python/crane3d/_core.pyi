@@ -397,6 +397,10 @@ class Crane:
         """
         -(dF/dx)^T lam: (8,) or (N, 8); a lam that is not finite, or one so large that the result overflows, is a DomainError (non_finite_costate / non_finite_result)
         """
+    def hessian(self, x: numpy.typing.ArrayLike, u: numpy.typing.ArrayLike) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        second derivatives d2F_i / dz_j dz_k, z = (x, u): (8, 10, 10) or (N, 8, 10, 10); forward-mode AD through the analytic Jacobian, at rest (both rope angles 0) central differences of it
+        """
     def jacobian_p(self, x: numpy.typing.ArrayLike, u: numpy.typing.ArrayLike) -> numpy.typing.NDArray[numpy.float64]:
         """
         dF/dp: (8, 16) or (N, 8, 16), columns Crane.param_names

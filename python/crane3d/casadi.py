@@ -14,9 +14,11 @@ Both are ``casadi.Function`` objects that CasADi's integrators, ``nlpsol`` (IPOP
 - forward and reverse directional derivatives are products with that Jacobian, built as
   CasADi expressions, so they are differentiable in turn;
 - second derivatives (what IPOPT's exact Hessian and CasADi's integrators with forward
-  sensitivities ask for: the derivatives of the Jacobian) are central differences of the
-  analytic Jacobian, relative error about 1e-8. They are never used for the first
-  derivatives, and ``second_order=False`` makes asking for them an error instead.
+  sensitivities ask for: the derivatives of the Jacobian): for F, ``Crane.hessian``
+  (forward-mode AD through the analytic Jacobian, exact; central differences of it at
+  rest, where F is not twice differentiable in every direction); for Phi, central
+  differences of the step's sensitivities (relative error ~1e-7). They never replace the
+  first derivatives, and ``second_order=False`` makes asking for them an error instead.
 
 With ``n > 1`` a function takes n columns at once, x (8, n) and u (2, n), and evaluates all
 of them in one C++ call (on several threads for large n): in multiple shooting, pass the
@@ -69,9 +71,12 @@ def _blockdiag(n: int, rows: int, cols: int) -> ca.Sparsity:
 class _Model:
     """What a function evaluates: values and Jacobians of n columns, through the core."""
 
-    def __init__(self, crane: Crane, n: int, value, jac, on_error: str = "raise"):
+    def __init__(
+        self, crane: Crane, n: int, value, jac, on_error: str = "raise", jac_derivative=None
+    ):
         self.crane, self.n, self.on_error = crane, n, on_error
         self._value, self._jac = value, jac
+        self._jac_derivative = jac_derivative
 
     def value(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         return self._value(X, U)
@@ -80,8 +85,11 @@ class _Model:
         return self._jac(X, U)  # (n, 8, 8), (n, 8, 2)
 
     def jac_derivative(self, X: np.ndarray, U: np.ndarray):
-        """d(dF/dx) and d(dF/du) by (x_k, u_k), per column k: (n, 8, 8, 10), (n, 8, 2, 10),
-        central differences of the analytic Jacobian, all 20 shifted points in one call."""
+        """d(dF/dx) and d(dF/du) by (x_k, u_k), per column k: (n, 8, 8, 10), (n, 8, 2, 10).
+        The model's own second derivatives if it has them, else central differences of
+        the analytic Jacobian, all 20 shifted points in one call."""
+        if self._jac_derivative is not None:
+            return self._jac_derivative(X, U)
         n = X.shape[0]
         Z = np.concatenate([X, U], axis=1)  # (n, 10)
         h = _H * np.maximum(1.0, np.abs(Z))  # (n, 10)
@@ -403,7 +411,7 @@ def rhs_function(
     """F(x, u) -> x' as a casadi.Function, x (8, n), u (2, n), backed by Crane.rhs.
 
     Jacobian: Crane.linearize (analytic); forward and reverse derivatives: products with
-    it; second derivatives: central differences of it (second_order=False: an error).
+    it; second derivatives: Crane.hessian (second_order=False: an error).
     With n > 1, the n columns are evaluated in one call. on_error: see the module doc."""
     n = _check(crane, n, on_error)
 
@@ -413,7 +421,12 @@ def rhs_function(
     def jac(X, U):
         return crane.linearize(X, U)
 
-    return _Value(name, _Model(crane, n, value, jac, on_error), second_order, {})
+    def jac_derivative(X, U):
+        H = crane.hessian(X, U)  # (n, 8, 10, 10)
+        return H[:, :, :NX, :], H[:, :, NX:, :]
+
+    model = _Model(crane, n, value, jac, on_error, jac_derivative)
+    return _Value(name, model, second_order, {})
 
 
 def step_function(

@@ -122,8 +122,49 @@ def test_rhs_hessian_matches_symbolic_model(crane, symbolic, n):
     Xs, Us = ca.SX.sym("x", 8, n), ca.SX.sym("u", 2, n)
     fsym = ca.horzcat(*[Fsym(Xs[:, k], Us[:, k]) for k in range(n)])
     Hs = ca.Function("Hs", [Xs, Us], [ca.hessian(ca.dot(L, fsym), ca.veccat(Xs, Us))[0]])
-    # central differences of the analytic Jacobian: ~1e-7 where tanh(v / v_eps) bends
-    assert rel(H(X, U), Hs(X, U)) < 1e-6
+    # Crane.hessian: AD through the analytic Jacobian, exact to rounding
+    assert rel(H(X, U), Hs(X, U)) < 1e-11
+
+
+def test_crane_hessian_against_symbolic_model_and_differences(crane, symbolic):
+    """Crane.hessian (bindings: AD through calcDiff) against CasADi's AD of the symbolic
+    model, central differences of crane.linearize, and its own symmetry; batches too."""
+    xs, us, fs, _ = symbolic
+    z = ca.vertcat(xs, us)
+    Hs = ca.Function("Hs", [xs, us], [ca.vertcat(*[ca.hessian(fs[i], z)[0] for i in range(8)])])
+    rng = np.random.default_rng(5)
+    X, U = columns(rng, 4)
+    X[:, 1] = [0.1, 0, 0.2, 0, 0.001, 0, 0, 0]  # on an axis: one angle exactly 0
+    H = crane.hessian(X.T, U.T)
+    assert H.shape == (4, 8, 10, 10)
+    for k in range(4):
+        ref = np.array(Hs(X[:, k], U[:, k])).reshape(8, 10, 10)
+        assert rel(H[k], ref) < 1e-11
+        np.testing.assert_array_equal(H[k], crane.hessian(X[:, k], U[:, k]))
+        assert rel(H[k], H[k].transpose(0, 2, 1)) < 1e-12
+
+        def jac(zz):
+            A, B = crane.linearize(zz[:8], zz[8:])
+            return np.concatenate([A, B], axis=1)
+
+        z0, h = np.concatenate([X[:, k], U[:, k]]), 1e-6
+        fd = np.stack([(jac(z0 + h * e) - jac(z0 - h * e)) / (2 * h) for e in np.eye(10)], 2)
+        assert rel(H[k], fd) < 1e-6
+
+
+def test_crane_hessian_at_rest_and_bad_input(crane):
+    # at rest with u = 0 (the fallback: central differences of the Jacobian), physics:
+    # F is odd, F(-x, -u) = -F(x, u) (friction, gravity and v^2 tan terms all are), so
+    # every second derivative vanishes there
+    x, u = np.array([0.05, -0.1, 0.2, -0.1, 0.3, 0.1, -0.2, 0.4]), np.array([5.0, -3.0])
+    np.testing.assert_allclose(crane.rhs(-x, -u), -crane.rhs(x, u), rtol=1e-14)
+    np.testing.assert_allclose(crane.hessian(np.zeros(8), np.zeros(2)), 0.0, atol=1e-12)
+    with pytest.raises(crane3d.DomainError, match="angle_out_of_range"):
+        crane.hessian([0, 0, 2.0, 0, 0, 0, 0, 0], U0)
+    with pytest.raises(crane3d.DomainError, match="row 1"):
+        crane.hessian(np.array([X0, [0, 0, np.nan, 0, 0, 0, 0, 0]]), U0)
+    with pytest.raises(ValueError, match="shape"):
+        crane.hessian(np.zeros(7), U0)
 
 
 def test_step_hessian_matches_cvodes_second_order_sensitivities(crane, symbolic):
