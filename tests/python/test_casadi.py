@@ -216,6 +216,28 @@ def test_cvodes_integrator_on_rhs_function_with_sensitivities(crane, symbolic):
     )
 
 
+def test_inside_sx_graphs(crane):
+    """SX expressions (what do-mpc builds by default) can call the function; their
+    derivatives go through the same analytic Jacobian and Crane.hessian."""
+    F = cc.rhs_function(crane)
+    x, u = ca.SX.sym("x", 8), ca.SX.sym("u", 2)
+    f = F(x, u)
+    g = ca.Function("g", [x, u], [f, ca.jacobian(f, x), ca.hessian(ca.sum1(f), x)[0]])
+    v, J, H = (np.array(a) for a in g(X0, U0))
+    np.testing.assert_array_equal(v.ravel(), crane.rhs(X0, U0))
+    np.testing.assert_array_equal(J, crane.jacobian_x(X0, U0))
+    np.testing.assert_allclose(H, crane.hessian(X0, U0)[:, :8, :8].sum(0), rtol=1e-13, atol=1e-13)
+    integ = ca.integrator(
+        "I", "cvodes", {"x": x, "p": u, "ode": f}, 0.0, 0.1, {"abstol": 1e-12, "reltol": 1e-12}
+    )
+    np.testing.assert_allclose(
+        np.array(integ(x0=X0, p=U0)["xf"]).ravel(),
+        crane.step(X0, U0, 0.1, rtol=1e-12, atol=1e-14),
+        rtol=1e-9,
+        atol=1e-11,
+    )
+
+
 def test_opti_finds_the_equilibrium_force(crane):
     """Opti with IPOPT (exact Hessian through the second derivatives): the force holding
     the cart at 0.2 m/s along x against friction, with the rope vertical."""
