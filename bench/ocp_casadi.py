@@ -3,7 +3,9 @@ through crane3d.casadi.step_function, and the same OCP with the model written
 symbolically in CasADi (bench/alternatives.py) and CasADi's CVODES integrator at the same
 tolerances (rtol 1e-8, atol 1e-10), mapped over the N intervals. Both use IPOPT's exact
 Hessian (what reaches the optimum; see docs/casadi.md) and are checked against
-crane3d.optimize_transfer run to convergence.
+crane3d.optimize_transfer run to convergence. A third variant puts the symbolic model
+under a fixed-step RK4 expression instead of CVODES (the fastest symbolic form; its
+discretisation, not CVODES' tolerance, sets how close it gets to the optimum).
 
     .venv/bin/python bench/ocp_casadi.py             # prints a table, --json FILE for rows
     .venv/bin/python bench/ocp_casadi.py --repeat 3  # median of 3 solves per variant
@@ -47,6 +49,27 @@ def symbolic_step(ca, crane, dt: float, N: int, rtol: float, atol: float):
     return ca.Function("symbolic_step", [X, U], [mapped(x0=X, p=U)["xf"]])
 
 
+def symbolic_rk4_step(ca, crane, dt: float, N: int, substeps: int = 40):
+    """The symbolic model under a fixed-step RK4 expression (SX, no adaptive integrator):
+    the fastest symbolic variant; 40 substeps per 0.1 s interval are the fewest that
+    stay near the optimum here (20 lose it)."""
+    from alternatives import casadi_symbolic_model
+
+    x, u, f = casadi_symbolic_model(ca, crane.params.to_dict())
+    F = ca.Function("F", [x, u], [f])
+    h, xk = dt / substeps, x
+    for _ in range(substeps):
+        k1 = F(xk, u)
+        k2 = F(xk + h / 2 * k1, u)
+        k3 = F(xk + h / 2 * k2, u)
+        k4 = F(xk + h * k3, u)
+        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    one = ca.Function("rk4", [x, u], [xk])
+    X = ca.MX.sym("x", 8, N)
+    U = ca.MX.sym("u", 2, N)
+    return ca.Function("symbolic_rk4_step", [X, U], [one.map(N)(X, U)])
+
+
 def run(repeat: int = 1, N: int = 50, T: float = 5.0, hessians=("exact",)) -> list:
     import casadi as ca
     from casadi_transfer_ocp import transfer_ocp
@@ -61,6 +84,7 @@ def run(repeat: int = 1, N: int = 50, T: float = 5.0, hessians=("exact",)) -> li
     variants = {
         "crane3d step_function": crane3d.casadi.step_function(crane, dt, n=N),
         "symbolic CasADi + CVODES": symbolic_step(ca, crane, dt, N, 1e-8, 1e-10),
+        "symbolic CasADi + RK4 (40 substeps)": symbolic_rk4_step(ca, crane, dt, N),
     }
     rows = [
         {
@@ -108,9 +132,16 @@ def table(rows: list) -> str:
         theirs = by.get(("symbolic CasADi + CVODES", hess))
         if ours and theirs:
             lines.append(
-                f"\n{hess} Hessian: crane3d / symbolic time = "
+                f"\n{hess} Hessian: crane3d / symbolic (CVODES) time = "
                 f"{ours['time_s'] / theirs['time_s']:.3f} (target <= 2), J differs by "
                 f"{abs(ours['J'] - theirs['J']) / theirs['J']:.1e} relative"
+            )
+        rk4 = by.get(("symbolic CasADi + RK4 (40 substeps)", hess))
+        if ours and rk4:
+            lines.append(
+                f"\n{hess} Hessian: crane3d / symbolic (fixed-step RK4) time = "
+                f"{ours['time_s'] / rk4['time_s']:.3f}, J differs by "
+                f"{abs(ours['J'] - rk4['J']) / rk4['J']:.1e} relative"
             )
     return "\n".join(lines)
 
