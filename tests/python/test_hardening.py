@@ -32,6 +32,7 @@ def huge(width):
         lambda c: c.jacobian_u(huge(8), [0, 0]),
         lambda c: c.jacobian_p(huge(8), [0, 0]),
         lambda c: c.linearize(huge(8), [0, 0]),
+        lambda c: c.hessian(huge(8), [0, 0]),
         lambda c: c.payload_position(huge(8)),
         lambda c: c.adjoint_rhs(huge(8), [0, 0], X1),
         lambda c: c.adjoint_rhs(X1, [0, 0], huge(8)),

@@ -151,6 +151,7 @@ METHODS = {
     "jacobian_u": lambda x, u: CRANE.jacobian_u(x, u),
     "jacobian_p": lambda x, u: CRANE.jacobian_p(x, u),
     "linearize": lambda x, u: CRANE.linearize(x, u),
+    "hessian": lambda x, u: CRANE.hessian(x, u),
     "payload_position": lambda x, u: CRANE.payload_position(x),
 }
 
