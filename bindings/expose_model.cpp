@@ -406,6 +406,26 @@ without out=.)doc")
       py::arg("alpha"),
       "rope angles (alpha_x, alpha_y) -> encoder angles (beta_x, beta_y), eq. (4)");
   m.def(
+      "sensor_jacobian",
+      [](ArrayLike a) {
+        const Rows r = rows(a, 2, "alpha");
+        Output out = output(r, {2, 2}, py::none());
+        double* o = out.data();
+        forRows(r, [&](CraneData&, std::ptrdiff_t i) {
+          Eigen::Matrix2d J;
+          try {
+            sensorFromState(r.data[2 * i], r.data[2 * i + 1], &J);
+          } catch (const DomainError& e) {
+            return e.status();
+          }
+          store<2, 2>(J, o + 4 * i);
+          return DomainStatus{};
+        });
+        return out.result;
+      },
+      py::arg("alpha"),
+      "d(beta)/d(alpha) of eq. (4) at the rope angles alpha: (2, 2) or (N, 2, 2)");
+  m.def(
       "state_from_sensor",
       [](ArrayLike b) {
         return angleMap(b, "beta", [](double bx, double by) { return stateFromSensor(bx, by); });

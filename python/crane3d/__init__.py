@@ -17,6 +17,7 @@ from ._core import (
     __version__,
     get_num_threads,
     sensor_from_state,
+    sensor_jacobian,
     set_num_threads,
     state_from_sensor,
 )
@@ -52,6 +53,7 @@ __all__ = [
     "set_num_threads",
     "SolverOptions",
     "sensor_from_state",
+    "sensor_jacobian",
     "state_from_sensor",
     "DomainError",
     "IntegrationDomainError",

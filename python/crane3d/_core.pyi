@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['Crane', 'FrozenParams', 'Params', 'QuadraticCost', 'SolverOptions', 'cost_gradient', 'evaluate_cost', 'get_num_threads', 'sensor_from_state', 'set_num_threads', 'simulate', 'state_from_sensor', 'transfer_scenario']
+__all__: list[str] = ['Crane', 'FrozenParams', 'Params', 'QuadraticCost', 'SolverOptions', 'cost_gradient', 'evaluate_cost', 'get_num_threads', 'sensor_from_state', 'sensor_jacobian', 'set_num_threads', 'simulate', 'state_from_sensor', 'transfer_scenario']
 class Params:
     """
     Physical parameters of the crane (SI units). Params(**overrides) starts from the
@@ -553,6 +553,10 @@ def get_num_threads() -> int:
 def sensor_from_state(alpha: numpy.typing.ArrayLike) -> numpy.typing.NDArray[numpy.float64]:
     """
     rope angles (alpha_x, alpha_y) -> encoder angles (beta_x, beta_y), eq. (4)
+    """
+def sensor_jacobian(alpha: numpy.typing.ArrayLike) -> numpy.typing.NDArray[numpy.float64]:
+    """
+    d(beta)/d(alpha) of eq. (4) at the rope angles alpha: (2, 2) or (N, 2, 2)
     """
 def set_num_threads(n: typing.SupportsInt | typing.SupportsIndex) -> None:
     """

@@ -28,7 +28,7 @@ import control as ct
 import numpy as np
 from scipy.linalg import expm
 
-from ._core import Crane, sensor_from_state
+from ._core import Crane, sensor_from_state, sensor_jacobian
 
 __all__ = [
     "STATE_NAMES",
@@ -89,15 +89,6 @@ def _outputs(outputs) -> tuple:
 
 def _coulomb_free(crane: Crane) -> Crane:
     return crane.with_params(fc_x=0.0, fc_y=0.0, rotor_fc_x=0.0, rotor_fc_y=0.0)
-
-
-def _sensor_jacobian(alpha: np.ndarray) -> np.ndarray:
-    """d(beta)/d(alpha) of eq. (4) at alpha, by central differences of sensor_from_state
-    (error ~1e-10: the map is smooth and O(1) inside the domain)."""
-    h = 1e-5
-    pts = np.array([alpha + h * e for e in np.eye(2)] + [alpha - h * e for e in np.eye(2)])
-    b = sensor_from_state(pts)
-    return ((b[:2] - b[2:]) / (2 * h)).T
 
 
 def _sampling(dt):
@@ -174,7 +165,7 @@ def linear_system(
             y0[r] = x[STATE_NAMES.index(o)]
         else:
             if J_beta is None:
-                J_beta = _sensor_jacobian(x[2:4])
+                J_beta = sensor_jacobian(x[2:4])
             k = 0 if o == "beta_x" else 1
             C[r, 2:4] = J_beta[k]
             y0[r] = beta[k]

@@ -140,6 +140,28 @@ def test_lqr_on_the_linearisation_stabilises_the_nonlinear_crane():
     np.testing.assert_allclose(r.outputs[:4], rl.outputs[:4], atol=0.03)
 
 
+def test_sensor_jacobian_is_the_derivative_of_eq4():
+    """crane3d.sensor_jacobian (bindings) against central differences of eq. (4) in its
+    closed form, on random angles inside the domain, one row and a batch."""
+    rng = np.random.default_rng(3)
+    A = rng.uniform(-0.7, 0.7, size=(20, 2))
+
+    def beta(a):
+        return np.array([np.arcsin(np.sin(a[0]) / np.cos(a[1])), a[1]])
+
+    h = 1e-6
+    ref = np.array(
+        [np.array([(beta(a + h * e) - beta(a - h * e)) / (2 * h) for e in np.eye(2)]).T for a in A]
+    )
+    J = crane3d.sensor_jacobian(A)
+    assert J.shape == (20, 2, 2)
+    np.testing.assert_allclose(J, ref, rtol=1e-8, atol=1e-9)
+    np.testing.assert_array_equal(crane3d.sensor_jacobian(A[4]), J[4])
+    np.testing.assert_array_equal(crane3d.sensor_jacobian([0.0, 0.0]), np.eye(2))
+    with pytest.raises(crane3d.DomainError, match="rope_horizontal"):
+        crane3d.sensor_jacobian([1.0, 1.0])
+
+
 def test_discrete_linearisation_is_the_jacobian_of_the_step_at_rest(crane):
     """At rest (an equilibrium) the zero-order hold of A, B is the Jacobian of the
     model's step over dt: the reference is central differences of Crane.step (which

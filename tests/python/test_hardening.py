@@ -37,6 +37,7 @@ def huge(width):
         lambda c: c.adjoint_rhs(huge(8), [0, 0], X1),
         lambda c: c.adjoint_rhs(X1, [0, 0], huge(8)),
         lambda c: crane3d.sensor_from_state(huge(2)),
+        lambda c: crane3d.sensor_jacobian(huge(2)),
         lambda c: crane3d.state_from_sensor(huge(2)),
     ],
 )

@@ -209,7 +209,7 @@ def test_adjoint_rhs_agrees_with_single_rows_and_rejects_bad_lam(data):
             assert c == "non_finite_costate"  # x is fine: the error is about lam
 
 
-@pytest.mark.parametrize("which", ["sensor_from_state", "state_from_sensor"])
+@pytest.mark.parametrize("which", ["sensor_from_state", "state_from_sensor", "sensor_jacobian"])
 @given(data=st.data())
 def test_sensor_conversions_for_any_input(which, data):
     f = getattr(crane3d, which)
