@@ -44,19 +44,7 @@ import numpy as np
 
 from ._core import Crane
 
-__all__ = ["rhs_function", "step_function", "STATE_NAMES", "CONTROL_NAMES"]
-
-STATE_NAMES = (
-    "x_M",
-    "y_M",
-    "alpha_x",
-    "alpha_y",
-    "xdot_M",
-    "ydot_M",
-    "alphadot_x",
-    "alphadot_y",
-)
-CONTROL_NAMES = ("u_x", "u_y")
+__all__ = ["rhs_function", "step_function"]
 
 NX, NU = 8, 2
 # Central-difference step of the second derivatives, relative to max(1, |z|): about the
@@ -125,7 +113,7 @@ def _raise_quietly(err: BaseException):
     """Raise err out of a callback. CasADi turns it into its own RuntimeError carrying the
     message, but first hands it to sys.excepthook, which prints a traceback: the one-shot
     hook installed here swallows that one report (and only it) and restores the previous
-    hook, so an error reaches the caller as an exception and nothing is printed."""
+    hook, so the error reaches the caller as an exception, without a traceback on stderr."""
     previous = sys.excepthook
 
     def once(kind, value, tb):
@@ -212,11 +200,9 @@ class _Value(_Base):
         return True
 
     def get_jacobian(self, name, inames, onames, opts):
-        x = ca.MX.sym("x", NX, self.n)
-        u = ca.MX.sym("u", NU, self.n)
-        f = ca.MX.sym("f", ca.Sparsity(NX, self.n))  # the nominal output, not used
-        Jx, Ju = self._lin()(x, u)
-        fn = ca.Function(name, [x, u, f], [Jx, Ju], inames, onames, opts)
+        # the callback itself, with CasADi's signature (x, u, nominal f) -> (df/dx, df/du):
+        # outputs nobody uses reach it as NULL and are skipped
+        fn = _Jacobian(name, self.model, self._second_order, opts, (inames, onames))
         self._keep.append(fn)
         return fn
 
@@ -263,18 +249,30 @@ class _Value(_Base):
 
 
 class _Jacobian(_Base):
-    """x, u -> (df/dx, df/du): block-diagonal (8n, 8n) and (8n, 2n), analytic."""
+    """x, u -> (df/dx, df/du): block-diagonal (8n, 8n) and (8n, 2n), analytic. As the
+    Jacobian function CasADi asks for (names given), it takes the nominal output f as a
+    third, empty input."""
 
-    def __init__(self, name: str, model: _Model, second_order: bool, opts: dict):
+    def __init__(self, name: str, model: _Model, second_order: bool, opts: dict, names=None):
         super().__init__(model)
         self._second_order = second_order
+        self._names = names
         self.construct(name, opts)
+
+    def get_n_in(self):
+        return 3 if self._names else 2
+
+    def get_name_in(self, i):
+        return self._names[0][i] if self._names else ("x", "u")[i]
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity(NX, self.n) if i == 2 else super().get_sparsity_in(i)
 
     def get_n_out(self):
         return 2
 
     def get_name_out(self, i):
-        return ("jac_x", "jac_u")[i]
+        return self._names[1][i] if self._names else ("jac_x", "jac_u")[i]
 
     def get_sparsity_out(self, i):
         return _blockdiag(self.n, NX, NX if i == 0 else NU)
@@ -305,7 +303,10 @@ class _Jacobian(_Base):
         return True
 
     def get_jac_sparsity(self, oind, iind, symmetric):
-        return _blockdiag(self.n, NX * (NX if oind == 0 else NU), NX if iind == 0 else NU)
+        rows = NX * (NX if oind == 0 else NU)
+        if iind == 2:  # the empty nominal output
+            return ca.Sparsity(rows * self.n, 0)
+        return _blockdiag(self.n, rows, NX if iind == 0 else NU)
 
     def has_jacobian(self):
         return True
@@ -317,14 +318,22 @@ class _Jacobian(_Base):
                 "IPOPT's hessian_approximation='limited-memory', or build the function "
                 "with second_order=True"
             )
-        x = ca.MX.sym("x", NX, self.n)
-        u = ca.MX.sym("u", NU, self.n)
+        n = self.n
+        x = ca.MX.sym("x", NX, n)
+        u = ca.MX.sym("u", NU, n)
+        ins = [x, u]
+        if self._names:
+            ins.append(ca.MX.sym("f", ca.Sparsity(NX, n)))
         jx = ca.MX.sym("jx", ca.Sparsity(*self.sparsity_out(0).size()))
         ju = ca.MX.sym("ju", ca.Sparsity(*self.sparsity_out(1).size()))
         if not hasattr(self, "_hess_cb"):
             self._hess_cb = _SecondDerivative(self.name() + "_d2", self.model, {})
-        outs = self._hess_cb(x, u)
-        fn = ca.Function(name, [x, u, jx, ju], list(outs), inames, onames, opts)
+        d_xx, d_xu, d_ux, d_uu = self._hess_cb(x, u)
+        outs = [d_xx, d_xu, d_ux, d_uu]
+        if self._names:  # and the (empty) derivatives by the nominal output
+            zero = [ca.MX(ca.Sparsity(o.size1(), NX * n)) for o in (d_xx, d_ux)]
+            outs = [d_xx, d_xu, zero[0], d_ux, d_uu, zero[1]]
+        fn = ca.Function(name, [*ins, jx, ju], outs, inames, onames, opts)
         self._keep.append(fn)
         return fn
 

@@ -347,17 +347,29 @@ def test_wrong_dimensions_are_casadi_exceptions(crane):
         F(ca.MX.sym("x", 7, 2), ca.MX.sym("u", 2, 2))
 
 
-def test_null_outputs_are_not_written(crane):
+def test_null_outputs_are_not_written(crane, monkeypatch):
     """CasADi passes NULL for outputs nobody needs; the callbacks skip them. Here only
-    the u-block of the Jacobian is used, so jac_x is NULL in the call."""
+    the u-block of the Jacobian is used, so jac_x arrives as NULL."""
+    seen = []
+    original = cc._writable
+
+    def spy(buf):
+        out = original(buf)
+        seen.append(None if out is None else out.size)
+        return out
+
+    monkeypatch.setattr(cc, "_writable", spy)
     F = cc.rhs_function(crane)
     x, u = ca.MX.sym("x", 8), ca.MX.sym("u", 2)
     Jx, Ju = F.jacobian()(x, u, 0)
     only_u = ca.Function("only_u", [x, u], [Ju])
     np.testing.assert_array_equal(np.array(only_u(X0, U0)), crane.jacobian_u(X0, U0))
-    # the low-level call with an explicit None output
-    res = F.jacobian().call([ca.DM(X0), ca.DM(U0), ca.DM(8, 1)])
-    assert len(res) == 2
+    assert seen == [None, 16]
+    seen.clear()
+    both = ca.Function("both", [x, u], [Jx, Ju])
+    Ax, Bu = both(X0, U0)
+    np.testing.assert_array_equal(np.array(Ax), crane.jacobian_x(X0, U0))
+    assert seen == [64, 16]
 
 
 @pytest.mark.parametrize(
