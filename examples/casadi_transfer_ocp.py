@@ -38,13 +38,15 @@ def transfer_ocp(
     N: int = 50,
     u_max: float = 30.0,
     effort_weight: float = 1e-4,
-    hessian: str = "limited-memory",
+    hessian: str = "exact",
     tol: float = 1e-10,
     print_level: int = 0,
 ):
     """Solve the transfer OCP with IPOPT. step: x (8, N), u (2, N) -> x+ (8, N). Returns
     (U (N, 2), X (N + 1, 8), J, stats) with stats the solver's (iterations, status, time).
-    The initial guess is the unshaped bang-coast-bang move and its simulated states."""
+    The initial guess is the unshaped bang-coast-bang move and its simulated states.
+    hessian: IPOPT's exact Hessian (through the step's second derivatives) reaches the
+    optimum; 'limited-memory' is cheaper per iteration but stops ~6e-4 above it here."""
     dt = T / N
     x0 = np.zeros(8)
     x0[:2] = start
@@ -101,12 +103,13 @@ def main() -> int:
     T, N = 5.0, 50
     step = crane3d.casadi.step_function(crane, T / N, n=N)
     U, X, J, stats = transfer_ocp(step, crane, T=T, N=N)
-    ref = crane3d.optimize_transfer(crane, T=T, N=N)
+    # optimize_transfer's default tol stops L-BFGS-B ~6e-4 above the optimum: run it out
+    ref = crane3d.optimize_transfer(crane, T=T, N=N, tol=1e-16, max_iter=3000)
     print(
         f"IPOPT, multiple shooting through crane3d.casadi.step_function: J = {J:.10g} in "
         f"{stats['iterations']} iterations, {stats['time_s']:.2f} s ({stats['status']})"
     )
-    print(f"crane3d.optimize_transfer (single shooting, L-BFGS-B): J = {ref.J:.10g}")
+    print(f"crane3d.optimize_transfer (single shooting, L-BFGS-B, converged): J = {ref.J:.10g}")
     print(f"relative difference: {abs(J - ref.J) / ref.J:.1e}")
     print(f"cart at T: {X[-1, :2]} (target (1.0, 0.5)), max |u| = {np.abs(U).max():.2f} N")
     return 0

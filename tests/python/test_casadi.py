@@ -277,7 +277,8 @@ def test_example_script_runs():
         timeout=300,
     )
     assert r.returncode == 0, r.stderr[-2000:]
-    assert "relative difference" in r.stdout
+    rel_diff = float(r.stdout.split("relative difference: ")[1].split()[0])
+    assert rel_diff < 1e-6
     assert r.stderr == ""
 
 
