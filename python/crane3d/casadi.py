@@ -52,6 +52,13 @@ NX, NU = 8, 2
 _H = 6e-6
 
 
+# Every function made here. CasADi keeps only a weak link to a Python callback: a function
+# used in an expression and then dropped, as in Function("f", [x, u], [rhs_function(c)(x,
+# u)]), would otherwise be collected and its calls fail ("Callback object has been
+# deleted"). The price: they live as long as the process (build them once, reuse them).
+_alive: list = []
+
+
 def _blockdiag(n: int, rows: int, cols: int) -> ca.Sparsity:
     return ca.kron(ca.DM.eye(n), ca.DM.ones(rows, cols)).sparsity()
 
@@ -435,7 +442,9 @@ def rhs_function(
         return H[:, :, :NX, :], H[:, :, NX:, :]
 
     model = _Model(crane, n, value, jac, on_error, jac_derivative)
-    return _Value(name, model, second_order, {})
+    fn = _Value(name, model, second_order, {})
+    _alive.append(fn)
+    return fn
 
 
 def step_function(
@@ -478,4 +487,6 @@ def step_function(
         _, A, B = crane.step(X, U, dt, sensitivities=True, **kw)
         return A, B
 
-    return _Value(name, _Model(crane, n, value, jac, on_error), second_order, {})
+    fn = _Value(name, _Model(crane, n, value, jac, on_error), second_order, {})
+    _alive.append(fn)
+    return fn

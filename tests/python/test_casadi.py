@@ -389,6 +389,18 @@ def test_bad_construction_arguments(crane, kwargs, err):
         cc.step_function(crane, **kwargs)
 
 
+def test_a_function_dropped_after_use_keeps_working(crane):
+    """CasADi links Python callbacks weakly; the functions are kept alive here."""
+    import gc
+
+    x, u = ca.MX.sym("x", 8), ca.MX.sym("u", 2)
+    f = ca.Function("f", [x, u], [cc.rhs_function(crane)(x, u)])
+    g = ca.Function("g", [x, u], [ca.jacobian(f(x, u), x)])
+    gc.collect()
+    np.testing.assert_array_equal(np.array(f(X0, U0)).ravel(), crane.rhs(X0, U0))
+    np.testing.assert_array_equal(np.array(g(X0, U0)), crane.jacobian_x(X0, U0))
+
+
 def test_not_a_crane():
     with pytest.raises(TypeError, match="crane3d.Crane"):
         cc.rhs_function("crane")
