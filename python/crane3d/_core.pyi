@@ -2,10 +2,11 @@
 crane3d C++ core (see the crane3d package for the documented API)
 """
 from __future__ import annotations
+import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['Crane', 'FrozenParams', 'Params', 'QuadraticCost', 'SolverOptions', 'cost_gradient', 'evaluate_cost', 'get_num_threads', 'sensor_from_state', 'sensor_jacobian', 'set_num_threads', 'simulate', 'state_from_sensor', 'transfer_scenario']
+__all__: list[str] = ['Crane', 'FrozenParams', 'Params', 'QuadraticCost', 'SolverOptions', 'cost_gradient', 'evaluate_cost', 'get_num_threads', 'measurement_cost_gradient', 'measurement_residuals', 'sensor_from_state', 'sensor_jacobian', 'set_num_threads', 'simulate', 'state_from_sensor', 'transfer_scenario']
 class Params:
     """
     Physical parameters of the crane (SI units). Params(**overrides) starts from the
@@ -449,6 +450,7 @@ class SolverOptions:
     carry_step: bool
     fixed_kernels: bool
     param_gradient: bool
+    stability_bound: bool
     def __init__(self) -> None:
         ...
     @property
@@ -549,6 +551,14 @@ def evaluate_cost(crane: Crane, x0: typing.Annotated[numpy.typing.ArrayLike, num
 def get_num_threads() -> int:
     """
     threads a large batch is split over (it is split only when each gets enough rows)
+    """
+def measurement_cost_gradient(crane: Crane, x0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], t_grid: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], U: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]", "flags.c_contiguous"], t: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], y: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], outputs: collections.abc.Sequence[str], weights: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], options: SolverOptions) -> tuple[float, typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 1]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[16, 1]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"], dict, dict]:
+    """
+    (J, dJ/dU, dJ/dx0, dJ/dp, x, forward stats, backward stats) for J = 1/2 |r|^2, by the discrete adjoint
+    """
+def measurement_residuals(crane: Crane, x0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], t_grid: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], U: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]", "flags.c_contiguous"], t: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], y: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], outputs: collections.abc.Sequence[str], weights: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], options: SolverOptions, jacobian: bool, x0_columns: bool = True, params: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex] = []) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"], float, typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"], dict]:
+    """
+    (r (K, m), x (K, 8), J, dr/dx0 (K m, 8), dr/dp (K m, len(params) or 16), stats): residuals w (h(x(t_k)) - y_k) at the measurement times; params: column indices into Crane.param_names (empty: all)
     """
 def sensor_from_state(alpha: numpy.typing.ArrayLike) -> numpy.typing.NDArray[numpy.float64]:
     """
