@@ -205,7 +205,7 @@ inline crane3d::SolverOptions fixedSteps(crane3d::Method m, double h) {
   o.h_max = h;
   o.restart_factor = 1.0;
   o.horizontal_margin = 0.0;
-  o.stability_bound = false;
+  o.stability_bound = 0.0;
   return o;
 }
 

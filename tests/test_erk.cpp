@@ -484,35 +484,42 @@ TEST_CASE("At rest the step sensitivities are the matrix exponential of the line
   // exp(A dt) and dx+/du = int_0^dt exp(A s) ds B exactly: the top blocks of exp(M dt) with
   // M = [A B; 0 0]. The error estimate sees nothing there (x does not move); without the
   // stability bound DOP853 took dt = 50 ms in one step, h rho = 36, and dx+/dx was off by
-  // 2.5e6. With it the stiff mode (-720 1/s) is integrated at h rho <= half the stability
-  // limit: accurate to ~1e-5 (DOP853) and ~1e-2 (DOPRI5) where it still matters (dt = 5
-  // ms), to rounding once it has decayed.
+  // 2.5e6. With it the stiff mode (-720 1/s) is integrated at h rho <= 0.8 of the stability
+  // limit: stable, accurate to ~5e-6 (DOP853) and ~0.1 (DOPRI5) where it still matters (dt
+  // = 5 ms), to rounding once it has decayed; a bound of 0.25 buys 1e-7 and 4e-5.
   const CraneModel model{Params{}};
   const Vec8 x = Vec8::Zero();
   const Vec2 u = Vec2::Zero();
   CraneData d;
   model.calc(d, x, u);
   model.calcDiff(d, x, u);
-  for (auto m : {crane3d::Method::dop853, crane3d::Method::dopri5})
-    for (double dt : {0.005, 0.02, 0.05, 0.2}) {
-      Eigen::Matrix<double, 10, 10> M = Eigen::Matrix<double, 10, 10>::Zero();
-      M.topLeftCorner<8, 8>() = d.df_dx;
-      M.topRightCorner<8, 2>() = d.df_du;
-      const Eigen::Matrix<double, 10, 10> E = (M * dt).exp();
-      SolverOptions o;
-      o.method = m;
-      const crane3d::erk::StepResult r =
-          crane3d::step(model, x, u, dt, o, crane3d::erk::StepSensitivity::state_control);
-      const double ex = (r.dx_dx - E.topLeftCorner<8, 8>()).cwiseAbs().maxCoeff();
-      const double eu = (r.dx_du - E.topRightCorner<8, 2>()).cwiseAbs().maxCoeff();
-      INFO(crane3d::methodName(m) << " dt " << dt << ": dx+/dx off by " << ex << ", dx+/du by "
-                                  << eu << " in " << r.stats.steps << " steps");
-      const bool d8 = m == crane3d::Method::dop853;
-      CHECK(r.x.cwiseAbs().maxCoeff() == 0.0);
-      CHECK(ex < (d8 ? 1e-5 : 1e-2));
-      CHECK(eu < (d8 ? 1e-8 : 1e-5));
-      if (dt >= 0.05) CHECK(ex < 1e-8);
-    }
+  for (double bound : {0.8, 0.25})
+    for (auto m : {crane3d::Method::dop853, crane3d::Method::dopri5})
+      for (double dt : {0.005, 0.02, 0.05, 0.2}) {
+        Eigen::Matrix<double, 10, 10> M = Eigen::Matrix<double, 10, 10>::Zero();
+        M.topLeftCorner<8, 8>() = d.df_dx;
+        M.topRightCorner<8, 2>() = d.df_du;
+        const Eigen::Matrix<double, 10, 10> E = (M * dt).exp();
+        SolverOptions o;
+        o.method = m;
+        o.stability_bound = bound;
+        const crane3d::erk::StepResult r =
+            crane3d::step(model, x, u, dt, o, crane3d::erk::StepSensitivity::state_control);
+        const double ex = (r.dx_dx - E.topLeftCorner<8, 8>()).cwiseAbs().maxCoeff();
+        const double eu = (r.dx_du - E.topRightCorner<8, 2>()).cwiseAbs().maxCoeff();
+        INFO("bound " << bound << " " << crane3d::methodName(m) << " dt " << dt
+                      << ": dx+/dx off by " << ex << ", dx+/du by " << eu << " in " << r.stats.steps
+                      << " steps");
+        // bounds on the error: [method][bound 0.8, 0.25] at dt = 5 ms, and once the stiff
+        // mode has decayed (dt >= 50 ms)
+        const bool d8 = m == crane3d::Method::dop853;
+        const bool loose = bound > 0.5;
+        const double ex_max = d8 ? (loose ? 1e-5 : 1e-6) : (loose ? 0.2 : 1e-4);
+        CHECK(r.x.cwiseAbs().maxCoeff() == 0.0);
+        CHECK(ex < ex_max);
+        CHECK(eu < 1e-3 * ex_max);
+        if (dt >= 0.05) CHECK(ex < (d8 ? 1e-8 : 1e-6));
+      }
 }
 
 TEST_CASE("A transfer that starts at rest: the discrete gradient agrees with CVODES", "[erk]") {

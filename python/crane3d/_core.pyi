@@ -450,7 +450,6 @@ class SolverOptions:
     carry_step: bool
     fixed_kernels: bool
     param_gradient: bool
-    stability_bound: bool
     def __init__(self) -> None:
         ...
     @property
@@ -520,6 +519,12 @@ class SolverOptions:
         ...
     @rtol.setter
     def rtol(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def stability_bound(self) -> float:
+        ...
+    @stability_bound.setter
+    def stability_bound(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
 class QuadraticCost:
     """

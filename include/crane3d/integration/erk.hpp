@@ -430,15 +430,16 @@ class Integrator {
     dense_ready_ = true;
   }
 
-  // The largest step with h rho <= kStiffLimit / 2 at x (d_ holds calc at (x, u)), rho
+  // The largest step with h rho <= stability_bound kStiffLimit at x (d_ holds calc at
+  // (x, u)), rho
   // bounded from above by Gelfand's formula rho <= ||A^16||^(1/16) (four squarings of an
   // 8 x 8 matrix; the plain norm overestimates the lab crane's rho at rest by 2x). Only
   // evaluated where the norm says the bound could bind.
   double stableStep(const State& x, const Control& u, double h) {
-    if (!o_.stability_bound) return h;
+    if (!(o_.stability_bound > 0)) return h;
     model_.calcDiff(d_, x, u);
     const double n1 = d_.df_dx.cwiseAbs().rowwise().sum().maxCoeff();
-    const double limit = 0.5 * Tab::kStiffLimit;
+    const double limit = o_.stability_bound * Tab::kStiffLimit;
     if (!(h * n1 > limit) || !std::isfinite(n1)) return h;
     Eigen::Matrix<double, kNx, kNx> P = d_.df_dx / n1;
     for (int i = 0; i < 4; ++i) P = (P * P).eval();

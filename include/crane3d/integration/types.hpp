@@ -67,13 +67,15 @@ struct SolverOptions {
   // controller proposed at the end of the last one. Most rejected steps are an
   // interval's first (the control jump changes F); see docs/integration.md.
   double restart_factor = 0.15;
-  // Explicit methods: bound each interval's steps by half the method's stability limit
-  // over a bound on the spectral radius of dF/dx at the interval's start. The error
-  // estimate cannot see the stiff modes where nothing moves (at rest, or in any steady
-  // motion): there it would take the whole interval in one step, which gives the right
-  // x+ but step sensitivities and adjoint gradients that grow like |R(h lambda)|^n.
-  // Off only for tests that freeze the step sequence.
-  bool stability_bound = true;
+  // Explicit methods: at each interval's start, bound h rho <= stability_bound times the
+  // method's stability limit (rho: a bound on the spectral radius of dF/dx there). The
+  // error estimate cannot see the stiff modes where nothing moves (at rest, or in any
+  // steady motion): unbounded, the step there grows to the whole interval, which gives
+  // the right x+ but step sensitivities and adjoint gradients that grow like
+  // |R(h lambda)|^n. Below 1 it keeps them stable; smaller values make the stiff modes'
+  // sensitivities more accurate at rest (0.25: ~1e-7 for DOP853 at dt = 5 ms) and cost
+  // steps where the problem is stiff. 0 turns the bound off.
+  double stability_bound = 0.8;
   // The rope may not come closer to the horizontal than 1 - sin^2 a_x - sin^2 a_y =
   // cos^2 a >= horizontal_margin. There the angle coordinates are singular and a solver
   // would creep towards it with ever smaller steps; instead the pass ends with an
@@ -286,6 +288,9 @@ inline void validateOptions(const SolverOptions& o) {
                                 std::to_string(o.horizontal_margin));
   if (!(o.memory_limit > 0) || std::isnan(o.memory_limit))
     throw std::invalid_argument("memory_limit must be > 0 bytes");
+  if (!(o.stability_bound >= 0 && o.stability_bound <= 1))
+    throw std::invalid_argument("stability_bound must be in [0, 1], got " +
+                                std::to_string(o.stability_bound));
   if (o.checkpoint_steps < 0)
     throw std::invalid_argument("checkpoint_steps must be >= 0, got " +
                                 std::to_string(o.checkpoint_steps));
