@@ -23,6 +23,17 @@ from ._core import (
 )
 from .errors import DomainError, IntegrationDomainError, ParameterError, SolverError
 from .gradcheck import GradientCheck, check_gradient
+from .identify import (
+    IdentifiabilityError,
+    IdentificationError,
+    IdentificationResult,
+    MeasurementError,
+    Measurements,
+    excitation,
+    identify,
+    load_measurements,
+    simulate_measurements,
+)
 from .integrate import (
     GradientResult,
     QuadraticCost,
@@ -70,6 +81,15 @@ __all__ = [
     "simulate",
     "solver_options",
     "transfer_scenario",
+    "IdentifiabilityError",
+    "IdentificationError",
+    "IdentificationResult",
+    "MeasurementError",
+    "Measurements",
+    "excitation",
+    "identify",
+    "load_measurements",
+    "simulate_measurements",
     "ivp_functions",
     "piecewise_constant",
     "TransferComparison",

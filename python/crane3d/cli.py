@@ -1,4 +1,4 @@
-"""crane3d command line: simulate the crane and write its trajectory and a plot.
+"""crane3d command line: simulate the crane, optimise its moves, identify its parameters.
 
 Every input is checked before anything is computed; a user error is one line on stderr
 (``crane3d: error: ...``) with exit code 2, a failure during the run (solver, domain)
@@ -420,32 +420,110 @@ def _write_trajectory(path: Path, r, fmt: str):
 
 
 # ---- commands -----------------------------------------------------------------------------
+def _parse_noise(text) -> dict:
+    """pos=0.5e-3,angle=0.1deg -> {'pos': 5e-4, 'angle': 0.001745...}: keys pos, vel,
+    angle or an output name; values in SI units, angles also in deg."""
+    from .identify import _GROUPS, OUTPUTS
+
+    if text is None:
+        return {}
+    noise = {}
+    for item in text.split(","):
+        key, eq, value = item.partition("=")
+        key, value = key.strip(), value.strip()
+        if not eq or not key or not value:
+            raise UsageError(f"--noise expects KEY=VALUE[,KEY=VALUE...], got {text!r}")
+        if key not in _GROUPS and key not in OUTPUTS:
+            known = ", ".join(list(_GROUPS) + list(OUTPUTS))
+            raise _unknown("--noise key", key, known.split(", "))
+        deg = value.endswith("deg")
+        number = value[:-3] if deg else value
+        try:
+            v = float(number)
+        except ValueError:
+            raise UsageError(f"--noise {key}: not a number: {value!r}") from None
+        if deg:
+            if key not in ("angle", "beta_x", "beta_y"):
+                raise UsageError(f"--noise {key}: 'deg' applies to angles only")
+            v = math.radians(v)
+        if not (math.isfinite(v) and v >= 0):
+            raise UsageError(f"--noise {key} must be finite and >= 0, got {value}")
+        noise[key] = v
+    return noise
+
+
+def _simulate_measurements(args, prob, samples: int, out) -> tuple:
+    """The log a crane's sensors would write: controls resampled to the sample times and
+    held from each to the next, as a logging drive applies them; outputs with noise."""
+    from .identify import excitation, simulate_measurements
+    from .integrate import simulate
+
+    noise = _parse_noise(args.noise)
+    t_grid = prob["t_grid"]
+    t = np.linspace(t_grid[0], t_grid[-1], samples)
+    if args.excitation is not None:
+        if args.config is not None and "U" in _load_config(args.config):
+            raise UsageError("--excitation replaces the controls: do not also give U")
+        u_max = 15.0 if args.u_max is None else _real("--u-max", args.u_max, lo=0.0)
+        _, u = excitation(T=t[-1] - t[0], dt=t[1] - t[0], u_max=u_max, kind=args.excitation)
+        u = u[: len(t)]
+    else:
+        if args.u_max is not None:
+            raise UsageError("--u-max applies to --excitation only")
+        k = np.clip(np.searchsorted(t_grid, t, side="right") - 1, 0, len(prob["U"]) - 1)
+        u = prob["U"][k]
+    seed = None if args.seed is None else _integer("--seed", args.seed, 0, 2**63 - 1)
+    method = prob["method"] if prob["method"] in ("dop853", "dopri5") else "dop853"
+    try:
+        data = simulate_measurements(
+            prob["crane"], t, u, x0=prob["x0"], noise=noise, seed=seed, method=method,
+            rtol=min(prob["rtol"], 1e-10), atol=min(prob["atol"], 1e-12),
+        )  # fmt: skip
+        run = simulate(
+            prob["crane"], prob["x0"], t, u[:-1], t_eval=t, method=method,
+            rtol=prob["rtol"], atol=prob["atol"],
+        )  # fmt: skip
+    except (DomainError, SolverError) as e:
+        raise RunError(_oneline(e)) from None
+    data.to_csv(out.stage("measurements.csv"))
+    return data, run
+
+
 def cmd_simulate(args) -> int:
     from .integrate import simulate
 
     samples = _integer("--samples", args.samples, 2, MAX_SAMPLES)
     prob = _build_problem(args)
+    if args.format != "measurements":
+        for flag, v in (("--noise", args.noise), ("--seed", args.seed),
+                        ("--excitation", args.excitation), ("--u-max", args.u_max)):  # fmt: skip
+            if v is not None:
+                raise UsageError(f"{flag} applies to --format measurements only")
     out = _Outputs(args.out)
     try:
         crane = prob["crane"]
         t_grid = prob["t_grid"]
         t_eval = np.linspace(t_grid[0], t_grid[-1], samples)
         t0 = time.perf_counter()
-        try:
-            r = simulate(
-                crane,
-                prob["x0"],
-                t_grid,
-                prob["U"],
-                t_eval=t_eval,
-                method=prob["method"],
-                rtol=prob["rtol"],
-                atol=prob["atol"],
-            )
-        except (DomainError, SolverError) as e:
-            raise RunError(_oneline(e)) from None
+        if args.format == "measurements":
+            data, r = _simulate_measurements(args, prob, samples, out)
+        else:
+            try:
+                r = simulate(
+                    crane,
+                    prob["x0"],
+                    t_grid,
+                    prob["U"],
+                    t_eval=t_eval,
+                    method=prob["method"],
+                    rtol=prob["rtol"],
+                    atol=prob["atol"],
+                )
+            except (DomainError, SolverError) as e:
+                raise RunError(_oneline(e)) from None
         wall = time.perf_counter() - t0
-        _write_trajectory(out.stage(f"trajectory.{args.format}"), r, args.format)
+        if args.format != "measurements":
+            _write_trajectory(out.stage(f"trajectory.{args.format}"), r, args.format)
         if not args.no_plot:
             from .plots import plot_trajectory
 
@@ -458,9 +536,14 @@ def cmd_simulate(args) -> int:
     load = crane.payload_position(xf)
     sway = np.degrees(np.max(np.abs(r.x_eval[:, 2:4])))
     print(
-        f"crane3d simulate: {len(prob['U'])} intervals over {t_grid[-1] - t_grid[0]:g} s, "
-        f"{prob['method']}, rtol {prob['rtol']:g}"
+        f"crane3d simulate: {len(r.U)} intervals over {t_grid[-1] - t_grid[0]:g} s, "
+        f"{r.stats.get('method', prob['method'])}, rtol {prob['rtol']:g}"
     )
+    if args.format == "measurements":
+        print(
+            f"  measurements          {len(data)} samples of {', '.join(data.outputs)}, "
+            f"controls held between samples"
+        )
     print(f"  final cart position   x_M = {xf[0]:.4f} m, y_M = {xf[1]:.4f} m")
     print(f"  final payload         ({load[0]:.4f}, {load[1]:.4f}, {load[2]:.4f}) m")
     print(f"  final rope angles     {np.degrees(xf[2]):.3f} deg, {np.degrees(xf[3]):.3f} deg")
@@ -471,6 +554,88 @@ def cmd_simulate(args) -> int:
     )
     for path in written:
         print(f"  wrote                 {path}")
+    return 0
+
+
+def cmd_identify(args) -> int:
+    from .identify import MeasurementError, load_measurements
+
+    fit = tuple(n.strip() for n in args.fit.split(",") if n.strip())
+    known = _core.Crane.param_names
+    for n in fit:
+        if n not in known:
+            raise _unknown("parameter in --fit", n, known)
+    if not fit:
+        raise UsageError("--fit needs at least one parameter name")
+    if len(set(fit)) != len(fit):
+        raise UsageError(f"--fit lists a parameter twice: {args.fit}")
+    rtol = _real("--rtol", args.rtol, lo=0.0, hi=0.1)
+    atol = _real("--atol", args.atol, lo=0.0, hi=1.0)
+    max_iterations = _integer("--max-iterations", args.max_iterations, 1, 100_000)
+    noise = _parse_noise(args.noise)
+    for key, v in noise.items():
+        if not v > 0:
+            raise UsageError(f"--noise {key} must be > 0 for weighting, got {v}")
+    crane = _make_crane({**_core.Params().to_dict(), **_parse_set(args.set)})
+    try:
+        data = load_measurements(args.data)
+    except MeasurementError as e:
+        raise RunError(str(e)) from None
+    fit_x0 = {"positions": None, "all": True, "none": False}[args.fit_x0]
+    out = _Outputs(args.out)
+    try:
+        print(
+            f"crane3d identify: {len(data)} samples of {', '.join(data.outputs)} over "
+            f"{data.t[-1] - data.t[0]:g} s; fitting {', '.join(fit)}"
+        )
+
+        def progress(info):
+            if not args.quiet:
+                ps = ", ".join(f"{k} {v:.6g}" for k, v in info["params"].items())
+                print(f"  pass {info['stage']} iteration {info['iteration']:3d}: "
+                      f"cost {info['cost']:.6g}  {ps}", flush=True)  # fmt: skip
+
+        from .identify import IdentificationError, identify
+
+        try:
+            res = identify(
+                crane, data, fit=fit, fit_x0=fit_x0, noise=noise or None, rtol=rtol, atol=atol,
+                max_iterations=max_iterations, progress=progress,
+            )  # fmt: skip
+        except (IdentificationError, MeasurementError, DomainError, SolverError) as e:
+            raise RunError(_oneline(e)) from None
+        print()
+        print(res.table())
+        print()
+        for n in data.outputs:
+            unit = "deg" if n.startswith("beta") else ("m/s" if "dot" in n else "m")
+            v = math.degrees(res.residual_rms[n]) if unit == "deg" else res.residual_rms[n]
+            nv = math.degrees(res.noise_std[n]) if unit == "deg" else res.noise_std[n]
+            print(f"  residual rms {n:<7} {v:.4g} {unit}  (weighted as noise {nv:.4g} {unit})")
+        strong = [
+            f"{a}/{b} {res.correlation[i, j]:+.2f}"
+            for i, a in enumerate(res.names)
+            for j, b in enumerate(res.names)
+            if j > i and abs(res.correlation[i, j]) > 0.9
+        ]
+        if strong:
+            print("  strongly correlated estimates: " + ", ".join(strong))
+        print(
+            f"  {res.iterations} iterations, {res.evaluations} evaluations, "
+            f"{res.wall_time:.2f} s; {res.message}"
+        )
+        with open(out.stage("identification.json"), "w") as f:
+            json.dump(res.to_dict(), f, indent=2)
+        if not args.no_plot:
+            from .plots import plot_identification
+
+            plot_identification(res, out.stage("identification.png"))
+        written = out.commit()
+    except BaseException:
+        out.abort()
+        raise
+    for path in written:
+        print(f"wrote {path}")
     return 0
 
 
@@ -573,7 +738,10 @@ def _float_arg(text: str) -> float:
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="crane3d",
-        description="Dynamics of a 3D overhead crane: simulate it, optimise its moves.",
+        description=(
+            "Dynamics of a 3D overhead crane: simulate it, optimise its moves, identify it "
+            "from a logged run."
+        ),
     )
     p.add_argument("--version", action="version", version=f"crane3d {_version()}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -617,7 +785,31 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument("--out", default="crane3d-out", help="output directory (default crane3d-out)")
     s.add_argument(
-        "--format", choices=["csv", "npz"], default="csv", help="trajectory file (default csv)"
+        "--format",
+        choices=["csv", "npz", "measurements"],
+        default="csv",
+        help="trajectory file (default csv), or measurements: a measurement log "
+        "measurements.csv (t,u_x,u_y,x_M,y_M,beta_x,beta_y) at the --samples times, the "
+        "input for 'crane3d identify'",
+    )
+    s.add_argument(
+        "--noise",
+        metavar="KEY=VALUE,...",
+        help="measurements: Gaussian noise, e.g. pos=0.5e-3,angle=0.1deg (keys pos, vel, "
+        "angle or an output name)",
+    )
+    s.add_argument("--seed", type=_int_arg, help="measurements: seed of the noise")
+    s.add_argument(
+        "--excitation",
+        choices=["multisine", "prbs"],
+        help="measurements: replace the controls by a persistently exciting input "
+        "(crane3d.excitation) for identification",
+    )
+    s.add_argument(
+        "--u-max",
+        type=_float_arg,
+        dest="u_max",
+        help="measurements: bound of the --excitation input per axis [N] (default 15)",
     )
     s.add_argument("--no-plot", action="store_true", help="do not write the PNG plot")
     s.set_defaults(func=cmd_simulate)
@@ -689,6 +881,59 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--no-animation", action="store_true", help="skip the animation")
     tr.add_argument("--quiet", action="store_true", help="no progress lines")
     tr.set_defaults(func=cmd_transfer)
+
+    idp = sub.add_parser(
+        "identify",
+        help="fit crane parameters to a logged run (CSV or NPZ) and report their errors",
+        description=(
+            "Fit Params fields to a log of controls and measured outputs by weighted least "
+            "squares on the outputs at the sample times (SciPy least_squares with the "
+            "analytic residual Jacobian). DATA: CSV with the header t,u_x,u_y and any of "
+            "x_M,y_M,xdot_M,ydot_M,beta_x,beta_y (SI units, angles in rad; other columns "
+            "ignored), or .npz with arrays of those names; the controls are held from each "
+            "sample to the next. The start is the lab crane changed by --set. Prints the "
+            "progress per iteration and a table of estimates and standard errors; writes "
+            "identification.json and identification.png (measured against fitted outputs, "
+            "with the residuals). Make test data with 'crane3d simulate --format "
+            "measurements --excitation multisine --noise pos=0.5e-3,angle=0.1deg'."
+        ),
+    )
+    idp.add_argument("data", help="the log: .csv or .npz")
+    idp.add_argument(
+        "--fit",
+        default=",".join(("m_load", "c_x", "c_y", "fc_x", "fc_y")),
+        help="comma-separated Params fields to fit (default m_load,c_x,c_y,fc_x,fc_y)",
+    )
+    idp.add_argument(
+        "--set",
+        action="append",
+        metavar="NAME=VALUE",
+        help="a starting / fixed parameter value (repeatable)",
+    )
+    idp.add_argument(
+        "--fit-x0",
+        choices=["positions", "all", "none"],
+        default="positions",
+        help="which initial states to fit (default positions: the cart's start on the "
+        "measured axes; the log is assumed to start at rest)",
+    )
+    idp.add_argument(
+        "--noise",
+        metavar="KEY=VALUE,...",
+        help="noise standard deviations for the weights, e.g. pos=0.5e-3,angle=0.1deg "
+        "(default: estimated from the data)",
+    )
+    idp.add_argument("--method", choices=["dop853", "dopri5"], default="dop853", help="integrator")
+    idp.add_argument("--rtol", type=_float_arg, default=1e-8, help="relative tolerance")
+    idp.add_argument("--atol", type=_float_arg, default=1e-10, help="absolute tolerance")
+    idp.add_argument(
+        "--max-iterations", type=_int_arg, default=100, dest="max_iterations",
+        help="function evaluations allowed per pass (default 100)",
+    )  # fmt: skip
+    idp.add_argument("--out", default="crane3d-out", help="output directory (default crane3d-out)")
+    idp.add_argument("--no-plot", action="store_true", help="do not write the PNG plot")
+    idp.add_argument("--quiet", action="store_true", help="no progress lines")
+    idp.set_defaults(func=cmd_identify)
     return p
 
 
@@ -707,7 +952,9 @@ def main(argv=None) -> int:
     except SystemExit as e:  # --help and --version
         return e.code if isinstance(e.code, int) else 0
     if not getattr(args, "func", None):
-        return _fail("a command is required: simulate or transfer (see 'crane3d --help')", 2)
+        return _fail(
+            "a command is required: simulate, transfer or identify (see 'crane3d --help')", 2
+        )
     try:
         return args.func(args)
     except UsageError as e:

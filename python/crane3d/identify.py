@@ -44,8 +44,7 @@ __all__ = [
 
 OUTPUTS = ("x_M", "y_M", "xdot_M", "ydot_M", "beta_x", "beta_y")
 UNITS = {"x_M": "m", "y_M": "m", "xdot_M": "m/s", "ydot_M": "m/s", "beta_x": "rad", "beta_y": "rad"}
-# Typical sensor noise, only for weighting the first pass when no noise level is given
-# (the second pass re-weights with the residuals' own spread).
+# Typical sensor noise: the scale of the floor on estimated noise levels.
 _NOMINAL_STD = {"x_M": 1e-3, "y_M": 1e-3, "xdot_M": 1e-2, "ydot_M": 1e-2}
 _NOMINAL_STD.update(beta_x=1e-3, beta_y=1e-3)
 _GROUPS = {"pos": ("x_M", "y_M"), "vel": ("xdot_M", "ydot_M"), "angle": ("beta_x", "beta_y")}
@@ -173,8 +172,10 @@ def _from_columns(columns: dict, source: str) -> Measurements:
     missing = [c for c in ("t", "u_x", "u_y") if c not in columns]
     if missing:
         raise MeasurementError(
-            f"{source}: missing column(s) {', '.join(missing)}; found {', '.join(columns) or 'none'}"
-            " (required: t, u_x, u_y; outputs among " + ", ".join(OUTPUTS) + ")"
+            f"{source}: missing column(s) {', '.join(missing)}; "
+            f"found {', '.join(columns) or 'none'} (required: t, u_x, u_y; outputs among "
+            + ", ".join(OUTPUTS)
+            + ")"
         )
     outputs = tuple(n for n in OUTPUTS if n in columns)
     if not outputs:
@@ -361,8 +362,8 @@ class IdentificationResult:
     name (standard errors from the Gauss-Newton covariance s^2 (J'J)^-1 of the weighted
     residuals, s^2 their variance); correlation: (p, p) in the order of ``names``;
     residual_rms: per output, in its unit; noise_std: the standard deviation each output
-    was weighted with (given, or estimated from the residuals); x0 (and x0_std_errors
-    and x0_std_errors by state for the fitted ones); y_fit: the model's outputs at the estimate; iterations (Jacobian
+    was weighted with (given, or estimated from the data); x0, and x0_std_errors by state
+    for the fitted ones; y_fit: the model's outputs at the estimate; iterations (Jacobian
     evaluations), wall_time [s], cost (1/2 sum of squared weighted residuals)."""
 
     crane: Crane
@@ -385,10 +386,14 @@ class IdentificationResult:
     start: dict = field(default_factory=dict)
 
     def relative_std_errors(self) -> dict:
-        return {n: self.std_errors[n] / abs(v) if v else math.inf for n, v in self.estimates.items()}
+        return {
+            n: self.std_errors[n] / abs(v) if v else math.inf for n, v in self.estimates.items()
+        }
 
     def table(self) -> str:
-        lines = [f"{'parameter':<12} {'start':>12} {'estimate':>12} {'std error':>11} {'relative':>9}"]
+        lines = [
+            f"{'parameter':<12} {'start':>12} {'estimate':>12} {'std error':>11} {'relative':>9}"
+        ]
         rel = self.relative_std_errors()
         for n in self.names:
             lines.append(
@@ -430,7 +435,9 @@ def _param_bounds(names, start, bounds) -> tuple:
             if constraint[n] == "> 0" and a <= 0:
                 raise ValueError(f"bounds for {n}: {n} must stay > 0, so low must be > 0, got {a}")
             if constraint[n] == ">= 0" and a < 0:
-                raise ValueError(f"bounds for {n}: {n} must stay >= 0, so low must be >= 0, got {a}")
+                raise ValueError(
+                    f"bounds for {n}: {n} must stay >= 0, so low must be >= 0, got {a}"
+                )
         else:
             # a positive field may not reach 0; 1e-6 of its start is far below any physical
             # value and keeps the model well defined
@@ -441,6 +448,19 @@ def _param_bounds(names, start, bounds) -> tuple:
         lo.append(a)
         hi.append(b)
     return np.array(lo), np.array(hi)
+
+
+def _difference_noise(y: np.ndarray, nominal: float) -> float:
+    """The standard deviation of white noise on a signal that is smooth at the sample rate,
+    from its third differences: they cancel the signal up to its third derivative times
+    dt^3 and multiply the noise's variance by 20. The median absolute deviation ignores
+    the rare samples where the signal is not smooth (a control step). Floored far below
+    any sensor, so that noise-free data get large but finite weights."""
+    d3 = np.diff(y, 3)
+    if d3.size < 3:
+        return nominal
+    mad = float(np.median(np.abs(d3 - np.median(d3))))
+    return max(1.4826 * mad / math.sqrt(20.0), 1e-9 * nominal)
 
 
 def _default_x0(data: Measurements) -> np.ndarray:
@@ -502,8 +522,9 @@ def identify(
     from ``crane``'s parameters.
 
     Each output is weighted by 1 / its noise standard deviation: ``noise`` gives it
-    ({'pos': 0.5e-3, 'angle': np.deg2rad(0.1)} or by output name); without it a first fit
-    with nominal weights estimates it from the residuals and a second fit re-weights.
+    ({'pos': 0.5e-3, 'angle': np.deg2rad(0.1)} or by output name); without it, it is
+    estimated from the data's third differences, and where the fit's residuals disagree
+    with that by more than a third, re-estimated from them and the fit repeated.
     ``x0`` defaults to rest at the first measured position, with the cart positions of
     the measured axes fitted; ``fit_x0`` = True fits all 8 states of x0, False none, a
     list those state indices (with x0 given the default is none). ``bounds`` ({name: (low,
@@ -634,21 +655,29 @@ def identify(
     for n, v in std.items():
         if not v > 0:
             raise ValueError(f"noise for {n} is 0: it would weight {n} infinitely")
-    if len(std) < len(outputs):
-        # first pass: nominal weights, only to estimate the noise of the unknown outputs
-        w1 = np.array([1.0 / std.get(n, _NOMINAL_STD[n]) for n in outputs])
-        sol = solve(theta0, w1, 1)
-        r1 = evaluate(sol.x, w1, False)[0] / w1
-        dof = n_res / (n_res - n_theta)
-        for j, n in enumerate(outputs):
-            if n not in std:
-                # a floor far below any sensor keeps noise-free data finite
-                std[n] = max(float(np.sqrt(np.mean(r1[:, j] ** 2) * dof)), 1e-9 * _NOMINAL_STD[n])
-        theta_start = sol.x
-    else:
-        theta_start = theta0
+    given = set(std)
+    for j, n in enumerate(outputs):
+        if n not in std:
+            std[n] = _difference_noise(data.y[:, j], _NOMINAL_STD[n])
     w = np.array([1.0 / std[n] for n in outputs])
-    sol = solve(theta_start, w, 2)
+    sol = solve(theta0, w, 1)
+    if len(given) < len(outputs):
+        # the difference estimate misjudges signals that are rough at the sample rate (a
+        # PRBS input's steps): where the residuals disagree with it, re-weight with their
+        # own spread and refit from the estimate (a few iterations)
+        r1 = evaluate(sol.x, w, False)[0] / w
+        dof = n_res / (n_res - n_theta)
+        changed = False
+        for j, n in enumerate(outputs):
+            if n in given:
+                continue
+            s_res = max(float(np.sqrt(np.mean(r1[:, j] ** 2) * dof)), 1e-9 * _NOMINAL_STD[n])
+            if not 0.75 < s_res / std[n] < 1.33:
+                std[n] = s_res
+                changed = True
+        if changed:
+            w = np.array([1.0 / std[n] for n in outputs])
+            sol = solve(sol.x, w, 2)
     r, J, Jr = evaluate(sol.x, w, True)
     _rank_check(Jr, labels, "at the estimate")
     s2 = float(np.sum(r**2)) / (n_res - n_theta)
@@ -670,7 +699,9 @@ def identify(
         residual_rms={n: float(np.sqrt(np.mean(resid[:, j] ** 2))) for j, n in enumerate(outputs)},
         noise_std=dict(std),
         x0=xs,
-        x0_std_errors=dict(zip(labels[len(names) :], se[len(names) :].tolist())) if fit_x0 else None,
+        x0_std_errors=dict(zip(labels[len(names) :], se[len(names) :].tolist()))
+        if fit_x0
+        else None,
         y_fit=y_fit,
         data=data,
         iterations=counts["iterations"],

@@ -114,3 +114,37 @@ def animate_transfer(results: dict, crane, path, fps: int = 10, duration=None):
         anim.save(path, writer=animation.PillowWriter(fps=fps))
     plt.close(fig)
     return path
+
+
+def plot_identification(result, path=None, title: str = "crane3d identify"):
+    """Measured against fitted outputs (left) and the residuals (right), one row per
+    output; angles in degrees, positions in millimetres for the residuals. result: an
+    IdentificationResult. Returns the figure; saves it as PNG when path is given."""
+    plt = _pyplot()
+    data = result.data
+    m = len(data.outputs)
+    fig, axes = plt.subplots(m, 2, figsize=(11, 1.9 * m + 1), sharex=True, squeeze=False)
+    for j, name in enumerate(data.outputs):
+        angle = name.startswith("beta")
+        scale, unit = (np.degrees(1.0), "deg") if angle else (1.0, "m")
+        rscale, runit = (np.degrees(1.0), "deg") if angle else (1e3, "mm")
+        if name.endswith("dot_M"):
+            unit, runit, rscale = "m/s", "mm/s", 1e3
+        y, yf = data.y[:, j], result.y_fit[:, j]
+        axes[j, 0].plot(data.t, scale * y, ".", ms=2, color="0.6", label="measured")
+        axes[j, 0].plot(data.t, scale * yf, color="C0", lw=1.2, label="fitted model")
+        axes[j, 0].set_ylabel(f"{name} [{unit}]")
+        axes[j, 1].plot(data.t, rscale * (y - yf), ".", ms=2, color="C3")
+        axes[j, 1].axhline(0.0, color="k", lw=0.6)
+        rms = result.residual_rms[name] * rscale
+        axes[j, 1].set_ylabel(f"residual [{runit}]")
+        axes[j, 1].set_title(f"rms {rms:.3g} {runit}", fontsize=8, loc="right")
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    for a in axes[-1]:
+        a.set_xlabel("t [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig
