@@ -514,7 +514,8 @@ def identify(
     rtol: float = 1e-8,
     atol: float = 1e-10,
     max_iterations: int = 100,
-    xtol: float = 1e-10,
+    xtol: float = 1e-8,
+    ftol: float = 1e-8,
     progress=None,
 ) -> IdentificationResult:
     """Fits the ``Params`` fields named in ``fit`` (and with ``fit_x0`` the initial state)
@@ -618,8 +619,10 @@ def identify(
 
     def solve(theta_start, w, stage):
         def fun(theta):
+            # with the Jacobian: trust-region steps are mostly accepted, and the Jacobian
+            # asked for next is then at this point (one pass instead of two)
             try:
-                return evaluate(theta, w, False)[0].ravel()
+                return evaluate(theta, w, True)[0].ravel()
             except (DomainError, SolverError):
                 # a trial point whose run leaves the domain or defeats the solver: an
                 # infinite residual makes the trust region shrink back (SciPy's trf)
@@ -648,7 +651,7 @@ def identify(
         _rank_check(Jr, labels, "at the starting point")
         return least_squares(
             fun, theta_start, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
-            xtol=xtol, ftol=1e-12, gtol=1e-12, max_nfev=max_iterations,
+            xtol=xtol, ftol=ftol, gtol=1e-10, max_nfev=max_iterations,
         )  # fmt: skip
 
     std = _noise_std(noise, outputs)
