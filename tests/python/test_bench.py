@@ -27,7 +27,7 @@ def test_quick_mode_writes_results(tmp_path):
     latest = tmp_path / "latest"
     res = json.loads((latest / "results.json").read_text())
     assert res["quick"] is True
-    for key in ("machine", "cpp", "python", "alternatives", "scaling"):
+    for key in ("machine", "cpp", "python", "alternatives", "scaling", "identify"):
         assert res[key], key
     for name in (
         "BM_F",
@@ -42,5 +42,8 @@ def test_quick_mode_writes_results(tmp_path):
             assert isinstance(a["agrees"], bool)
     md = (latest / "results.md").read_text()
     assert "| comparison (same run) |" in md and "Machine:" in md
+    assert "identification fit" in md and {r["variant"] for r in res["identify"]} >= {
+        "crane3d.identify (analytic Jacobian, DOP853)"
+    }
     assert (latest / "scaling.png").read_bytes()[:4] == b"\x89PNG"
     assert (ROOT / "README.md").read_text() == readme  # quick mode leaves the README alone
