@@ -52,6 +52,7 @@ from .transfer import (
     TransferResult,
     baseline_transfer,
     compare_transfers,
+    measure_transfer,
     optimize_transfer,
 )
 
@@ -98,4 +99,5 @@ __all__ = [
     "baseline_transfer",
     "compare_transfers",
     "optimize_transfer",
+    "measure_transfer",
 ]

@@ -28,6 +28,7 @@ __all__ = [
     "optimize_transfer",
     "baseline_transfer",
     "compare_transfers",
+    "measure_transfer",
     "default_u_max",
 ]
 
@@ -188,6 +189,18 @@ def _measure(crane, method, start, target, t_grid, U, settle: float, **info) -> 
         target=np.asarray(target, dtype=float),
         **info,
     )
+
+
+def measure_transfer(crane: Crane, plan: TransferResult, settle: float | None = None):
+    """The same controls (plan.t_grid, plan.U) run on another crane: final error,
+    residual and maximum sway as that crane would show them (e.g. a plan made on the
+    nominal model, executed on the identified one)."""
+    if not isinstance(plan, TransferResult):
+        raise TypeError(f"plan must be a TransferResult, got {type(plan).__name__}")
+    start = plan.run.x[0, :2]
+    settle = float(plan.settle.t[-1] - plan.settle.t[0]) if settle is None else float(settle)
+    _check_settings(plan.t_grid[-1], len(plan.U), settle)
+    return _measure(crane, plan.method, start, plan.target, plan.t_grid, plan.U, settle)
 
 
 # ---- baselines ---------------------------------------------------------------------------
