@@ -395,8 +395,10 @@ def _compile(cxx: str, src: Path, out: Path, includes: list, workdir: Path):
     base += [f"-I{d}" for d in includes]
     base += [str(src), "-o", str(out)]
     # A static C++ runtime keeps the FMU loadable by hosts that bring their own libstdc++
-    # (MATLAB); compilers without the static library get the shared one.
-    attempts = [base + ["-static-libstdc++", "-static-libgcc"], base]
+    # (MATLAB), and --exclude-libs keeps its symbols out of the FMU's exports; compilers
+    # without the static library get the shared one.
+    static = ["-static-libstdc++", "-static-libgcc", "-Wl,--exclude-libs,ALL"]
+    attempts = [base + static, base]
     if _platform.system() == "Darwin":
         attempts = [base]
     last = None
