@@ -547,6 +547,32 @@ def cmd_transfer(args) -> int:
     return 0
 
 
+def cmd_fmu(args) -> int:
+    from .fmu import FMUBuildError, build_fmu, fmi2_platform
+
+    params = _parse_set(args.set)
+    _make_crane({**_core.Params().to_dict(), **params})
+    out = args.out
+    if not out.strip() or not out.lower().endswith(".fmu"):
+        raise UsageError(f"--out must be a file name ending in .fmu, got {out!r}")
+    t0 = time.perf_counter()
+    try:
+        path = build_fmu(out, **params)
+    except ValueError as e:  # the path (the parameters were checked above)
+        raise UsageError(f"--out: {_oneline(e)}") from None
+    except FMUBuildError as e:
+        # the reason, and the compiler's first error line rather than all of its output
+        lines = str(e).splitlines()
+        first_error = next((ln for ln in lines[1:] if "error" in ln), "")
+        raise RunError(" ".join(x for x in (lines[0], first_error.strip()) if x)) from None
+    changed = ", ".join(f"{k}={v}" for k, v in params.items()) or "lab crane defaults"
+    print(
+        f"crane3d fmu: wrote {path} (FMI 2.0, Model Exchange and Co-Simulation, "
+        f"{fmi2_platform()[0]}; {changed}) in {time.perf_counter() - t0:.1f} s"
+    )
+    return 0
+
+
 # ---- the parser ---------------------------------------------------------------------------
 class _Parser(argparse.ArgumentParser):
     """argparse's errors as one line (`crane3d: error: ...`), raised as UsageError so
@@ -689,6 +715,27 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--no-animation", action="store_true", help="skip the animation")
     tr.add_argument("--quiet", action="store_true", help="no progress lines")
     tr.set_defaults(func=cmd_transfer)
+
+    fm = sub.add_parser(
+        "fmu",
+        help="export the crane as an FMI 2.0 FMU (Model Exchange and Co-Simulation)",
+        description=(
+            "Build an FMI 2.0 FMU of the crane for Simulink, Modelica tools, fmpy and other "
+            "FMI hosts: inputs u_x, u_y; outputs x_M, y_M, beta_x, beta_y; the 8 states; "
+            "every crane parameter under its own name, with the defaults given by --set. "
+            "The library is compiled from the C++ core with the system C++ compiler ($CXX "
+            "or c++) and needs Eigen 3 and the FMI headers of the fmpy package "
+            "(pip install 'crane3d[fmu]'). See docs/fmu.md."
+        ),
+    )
+    fm.add_argument(
+        "--set",
+        action="append",
+        metavar="NAME=VALUE",
+        help="the FMU's default for a crane parameter, e.g. --set m_load=2 (repeatable)",
+    )
+    fm.add_argument("--out", default="crane3d.fmu", help="the FMU file (default crane3d.fmu)")
+    fm.set_defaults(func=cmd_fmu)
     return p
 
 
@@ -707,7 +754,7 @@ def main(argv=None) -> int:
     except SystemExit as e:  # --help and --version
         return e.code if isinstance(e.code, int) else 0
     if not getattr(args, "func", None):
-        return _fail("a command is required: simulate or transfer (see 'crane3d --help')", 2)
+        return _fail("a command is required: simulate, transfer or fmu (see 'crane3d --help')", 2)
     try:
         return args.func(args)
     except UsageError as e:

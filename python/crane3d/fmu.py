@@ -306,8 +306,10 @@ def _model_description(values: dict) -> str:
             f"{u_doc}, {axis}",
             {"unit": u_unit, "start": "0.0"},
         )
-    beta_docs = ("encoder angle beta_x: sin(alpha_x) = cos(alpha_y) sin(beta_x), eq. (4)",
-                 "encoder angle beta_y = alpha_y, eq. (4)")
+    beta_docs = (
+        "encoder angle beta_x: sin(alpha_x) = cos(alpha_y) sin(beta_x), eq. (4)",
+        "encoder angle beta_y = alpha_y, eq. (4)",
+    )
     for i, axis in enumerate("xy"):  # 19, 20
         add(f"beta_{axis}", _VR_BETA + i, "output", "continuous", beta_docs[i], {"unit": "rad"})
     for i, f in enumerate(fields):  # 21..
@@ -411,7 +413,7 @@ def _compile(cxx: str, src: Path, out: Path, includes: list, workdir: Path):
             raise FMUBuildError(f"the C++ compiler {cxx!r} took more than 900 s") from None
         if last.returncode == 0:
             return
-    tail = (last.stderr or last.stdout).strip()
+    tail = (last.stderr or last.stdout).strip() or f"exit code {last.returncode}, no output"
     if len(tail) > 4000:
         tail = "...\n" + tail[-4000:]
     raise FMUBuildError(f"compiling the FMU failed ({' '.join(last.args)}):\n{tail}")

@@ -201,7 +201,8 @@ void requireDomain(const DomainStatus& st, const char* what) {
 // F(x, u) into in.data (and the Jacobians with diff), the domain checked.
 void evaluate(Instance& in, bool diff) {
   const CraneModel& m = currentModel(in);
-  const DomainStatus st = diff ? m.tryCalcDiff(in.data, in.x, in.u) : m.tryCalc(in.data, in.x, in.u);
+  const DomainStatus st =
+      diff ? m.tryCalcDiff(in.data, in.x, in.u) : m.tryCalc(in.data, in.x, in.u);
   requireDomain(st, "the state");
 }
 
@@ -365,7 +366,8 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
   return guarded(c, "fmi2EnterInitializationMode", false, [&](Instance& in) {
-    if (in.phase != Phase::instantiated) fail(std::string("not allowed in phase ") + phaseName(in.phase));
+    if (in.phase != Phase::instantiated)
+      fail(std::string("not allowed in phase ") + phaseName(in.phase));
     in.phase = Phase::initialization;
     return fmi2OK;
   });
@@ -513,16 +515,19 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 // The FMU state is not exposed (canGetAndSetFMUstate="false").
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate*) {
-  return guarded(c, "fmi2GetFMUstate", false,
-                 [](Instance&) -> fmi2Status { fail("not supported (canGetAndSetFMUstate=false)"); });
+  return guarded(c, "fmi2GetFMUstate", false, [](Instance&) -> fmi2Status {
+    fail("not supported (canGetAndSetFMUstate=false)");
+  });
 }
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate) {
-  return guarded(c, "fmi2SetFMUstate", false,
-                 [](Instance&) -> fmi2Status { fail("not supported (canGetAndSetFMUstate=false)"); });
+  return guarded(c, "fmi2SetFMUstate", false, [](Instance&) -> fmi2Status {
+    fail("not supported (canGetAndSetFMUstate=false)");
+  });
 }
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate*) {
-  return guarded(c, "fmi2FreeFMUstate", false,
-                 [](Instance&) -> fmi2Status { fail("not supported (canGetAndSetFMUstate=false)"); });
+  return guarded(c, "fmi2FreeFMUstate", false, [](Instance&) -> fmi2Status {
+    fail("not supported (canGetAndSetFMUstate=false)");
+  });
 }
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate, size_t*) {
   return guarded(c, "fmi2SerializedFMUstateSize", false, [](Instance&) -> fmi2Status {
@@ -625,7 +630,8 @@ fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
   });
 }
 
-fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean /*noSetFMUStatePriorToCurrentPoint*/,
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
+                                       fmi2Boolean /*noSetFMUStatePriorToCurrentPoint*/,
                                        fmi2Boolean* enterEventMode,
                                        fmi2Boolean* terminateSimulation) {
   return guarded(c, "fmi2CompletedIntegratorStep", false, [&](Instance& in) {
@@ -650,7 +656,8 @@ fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n
   return guarded(c, "fmi2SetContinuousStates", false, [&](Instance& in) {
     requireNotFailed(in);
     if (in.cosim) fail("a Model Exchange function, called on a Co-Simulation instance");
-    if (nx != static_cast<size_t>(kNx)) fail("nx = " + std::to_string(nx) + ", the FMU has 8 states");
+    if (nx != static_cast<size_t>(kNx))
+      fail("nx = " + std::to_string(nx) + ", the FMU has 8 states");
     requireArray(x, nx, "x");
     for (int i = 0; i < kNx; ++i) in.x[i] = x[i];  // checked where they are used
     return fmi2OK;
@@ -660,7 +667,8 @@ fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
   return guarded(c, "fmi2GetDerivatives", false, [&](Instance& in) {
     requireNotFailed(in);
-    if (nx != static_cast<size_t>(kNx)) fail("nx = " + std::to_string(nx) + ", the FMU has 8 states");
+    if (nx != static_cast<size_t>(kNx))
+      fail("nx = " + std::to_string(nx) + ", the FMU has 8 states");
     requireArray(derivatives, nx, "derivatives");
     evaluate(in, false);
     for (int i = 0; i < kNx; ++i) derivatives[i] = in.data.f[i];
@@ -677,7 +685,8 @@ fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real[], size_t ni) {
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
   return guarded(c, "fmi2GetContinuousStates", false, [&](Instance& in) {
-    if (nx != static_cast<size_t>(kNx)) fail("nx = " + std::to_string(nx) + ", the FMU has 8 states");
+    if (nx != static_cast<size_t>(kNx))
+      fail("nx = " + std::to_string(nx) + ", the FMU has 8 states");
     requireArray(x, nx, "x");
     for (int i = 0; i < kNx; ++i) x[i] = in.x[i];
     return fmi2OK;
@@ -686,7 +695,8 @@ fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
   return guarded(c, "fmi2GetNominalsOfContinuousStates", false, [&](Instance&) {
-    if (nx != static_cast<size_t>(kNx)) fail("nx = " + std::to_string(nx) + ", the FMU has 8 states");
+    if (nx != static_cast<size_t>(kNx))
+      fail("nx = " + std::to_string(nx) + ", the FMU has 8 states");
     requireArray(x_nominal, nx, "x_nominal");
     for (size_t i = 0; i < nx; ++i) x_nominal[i] = 1.0;
     return fmi2OK;
@@ -710,10 +720,12 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
-                      fmi2Real communicationStepSize, fmi2Boolean /*noSetFMUStatePriorToCurrentPoint*/) {
-  return guarded(c, "fmi2DoStep", true, [&](Instance& in) {
+                      fmi2Real communicationStepSize,
+                      fmi2Boolean /*noSetFMUStatePriorToCurrentPoint*/) {
+  return guarded(c, "fmi2DoStep", false, [&](Instance& in) {
     if (!in.cosim) fail("a Co-Simulation function, called on a Model Exchange instance");
-    if (in.phase != Phase::running) fail(std::string("not allowed in phase ") + phaseName(in.phase));
+    if (in.phase != Phase::running)
+      fail(std::string("not allowed in phase ") + phaseName(in.phase));
     const double t0 = currentCommunicationPoint, h = communicationStepSize;
     if (!(std::isfinite(h) && h > 0))
       fail("communicationStepSize = " + number(h) + " must be finite and > 0");
@@ -729,7 +741,12 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     // the budget of SolverOptions::max_steps holds per communication step
     s.integ.step_budget = s.integ.stats.steps + s.integ.stats.err_test_fails + s.opts.max_steps;
     double q = 0.0;
-    s.integ.interval(0, t0, t1, in.u, in.x, q, s.cp, nullptr, crane3d::erk::NoDense{});
+    try {
+      s.integ.interval(0, t0, t1, in.u, in.x, q, s.cp, nullptr, crane3d::erk::NoDense{});
+    } catch (...) {
+      in.phase = Phase::error;  // x is left somewhere inside the step
+      throw;
+    }
     in.t = t1;
     return fmi2OK;
   });
@@ -763,7 +780,8 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind, fmi2Integ
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean* value) {
   return guarded(c, "fmi2GetBooleanStatus", false, [&](Instance&) {
-    if (s != fmi2Terminated || !value) fail("only fmi2Terminated is available, into a non-NULL value");
+    if (s != fmi2Terminated || !value)
+      fail("only fmi2Terminated is available, into a non-NULL value");
     *value = fmi2False;  // the FMU never asks to end the simulation
     return fmi2OK;
   });

@@ -1,0 +1,461 @@
+"""The FMU export (crane3d.fmu, `crane3d fmu`), checked through fmpy as an FMI host: its
+validation, Co-Simulation and Model Exchange against crane3d.simulate, the parameters
+and their defaults, directional derivatives against finite differences of the FMU's own
+derivatives, and every error through the host's channel (fmi2Error and the logger)."""
+
+import shutil
+import subprocess
+import sys
+import zipfile
+from xml.etree import ElementTree as ET
+
+import numpy as np
+import pytest
+
+import crane3d
+from crane3d.cli import main
+from crane3d.fmu import STATE_NAMES, FMUBuildError, build_fmu
+
+fmpy = pytest.importorskip("fmpy")
+from fmpy import extract, instantiate_fmu, read_model_description, simulate_fmu  # noqa: E402
+from fmpy.fmi1 import FMICallException  # noqa: E402
+from fmpy.validation import validate_fmu  # noqa: E402
+
+HEAVY = {"m_load": 2.0, "rope_length": 0.8}
+
+
+@pytest.fixture(scope="session")
+def fmu_file(tmp_path_factory):
+    """The lab crane's FMU, built once per session."""
+    return str(build_fmu(tmp_path_factory.mktemp("fmu") / "crane3d.fmu"))
+
+
+@pytest.fixture(scope="session")
+def heavy_fmu(tmp_path_factory):
+    """An FMU built by the CLI with other defaults (--set)."""
+    path = tmp_path_factory.mktemp("fmu") / "heavy.fmu"
+    sets = [a for k, v in HEAVY.items() for a in ("--set", f"{k}={v}")]
+    assert main(["fmu", *sets, "--out", str(path)]) == 0
+    return str(path)
+
+
+@pytest.fixture(scope="session")
+def unzipped(fmu_file, tmp_path_factory):
+    d = tmp_path_factory.mktemp("unzipped")
+    return extract(fmu_file, unzipdir=str(d)), read_model_description(fmu_file)
+
+
+class Log:
+    """A logger for fmpy: keeps (status, category, message)."""
+
+    def __init__(self):
+        self.messages = []
+
+    def __call__(self, env, instance, status, category, message):
+        self.messages.append((status, category.decode(), message.decode()))
+
+    def text(self) -> str:
+        return "\n".join(m for _, _, m in self.messages)
+
+
+def instance(unzipped, kind, log=None):
+    unzipdir, md = unzipped
+    return instantiate_fmu(unzipdir, md, fmi_type=kind, logger=log or Log())
+
+
+def vr(md, *names):
+    by = {v.name: v.valueReference for v in md.modelVariables}
+    return [by[n] for n in names]
+
+
+def input_table(t_grid, U):
+    rows = []
+    for k in range(len(U)):
+        rows += [(t_grid[k], *U[k]), (t_grid[k + 1], *U[k])]
+    return np.array(rows, dtype=[("time", float), ("u_x", float), ("u_y", float)])
+
+
+def run(fmu, kind, sc, **kwargs):
+    """simulate_fmu of a scenario, U held per interval; the states at the grid points."""
+    res = simulate_fmu(
+        fmu,
+        fmi_type=kind,
+        start_time=0.0,
+        stop_time=float(sc.t_grid[-1]),
+        output_interval=float(sc.t_grid[1] - sc.t_grid[0]),
+        relative_tolerance=1e-8,
+        input=input_table(sc.t_grid, sc.U),
+        output=[*STATE_NAMES, "beta_x", "beta_y"],
+        **kwargs,
+    )
+    idx = [int(np.argmin(np.abs(res["time"] - t))) for t in sc.t_grid]
+    assert np.allclose(res["time"][idx], sc.t_grid, atol=1e-9)
+    return res[idx]
+
+
+def states(rec):
+    return np.column_stack([rec[n] for n in STATE_NAMES])
+
+
+def reference(crane, sc):
+    """crane3d.simulate with CVODES BDF (not the FMU's integrator) at tight tolerances."""
+    return crane3d.simulate(crane, sc.x0, sc.t_grid, sc.U, rtol=1e-12, atol=1e-14).x
+
+
+# ---- the FMU as a file ------------------------------------------------------------------------
+def test_passes_fmpy_validation(fmu_file, heavy_fmu):
+    assert validate_fmu(fmu_file) == []
+    assert validate_fmu(heavy_fmu) == []
+    with zipfile.ZipFile(fmu_file) as z:
+        names = set(z.namelist())
+    assert "modelDescription.xml" in names
+    assert f"binaries/{fmpy.platform}/crane3d.so" in names
+
+
+def test_variables_and_defaults(fmu_file, heavy_fmu):
+    md = read_model_description(fmu_file)
+    assert md.fmiVersion == "2.0" and md.modelExchange and md.coSimulation
+    assert md.modelExchange.providesDirectionalDerivative
+    assert md.coSimulation.providesDirectionalDerivative
+    by = {v.name: v for v in md.modelVariables}
+    assert [v.name for v in md.modelVariables if v.causality == "input"] == ["u_x", "u_y"]
+    outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+    assert outputs == ["x_M", "y_M", "beta_x", "beta_y"]  # the measurement CSV's names
+    assert [d.variable.name for d in md.derivatives] == [f"der({n})" for n in STATE_NAMES]
+    params = [v.name for v in md.modelVariables if v.causality == "parameter"]
+    assert params == [f["name"] for f in crane3d.Params.fields()]
+    assert set(crane3d.Crane.param_names) <= set(params)
+    lab = crane3d.Params().to_dict()
+    for f in crane3d.Params.fields():
+        if f["name"] not in ("friction", "actuator"):
+            assert float(by[f["name"]].start) == f["default"] == lab[f["name"]]
+    assert by["friction"].type == "Enumeration" and by["friction"].start == "2"
+    assert by["actuator"].type == "Boolean" and by["actuator"].start == "false"
+    heavy = {v.name: v for v in read_model_description(heavy_fmu).modelVariables}
+    for name, value in HEAVY.items():
+        assert float(heavy[name].start) == value
+    assert float(heavy["m_cart"].start) == lab["m_cart"]
+    assert read_model_description(heavy_fmu).guid != md.guid
+
+
+def test_binary_defaults_match_the_model_description(unzipped, heavy_fmu, tmp_path):
+    """The defaults compiled into the library are those the XML declares (a host that sets
+    no start values gets the crane the FMU was built for)."""
+    for unzipdir, md in (unzipped, (extract(heavy_fmu, str(tmp_path)), None)):
+        md = md or read_model_description(unzipdir)
+        fmu = instantiate_fmu(unzipdir, md, fmi_type="CoSimulation")
+        reals = [v for v in md.modelVariables if v.type == "Real" and v.start is not None]
+        got = fmu.getReal([v.valueReference for v in reals])
+        assert got == [float(v.start) for v in reals]
+        (friction,) = [v for v in md.modelVariables if v.name == "friction"]
+        assert fmu.getInteger([friction.valueReference]) == [int(friction.start)]
+        fmu.freeInstance()
+
+
+# ---- simulation against crane3d.simulate ------------------------------------------------------
+def test_cosimulation_matches_simulate(fmu_file):
+    sc = crane3d.transfer_scenario()
+    rec = run(fmu_file, "CoSimulation", sc)
+    x = states(rec)
+    # BDF (CVODES) is an independent integrator; DOP853 is the FMU's own, so it agrees to
+    # rounding (the controller's step is carried between communication steps as between
+    # control intervals)
+    dop = crane3d.simulate(sc.crane, sc.x0, sc.t_grid, sc.U, method="dop853")
+    assert np.max(np.abs(x - reference(sc.crane, sc))) < 1e-6
+    assert np.max(np.abs(x - dop.x)) < 1e-12
+    assert np.max(np.abs(x[-1, :2] - [0.0, 0.0])) > 0.01  # it moved
+    # the outputs: eq. (4) written out, sin(a_x) = cos(a_y) sin(b_x), b_y = a_y
+    ax, ay = x[:, 2], x[:, 3]
+    assert np.allclose(rec["beta_x"], np.arcsin(np.sin(ax) / np.cos(ay)), rtol=0, atol=1e-13)
+    assert np.array_equal(rec["beta_y"], ay)
+    assert np.abs(rec["beta_x"]).max() > 0.01
+
+
+def test_model_exchange_matches_simulate(fmu_file):
+    sc = crane3d.transfer_scenario()
+    x = states(run(fmu_file, "ModelExchange", sc))  # fmpy's CVODE on the FMU's derivatives
+    assert np.max(np.abs(x - reference(sc.crane, sc))) < 1e-5
+
+
+def test_other_defaults_and_start_values(fmu_file, heavy_fmu):
+    """--set bakes defaults in; start values change them in the host; both are the crane
+    crane3d.simulate sees with the same parameters."""
+    sc = crane3d.transfer_scenario()
+    baked = states(run(heavy_fmu, "CoSimulation", sc))
+    started = states(run(fmu_file, "CoSimulation", sc, start_values=HEAVY))
+    assert np.max(np.abs(baked - reference(sc.crane.with_params(**HEAVY), sc))) < 1e-6
+    assert np.array_equal(baked, started)
+    lab = states(run(fmu_file, "CoSimulation", sc))
+    assert np.max(np.abs(baked - lab)) > 1e-3  # the parameters matter
+
+
+@pytest.mark.parametrize(
+    "start, params, scale",
+    [
+        ({"friction": 0}, {"friction": "none"}, 1.0),
+        ({"friction": 1, "c_x": 50.0}, {"friction": "viscous", "c_x": 50.0}, 1.0),
+        ({"actuator": True}, {"actuator": True}, 1 / 30),
+    ],
+)
+def test_settings_as_start_values(fmu_file, start, params, scale):
+    sc = crane3d.transfer_scenario()
+    sc.U = sc.U * scale  # with the actuator the controls are signals in about [-1, 1]
+    x = states(run(fmu_file, "CoSimulation", sc, start_values=start))
+    assert np.max(np.abs(x - reference(sc.crane.with_params(**params), sc))) < 1e-6
+
+
+def test_initial_state_from_start_values(fmu_file):
+    sc = crane3d.transfer_scenario(N=20, T=1.0)
+    x0 = np.array([0.1, -0.2, 0.3, -0.2, 0.5, 0.1, -0.4, 0.6])
+    sc.x0 = x0
+    x = states(run(fmu_file, "CoSimulation", sc, start_values=dict(zip(STATE_NAMES, x0))))
+    assert np.max(np.abs(x - reference(sc.crane, sc))) < 1e-6
+
+
+# ---- directional derivatives -----------------------------------------------------------------
+def _me_at(fmu, md, x, u):
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.enterContinuousTimeMode()
+    set_state(fmu, x)
+    fmu.setReal(vr(md, "u_x", "u_y"), list(u))
+
+
+def set_state(fmu, x):
+    from ctypes import c_double
+
+    fmu.setContinuousStates((c_double * 8)(*x), 8)
+
+
+def derivatives(fmu):
+    from ctypes import c_double
+
+    dx = (c_double * 8)()
+    fmu.getDerivatives(dx, 8)
+    return np.array(dx)
+
+
+@pytest.mark.parametrize(
+    "x, u",
+    [
+        ([0.1, -0.2, 0.3, -0.2, 0.5, -0.3, -0.4, 0.6], [5.0, -2.0]),
+        ([0.0, 0.4, -0.6, 0.5, -0.2, 0.7, 1.1, -0.3], [-12.0, 20.0]),
+    ],
+)
+def test_directional_derivatives_match_finite_differences(unzipped, x, u):
+    _, md = unzipped
+    fmu = instance(unzipped, "ModelExchange")
+    _me_at(fmu, md, x, u)
+    der = vr(md, *(f"der({n})" for n in STATE_NAMES))
+    outs = vr(md, "x_M", "y_M", "beta_x", "beta_y")
+    knowns = vr(md, *STATE_NAMES, "u_x", "u_y")
+
+    def unknowns_at(z):
+        set_state(fmu, z[:8])
+        fmu.setReal(knowns[8:], list(z[8:]))
+        return np.concatenate([derivatives(fmu), fmu.getReal(outs)])
+
+    z0 = np.array([*x, *u], dtype=float)
+    h = 1e-6
+    for j, known in enumerate(knowns):
+        e = np.zeros(10)
+        e[j] = h
+        fd = (unknowns_at(z0 + e) - unknowns_at(z0 - e)) / (2 * h)
+        unknowns_at(z0)
+        analytic = np.array(fmu.getDirectionalDerivative(der + outs, [known], [1.0]))
+        scale = max(1.0, np.abs(fd).max())
+        assert np.max(np.abs(analytic - fd)) < 1e-6 * scale, (STATE_NAMES + ("u_x", "u_y"))[j]
+    # a combination of knowns is the matching combination of columns
+    seed = np.linspace(-1, 1, 10)
+    both = fmu.getDirectionalDerivative(der + outs, knowns, list(seed))
+    cols = np.column_stack([fmu.getDirectionalDerivative(der + outs, [k], [1.0]) for k in knowns])
+    assert np.allclose(both, cols @ seed, rtol=1e-12, atol=1e-12)
+    fmu.terminate()
+    fmu.freeInstance()
+
+
+def test_cosimulation_output_derivatives(unzipped):
+    """In Co-Simulation the outputs depend on the state, not directly on the inputs."""
+    _, md = unzipped
+    fmu = instance(unzipped, "CoSimulation")
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.setReal(vr(md, "alpha_x", "alpha_y"), [0.3, -0.2])
+    fmu.exitInitializationMode()
+    outs = vr(md, "x_M", "y_M", "beta_x", "beta_y")
+    assert fmu.getDirectionalDerivative(outs, vr(md, "u_x", "u_y"), [1.0, 1.0]) == [0.0] * 4
+    d = fmu.getDirectionalDerivative(outs, vr(md, "alpha_x"), [1.0])
+    # d(beta_x)/d(alpha_x) = cos(a_x) / sqrt(cos^2 a_y - sin^2 a_x), from eq. (4)
+    expected = np.cos(0.3) / np.sqrt(np.cos(-0.2) ** 2 - np.sin(0.3) ** 2)
+    assert d[:2] == [0.0, 0.0] and d[3] == 0.0 and abs(d[2] - expected) < 1e-14
+    fmu.terminate()
+    fmu.freeInstance()
+
+
+# ---- bad input: fmi2Error and a logged message, never a crash ---------------------------------
+def expect_error(call, log, *words):
+    with pytest.raises(FMICallException) as e:
+        call()
+    assert e.value.status == 3  # fmi2Error
+    text = log.text()
+    for w in words:
+        assert w in text, (w, text)
+    return text
+
+
+@pytest.mark.parametrize(
+    "start, words",
+    [
+        ({"m_load": -1.0}, ["m_load", "-1", "> 0"]),
+        ({"rope_length": 0.0}, ["rope_length", "> 0"]),
+        ({"c_x": -5.0}, ["c_x", ">= 0"]),
+        ({"v_eps": float("nan")}, ["v_eps", "finite"]),
+        ({"friction": 7}, ["friction = 7"]),
+        ({"alpha_x": 2.0}, ["angle_out_of_range", "alpha_x = 2"]),
+        ({"alpha_x": 0.9, "alpha_y": 0.9}, ["rope_horizontal"]),
+        ({"xdot_M": float("inf")}, ["xdot_M", "finite"]),
+    ],
+)
+@pytest.mark.parametrize("kind", ["CoSimulation", "ModelExchange"])
+def test_invalid_parameters_and_states(fmu_file, kind, start, words, capfd):
+    log = Log()
+    sc = crane3d.transfer_scenario(N=4, T=0.2)
+    expect_error(lambda: run(fmu_file, kind, sc, start_values=start, logger=log), log, *words)
+    assert all(s == 3 and c == "logStatusError" for s, c, _ in log.messages)
+    assert capfd.readouterr().err == ""  # the host's channel only
+
+
+def test_state_leaving_the_domain_in_do_step(unzipped):
+    _, md = unzipped
+    log = Log()
+    fmu = instance(unzipped, "CoSimulation", log)
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    # a force far beyond the actuators throws the rope towards the horizontal
+    fmu.setReal(vr(md, "u_x"), [5e4])
+    text = expect_error(lambda: fmu.doStep(0.0, 1.0), log, "fmi2DoStep", "domain")
+    assert "rope_horizontal" in text or "degenerate_system" in text
+    # the instance refuses to go on, and can be reset and used again
+    n = len(log.messages)
+    expect_error(lambda: fmu.doStep(1.0, 0.1), log, "phase error")
+    assert len(log.messages) == n + 1
+    fmu.reset()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.doStep(0.0, 0.1)
+    assert fmu.getReal(vr(md, "xdot_M")) == [0.0]  # no input: the crane stays at rest
+    fmu.terminate()
+    fmu.freeInstance()
+
+
+def test_model_exchange_state_outside_domain(unzipped):
+    _, md = unzipped
+    log = Log()
+    fmu = instance(unzipped, "ModelExchange", log)
+    _me_at(fmu, md, [0.0] * 8, [0.0, 0.0])
+    set_state(fmu, [0, 0, 1.2, 1.2, 0, 0, 0, 0])
+    expect_error(lambda: derivatives(fmu), log, "fmi2GetDerivatives", "rope_horizontal")
+    expect_error(lambda: fmu.getReal(vr(md, "beta_x")), log, "beta_x", "rope_horizontal")
+    expect_error(
+        lambda: fmu.getDirectionalDerivative(vr(md, "der(xdot_M)"), vr(md, "u_x"), [1.0]),
+        log,
+        "fmi2GetDirectionalDerivative",
+    )
+    set_state(fmu, [0, 0, float("nan"), 0, 0, 0, 0, 0])
+    expect_error(lambda: derivatives(fmu), log, "non_finite_state")
+    fmu.freeInstance()
+
+
+def test_calls_the_fmu_refuses(unzipped):
+    _, md = unzipped
+    log = Log()
+    fmu = instance(unzipped, "CoSimulation", log)
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    expect_error(lambda: fmu.setReal(vr(md, "m_load"), [2.0]), log, "m_load", "fixed parameter")
+    expect_error(lambda: fmu.setReal(vr(md, "x_M"), [1.0]), log, "x_M is a state")
+    expect_error(lambda: fmu.setReal(vr(md, "beta_x"), [1.0]), log, "beta_x is an output")
+    expect_error(lambda: fmu.setReal(vr(md, "u_y"), [float("nan")]), log, "u_y", "finite")
+    expect_error(lambda: fmu.getReal([999]), log, "value reference 999")
+    expect_error(lambda: fmu.setInteger([999], [1]), log, "value reference 999")
+    expect_error(lambda: fmu.doStep(0.0, -0.1), log, "communicationStepSize")
+    expect_error(
+        lambda: fmu.getDirectionalDerivative(vr(md, "beta_x"), vr(md, "m_load"), [1.0]),
+        log,
+        "neither a state nor an input",
+    )
+    fmu.freeInstance()  # after errors too: no crash, nothing leaked to stderr
+
+
+def test_guid_mismatch_is_refused(unzipped):
+    unzipdir, md = unzipped
+    log = Log()
+    md = read_model_description(unzipdir)
+    md.guid = "{00000000-0000-0000-0000-000000000000}"
+    with pytest.raises(Exception, match="[Ii]nstantiate"):
+        instantiate_fmu(unzipdir, md, fmi_type="CoSimulation", logger=log)
+    assert "GUID" in log.text()
+
+
+# ---- building: the command and its errors ------------------------------------------------------
+def test_cli_help():
+    r = subprocess.run(
+        [sys.executable, "-m", "crane3d", "fmu", "--help"], capture_output=True, text=True
+    )
+    assert r.returncode == 0 and "--set" in r.stdout and "FMI 2.0" in r.stdout
+
+
+@pytest.mark.parametrize(
+    "args, code, words",
+    [
+        (["--set", "m_load=-2"], 2, "'m_load' = -2 must be > 0"),
+        (["--set", "bogus=1"], 2, "unknown crane parameter"),
+        (["--set", "m_load"], 2, "NAME=VALUE"),
+        (["--set", "friction=dry"], 2, "friction must be one of"),
+        (["--out", "{d}/crane.zip"], 2, "ending in .fmu"),
+        (["--out", ""], 2, "ending in .fmu"),
+        (["--out", "{d}/missing/crane.fmu"], 2, "does not exist"),
+        (["--out", "{d}/dir.fmu"], 2, "is a directory"),
+        (["--bogus"], 2, "unrecognized arguments"),
+    ],
+)
+def test_cli_bad_input(tmp_path, capsys, args, code, words):
+    (tmp_path / "dir.fmu").mkdir()
+    argv = ["fmu", *(a.replace("{d}", str(tmp_path)) for a in args)]
+    if "--out" not in args:
+        argv += ["--out", str(tmp_path / "crane.fmu")]
+    assert main(argv) == code
+    err = capsys.readouterr().err
+    assert err.startswith("crane3d: error:") and err.count("\n") == 1 and words in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dir.fmu"]  # nothing left behind
+
+
+def test_build_errors_name_the_missing_piece(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "crane.fmu"
+    monkeypatch.setenv("CXX", "no-such-compiler-crane3d")
+    with pytest.raises(FMUBuildError, match="CXX='no-such-compiler-crane3d' was not found"):
+        build_fmu(out)
+    monkeypatch.setenv("CXX", shutil.which("false"))
+    assert main(["fmu", "--out", str(out)]) == 1
+    assert "compiling the FMU failed" in capsys.readouterr().err
+    monkeypatch.delenv("CXX")
+    monkeypatch.setitem(sys.modules, "fmpy", None)  # as if it were not installed
+    with pytest.raises(FMUBuildError, match=r"crane3d\[fmu\]"):
+        build_fmu(out)
+    with pytest.raises(crane3d.ParameterError, match="m_cart"):
+        build_fmu(out, m_cart=0.0)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_model_description_is_well_formed(fmu_file):
+    with zipfile.ZipFile(fmu_file) as z:
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    n = len(root.find("ModelVariables"))
+    for unknown in root.find("ModelStructure").iter("Unknown"):
+        assert 1 <= int(unknown.get("index")) <= n
+        for d in (unknown.get("dependencies") or "").split():
+            assert 1 <= int(d) <= n
