@@ -459,3 +459,17 @@ def test_model_description_is_well_formed(fmu_file):
         assert 1 <= int(unknown.get("index")) <= n
         for d in (unknown.get("dependencies") or "").split():
             assert 1 <= int(d) <= n
+
+
+def test_docs_example_runs(tmp_path, monkeypatch, capsys):
+    """The Python example of docs/fmu.md, as written (it builds its own FMU)."""
+    import re
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "fmu.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", doc, flags=re.S)
+    assert len(blocks) == 1
+    monkeypatch.chdir(tmp_path)
+    exec(compile(blocks[0], "docs/fmu.md", "exec"), {"__name__": "__docs__"})
+    first = capsys.readouterr().out.split()[0]
+    assert float(first) == 0.0  # the example's claim: bit for bit

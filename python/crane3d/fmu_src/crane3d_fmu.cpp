@@ -195,7 +195,7 @@ const CraneModel& currentModel(Instance& in) {
 }
 
 void requireDomain(const DomainStatus& st, const char* what) {
-  if (!st) fail(std::string(what) + " outside the model's domain: " + st.message());
+  if (!st) fail(std::string(what) + " is outside the model's domain: " + st.message());
 }
 
 // F(x, u) into in.data (and the Jacobians with diff), the domain checked.
