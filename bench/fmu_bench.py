@@ -74,6 +74,7 @@ def median(f, repeat: int) -> float:
 
 def run(quick: bool = False) -> dict:
     from fmpy import extract, instantiate_fmu, read_model_description
+    from fmpy.validation import validate_fmu
 
     repeat = 5 if quick else 21
     sc = crane3d.transfer_scenario()
@@ -82,6 +83,7 @@ def run(quick: bool = False) -> dict:
         t0 = time.perf_counter()
         fmu = str(build_fmu(work / "crane.fmu"))
         build_s = time.perf_counter() - t0
+        problems = validate_fmu(fmu)
 
         def ours(method):
             return crane3d.simulate(
@@ -135,6 +137,7 @@ def run(quick: bool = False) -> dict:
 
         return {
             "build_s": build_s,
+            "validation_problems": len(problems),
             "max_abs_diff_vs_dop853": err(x_fmu, ref_dop),
             "max_abs_diff_vs_bdf": err(x_fmu, ref_bdf),
             "max_abs_diff_warm_vs_dop853": err(x_warm, ref_dop),

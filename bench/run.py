@@ -4,7 +4,8 @@
     .venv/bin/python bench/run.py --quick    # about a minute, README untouched
 
 Runs the C++ Google Benchmark binaries (build/bench/), the Python benchmarks
-(bench_python.py) and the alternatives (alternatives.py) in one run, and writes
+(bench_python.py), the FMU (fmu_bench.py, when fmpy is installed) and the alternatives
+(alternatives.py) in one run, and writes
 results/<UTC timestamp>/{results.json, results.md, scaling.png} plus a copy in
 results/latest/. Figures are medians; comparisons are ratios measured in the same run
 (absolute times on this 2-core machine move by +-20%).
@@ -122,6 +123,31 @@ def transfer_key(kind: str, method: int, fixed: int = 1, atol: int = 10) -> str:
     return f"BM_{kind}/method:{method}/fixed:{fixed}/atol:{atol}"
 
 
+def fmu_rows(fmu: dict | None) -> list:
+    """The FMU's target rows (bench/fmu_bench.py), none when it did not run."""
+    if not fmu:
+        return []
+    rows = []
+    for name, v, bound, unit in (
+        ("FMU: problems found by fmpy's validation", fmu["validation_problems"], 0, ""),
+        (
+            "FMU `transfer` (Co-Simulation, fmpy) vs `crane3d.simulate`: max \\|Δx\\|",
+            fmu["max_abs_diff_vs_dop853"],
+            1e-6,
+            "",
+        ),
+        (
+            "FMU `transfer`: `simulate_fmu` / `crane3d.simulate` (same run)",
+            fmu["cold_over_dop853"],
+            10,
+            "×",
+        ),
+    ):
+        met = "yes" if v <= bound else "**no**"
+        rows.append(f"| {name} | {v:.4g} {unit} | ≤ {bound:g} {unit} | {met} |")
+    return rows
+
+
 def build_report(r: dict) -> tuple[str, list]:
     cpp, py, alt = r["cpp"], r["python"], r["alternatives"]
     k = {name: v["time_ns"] for name, v in cpp.items()}
@@ -197,6 +223,7 @@ def build_report(r: dict) -> tuple[str, list]:
             lines.append(
                 f"| {what} | {q:.2f} | within 10% | {'yes' if abs(q - 1) <= 0.1 else '**no**'} |"
             )
+    lines += fmu_rows(r.get("fmu"))
     loose = transfer_key("transfer_J", 2, atol=8)
     if loose in k:
         lines += [
@@ -471,6 +498,21 @@ def main(argv=None) -> int:
     )
     res["python"] = json.loads(py_json.read_text())
     py_json.unlink()
+    try:
+        import fmpy  # noqa: F401
+    except ImportError:
+        print("  FMU: skipped (no fmpy: pip install 'crane3d[fmu]')", flush=True)
+    else:
+        print("  FMU ...", flush=True)
+        fmu_json = Path(args.out) / ".fmu.json"
+        subprocess.run(
+            [sys.executable, str(HERE / "fmu_bench.py"), "--json", str(fmu_json)]
+            + (["--quick"] if args.quick else []),
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
+        res["fmu"] = json.loads(fmu_json.read_text())
+        fmu_json.unlink()
     print("  alternatives ...", flush=True)
     res["alternatives"] = alternatives.run(quick=args.quick)
     table, scaling = build_report(res)
