@@ -473,3 +473,31 @@ def test_docs_example_runs(tmp_path, monkeypatch, capsys):
     exec(compile(blocks[0], "docs/fmu.md", "exec"), {"__name__": "__docs__"})
     first = capsys.readouterr().out.split()[0]
     assert float(first) == 0.0  # the example's claim: bit for bit
+
+
+def test_declared_dependencies_cover_the_jacobian(fmu_file):
+    """ModelStructure's dependencies contain every entry of dF/dx, dF/du and d(beta)/dx
+    that is non-zero somewhere (random states, every friction law, with the actuator)."""
+    md = read_model_description(fmu_file)
+    index = {v.name: i for i, v in enumerate(md.modelVariables)}
+    known = [index[n] for n in (*STATE_NAMES, "u_x", "u_y")]
+    declared = {}
+    for u in md.derivatives + md.outputs:
+        deps = {index[d.name] for d in u.dependencies}
+        declared[u.variable.name] = [k in deps for k in known]
+    rng = np.random.default_rng(3)
+    seen = np.zeros((8, 10), bool)
+    for settings in ({}, {"friction": "viscous"}, {"friction": "none"}, {"actuator": True}):
+        crane = crane3d.Crane(**settings)
+        for _ in range(20):
+            x = rng.uniform(-0.5, 0.5, 8)
+            u = rng.uniform(-10, 10, 2) if not settings.get("actuator") else rng.uniform(-1, 1, 2)
+            seen |= np.hstack([crane.jacobian_x(x, u), crane.jacobian_u(x, u)]) != 0
+    for i, name in enumerate(STATE_NAMES):
+        row = declared[f"der({name})"]
+        missing = [k for k in range(10) if seen[i, k] and not row[k]]
+        assert not missing, (name, missing)
+    # outputs: x_M = x_1, y_M = x_2; beta_x depends on both angles, beta_y = alpha_y
+    expect = {"x_M": {0}, "y_M": {1}, "beta_x": {2, 3}, "beta_y": {3}}
+    for name, cols in expect.items():
+        assert {k for k in range(10) if declared[name][k]} == cols
