@@ -501,3 +501,76 @@ def test_declared_dependencies_cover_the_jacobian(fmu_file):
     expect = {"x_M": {0}, "y_M": {1}, "beta_x": {2, 3}, "beta_y": {3}}
     for name, cols in expect.items():
         assert {k for k in range(10) if declared[name][k]} == cols
+
+
+def test_random_call_sequences_never_crash(unzipped):
+    """Calls in any order with hostile values, and NULL arrays straight through the C
+    interface: each one returns a status (fmi2Error with a message when it is refused); the
+    process survives. (Run once under ASan + UBSan too: no report, no leak in the FMU.)"""
+    import ctypes
+    import math
+    import random
+
+    unzipdir, md = unzipped
+    log = Log()
+    rng = random.Random(1)
+    bad = [math.nan, math.inf, -math.inf, 1e308, -1e308, 5e-324, 0.0, -1.0, 1e6, 1.5]
+    refs = [*range(40), 999, 2**32 - 1]
+    P, N = ctypes.c_void_p, ctypes.c_size_t
+
+    def raw(fmu, name, *argtypes):
+        # a function object of our own: fmpy's carry its argtypes, and ints need a type
+        f = getattr(ctypes.CDLL(fmu.dll._name), name)
+        f.argtypes, f.restype = [P, *argtypes], ctypes.c_int
+        return f
+
+    calls = 0
+    for _ in range(60):
+        kind = rng.choice(["ModelExchange", "CoSimulation"])
+        fmu = instantiate_fmu(unzipdir, md, fmi_type=kind, logger=log)
+        for _ in range(40):
+            op = rng.randrange(12)
+            try:
+                if op == 0:
+                    fmu.setReal([rng.choice(refs)], [rng.choice([*bad, rng.uniform(-2, 2)])])
+                elif op == 1:
+                    fmu.getReal([rng.choice(refs)])
+                elif op == 2:
+                    tol = rng.choice([None, 1e-8, 0.0, -1.0, math.nan, 1e-20])
+                    fmu.setupExperiment(tolerance=tol, startTime=0.0)
+                elif op == 3:
+                    fmu.enterInitializationMode()
+                elif op == 4:
+                    fmu.exitInitializationMode()
+                elif op == 5 and kind == "CoSimulation":
+                    h = rng.choice([0.05, 1.0, -1.0, 0.0, math.inf, 1e-300])
+                    fmu.doStep(rng.choice([0.0, 1.0, math.nan]), h)
+                elif op == 6:
+                    fmu.getDirectionalDerivative(
+                        [rng.choice(refs)], [rng.choice(refs)], [rng.choice(bad)]
+                    )
+                elif op == 7:
+                    fmu.reset()
+                elif op == 8:
+                    fmu.terminate()
+                elif op == 9:
+                    fmu.setInteger([rng.choice([38, 0, 999])], [rng.choice([-1, 0, 2, 3])])
+                elif op == 10 and kind == "ModelExchange":
+                    x = [rng.choice([*bad, rng.uniform(-1, 1)]) for _ in range(8)]
+                    fmu.setContinuousStates((ctypes.c_double * 8)(*x), rng.choice([8, 7, 0]))
+                    fmu.getDerivatives((ctypes.c_double * 9)(), rng.choice([8, 9]))
+                elif op == 11:
+                    c = fmu.component
+                    assert raw(fmu, "fmi2GetReal", P, N, P)(c, None, 3, None) == 3
+                    assert raw(fmu, "fmi2SetReal", P, N, P)(c, None, 2, None) == 3
+                    assert raw(fmu, "fmi2GetDerivatives", P, N)(c, None, 8) == 3
+                    assert raw(fmu, "fmi2NewDiscreteStates", P)(c, None) == 3
+                    assert raw(fmu, "fmi2GetReal", P, N, P)(None, None, 0, None) == 3
+                    dd = raw(fmu, "fmi2GetDirectionalDerivative", P, N, P, N, P, P)
+                    assert dd(c, None, 1, None, 1, None, None) == 3
+                calls += 1
+            except FMICallException as e:
+                assert e.status == 3
+        fmu.freeInstance()
+    assert calls > 1000 and len(log.messages) > 100
+    assert all(s == 3 and m for s, _, m in log.messages)
