@@ -174,7 +174,7 @@ def test_cosimulation_matches_simulate(fmu_file):
 def test_model_exchange_matches_simulate(fmu_file):
     sc = crane3d.transfer_scenario()
     x = states(run(fmu_file, "ModelExchange", sc))  # fmpy's CVODE on the FMU's derivatives
-    assert np.max(np.abs(x - reference(sc.crane, sc))) < 1e-5
+    assert np.max(np.abs(x - reference(sc.crane, sc))) < 1e-6  # measured 6e-8
 
 
 def test_other_defaults_and_start_values(fmu_file, heavy_fmu):
