@@ -19,6 +19,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # see bench_python.py
 
 import argparse  # noqa: E402
 import datetime  # noqa: E402
+import importlib.util  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
 import shutil  # noqa: E402
@@ -498,9 +499,7 @@ def main(argv=None) -> int:
     )
     res["python"] = json.loads(py_json.read_text())
     py_json.unlink()
-    try:
-        import fmpy  # noqa: F401
-    except ImportError:
+    if importlib.util.find_spec("fmpy") is None:
         print("  FMU: skipped (no fmpy: pip install 'crane3d[fmu]')", flush=True)
     else:
         print("  FMU ...", flush=True)

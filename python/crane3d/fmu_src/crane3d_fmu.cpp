@@ -225,14 +225,25 @@ std::string variableName(fmi2ValueReference vr) {
   return "value reference " + std::to_string(vr);
 }
 
-double getReal(Instance& in, fmi2ValueReference vr) {
+// The value of one Real variable; F and beta are evaluated once per fmi2GetReal call.
+struct Evaluated {
+  bool f = false, beta = false;
+  Eigen::Vector2d b = Eigen::Vector2d::Zero();
+};
+
+double getReal(Instance& in, fmi2ValueReference vr, Evaluated& done) {
   if (vr < kVrDer) return in.x[static_cast<int>(vr - kVrState)];
   if (vr < kVrInput) {
-    evaluate(in, false);
+    if (!done.f) evaluate(in, false);
+    done.f = true;
     return in.data.f[static_cast<int>(vr - kVrDer)];
   }
   if (vr < kVrBeta) return in.u[static_cast<int>(vr - kVrInput)];
-  if (vr < kVrParam) return beta(in, nullptr)[static_cast<int>(vr - kVrBeta)];
+  if (vr < kVrParam) {
+    if (!done.beta) done.b = beta(in, nullptr);
+    done.beta = true;
+    return done.b[static_cast<int>(vr - kVrBeta)];
+  }
   if (vr < kVrFriction) return in.params.field(kParamNames[vr - kVrParam]);
   fail("no Real variable has value reference " + std::to_string(vr));
 }
@@ -412,7 +423,8 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
   return guarded(c, "fmi2GetReal", false, [&](Instance& in) {
     requireArray(vr, nvr, "vr");
     requireArray(value, nvr, "value");
-    for (size_t i = 0; i < nvr; ++i) value[i] = getReal(in, vr[i]);
+    Evaluated done;
+    for (size_t i = 0; i < nvr; ++i) value[i] = getReal(in, vr[i], done);
     return fmi2OK;
   });
 }
