@@ -3,10 +3,12 @@ Co-Simulation FMU (through fmpy's simulate_fmu) with crane3d.simulate, and its t
 
     .venv/bin/python bench/fmu_bench.py [--quick] [--json FILE]
 
-Times are medians of repeated runs: crane3d.simulate (DOP853, the FMU's integrator, and
-BDF, the default), fmpy's simulate_fmu from the .fmu file (unzip, parse, load, simulate:
-what a user's first call costs), simulate_fmu on a kept instance (reset between runs, as
-in a parameter study), and a plain fmi2DoStep loop through fmpy's FMU2Slave.
+Times are medians of repeated runs, interleaved: crane3d.simulate (DOP853, the FMU's
+integrator, and BDF, the default), fmpy's simulate_fmu from the .fmu file (unzip, parse,
+load, simulate, remove: what a user's first call costs), from the unpacked folder (parse,
+load, simulate), on a kept instance (reset between runs, as in a parameter study), a plain
+fmi2DoStep loop through fmpy's FMU2Slave, and the unzip + removal alone (file-system
+bound: on this machine 1 ms when the disk is idle, 12 ms while other builds write).
 """
 
 from __future__ import annotations
@@ -63,13 +65,23 @@ def states_at_grid(res, t_grid) -> np.ndarray:
     return np.column_stack([res[n][idx] for n in STATE_NAMES])
 
 
-def median(f, repeat: int) -> float:
-    times = []
+def medians(fs: dict, repeat: int) -> dict:
+    """Median time of each callable, the callables interleaved in every round so that a
+    change of the machine's load affects them all alike."""
+    times = {k: [] for k in fs}
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        f()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+        for k, f in fs.items():
+            t0 = time.perf_counter()
+            f()
+            times[k].append(time.perf_counter() - t0)
+    return {k: float(np.median(v)) for k, v in times.items()}
+
+
+def unpack_and_clean(fmu: str):
+    """What simulate_fmu spends on the file alone: unzip to a fresh folder, remove it."""
+    from fmpy import extract
+
+    shutil.rmtree(extract(fmu), ignore_errors=True)
 
 
 def run(quick: bool = False) -> dict:
@@ -124,11 +136,21 @@ def run(quick: bool = False) -> dict:
 
         x_loop = loop()
 
-        t_dop = median(lambda: ours("dop853"), repeat)
-        t_bdf = median(lambda: ours("bdf"), repeat)
-        t_cold = median(lambda: simulate_cs(fmu, sc), repeat)
-        t_warm = median(warm, repeat)
-        t_loop = median(loop, repeat)
+        m = medians(
+            {
+                "dop853": lambda: ours("dop853"),
+                "bdf": lambda: ours("bdf"),
+                "cold": lambda: simulate_cs(fmu, sc),
+                "unpacked": lambda: simulate_cs(unzipdir, sc),
+                "unpack": lambda: unpack_and_clean(fmu),
+                "warm": warm,
+                "loop": loop,
+            },
+            repeat,
+        )
+        t_dop, t_bdf, t_cold, t_warm, t_loop = (
+            m[k] for k in ("dop853", "bdf", "cold", "warm", "loop")
+        )
         inst.freeInstance()
         shutil.rmtree(unzipdir, ignore_errors=True)
 
@@ -145,9 +167,12 @@ def run(quick: bool = False) -> dict:
             "simulate_dop853_s": t_dop,
             "simulate_bdf_s": t_bdf,
             "simulate_fmu_cold_s": t_cold,
+            "unpack_and_clean_s": m["unpack"],
+            "simulate_fmu_unpacked_s": m["unpacked"],
             "simulate_fmu_warm_s": t_warm,
             "dostep_loop_s": t_loop,
             "cold_over_dop853": t_cold / t_dop,
+            "unpacked_over_dop853": m["unpacked"] / t_dop,
             "warm_over_dop853": t_warm / t_dop,
             "loop_over_dop853": t_loop / t_dop,
             "cold_over_bdf": t_cold / t_bdf,

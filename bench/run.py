@@ -146,6 +146,12 @@ def fmu_rows(fmu: dict | None) -> list:
     ):
         met = "yes" if v <= bound else "**no**"
         rows.append(f"| {name} | {v:.4g} {unit} | ≤ {bound:g} {unit} | {met} |")
+    # without fmpy's unzip and removal of the file (file-system bound), and on a kept instance
+    v, w = fmu["unpacked_over_dop853"], fmu["warm_over_dop853"]
+    rows.append(
+        f"| FMU `transfer`: the same, FMU unpacked once / instance kept | {v:.3g} × / {w:.3g} × "
+        f"| ≤ 10 × | {'yes' if max(v, w) <= 10 else '**no**'} |"
+    )
     return rows
 
 

@@ -400,9 +400,12 @@ def _compile(cxx: str, src: Path, out: Path, includes: list, workdir: Path):
     # (MATLAB), and --exclude-libs keeps its symbols out of the FMU's exports; compilers
     # without the static library get the shared one.
     static = ["-static-libstdc++", "-static-libgcc", "-Wl,--exclude-libs,ALL"]
-    attempts = [base + static, base]
+    # unreferenced code dropped and the symbol table stripped (the exports stay): half the
+    # size, and a host unpacks and loads the FMU faster
+    small = ["-s", "-ffunction-sections", "-fdata-sections", "-Wl,--gc-sections"]
+    attempts = [base + static + small, base + small]
     if _platform.system() == "Darwin":
-        attempts = [base]
+        attempts = [base + ["-Wl,-dead_strip"]]
     last = None
     for cmd in attempts:
         try:
@@ -452,7 +455,8 @@ def build_fmu(path, params=None, **overrides) -> Path:
         try:
             with zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as z:
                 z.writestr("modelDescription.xml", xml)
-                z.write(lib, f"binaries/{folder}/{MODEL_IDENTIFIER}{suffix}")
+                # stored, not deflated: hosts unpack the FMU on every load
+                z.write(lib, f"binaries/{folder}/{MODEL_IDENTIFIER}{suffix}", zipfile.ZIP_STORED)
             umask = os.umask(0)
             os.umask(umask)
             os.chmod(staged, 0o666 & ~umask)
