@@ -47,4 +47,8 @@ if ! .venv/bin/python -c "import pybind11, scikit_build_core, numpy, scipy, matp
   echo "setup: installing Python packages ${PIP_REQS[*]}"
   .venv/bin/pip install -q --disable-pip-version-check "${PIP_REQS[@]}"
 fi
-.venv/bin/pip install -q --disable-pip-version-check --no-build-isolation -e . >/dev/null
+# fmpy pulls the cmake package into .venv, which scikit-build-core would prefer; the CMake on
+# the PATH is the one a fresh `pip install .` uses, so the two share build/py-* instead of
+# reconfiguring (and rebuilding) it in turn.
+CMAKE_EXECUTABLE="$(command -v cmake)" \
+  .venv/bin/pip install -q --disable-pip-version-check --no-build-isolation -e . >/dev/null
