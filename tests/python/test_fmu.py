@@ -574,3 +574,35 @@ def test_random_call_sequences_never_crash(unzipped):
         fmu.freeInstance()
     assert calls > 1000 and len(log.messages) > 100
     assert all(s == 3 and m for s, _, m in log.messages)
+
+
+def test_instances_are_independent(unzipped):
+    """Two instances stepped in turn, with different parameters and inputs, give what each
+    gives alone: no state is shared between instances."""
+    _, md = unzipped
+
+    def start(m_load):
+        fmu = instance(unzipped, "CoSimulation")
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.setReal(vr(md, "m_load"), [m_load])
+        fmu.exitInitializationMode()
+        return fmu
+
+    def step(fmu, k, u):
+        fmu.setReal(vr(md, "u_x", "u_y"), u)
+        fmu.doStep(0.1 * k, 0.1)
+        return fmu.getReal(vr(md, *STATE_NAMES))
+
+    a, b = start(1.0), start(2.5)
+    together = [(step(a, k, [5.0, 1.0]), step(b, k, [-3.0, 2.0])) for k in range(10)]
+    for fmu in (a, b):
+        fmu.freeInstance()
+    a = start(1.0)
+    alone_a = [step(a, k, [5.0, 1.0]) for k in range(10)]
+    a.freeInstance()
+    b = start(2.5)
+    alone_b = [step(b, k, [-3.0, 2.0]) for k in range(10)]
+    b.freeInstance()
+    assert [t[0] for t in together] == alone_a and [t[1] for t in together] == alone_b
+    assert alone_a != alone_b
