@@ -606,3 +606,37 @@ def test_instances_are_independent(unzipped):
     b.freeInstance()
     assert [t[0] for t in together] == alone_a and [t[1] for t in together] == alone_b
     assert alone_a != alone_b
+
+
+def test_plain_c_host(unzipped, tmp_path):
+    """The FMU in a C program that loads it as FMI tools do (dlopen, a printf-style
+    logger): the exported ABI alone, with no Python and no C++ runtime in the host."""
+    from pathlib import Path
+
+    from crane3d.fmu import fmi_include_dir
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    unzipdir, md = unzipped
+    host = tmp_path / "host"
+    src = Path(__file__).with_name("fmu_c_host.c")
+    subprocess.run(
+        [cc, "-std=c99", "-O1", f"-I{fmi_include_dir()}", str(src), "-o", str(host), "-ldl"],
+        check=True,
+    )
+    sc = crane3d.transfer_scenario()
+    h = float(sc.t_grid[1] - sc.t_grid[0])
+    controls = f"{len(sc.U)} {h!r}\n" + "".join(f"{float(u)!r} {float(v)!r}\n" for u, v in sc.U)
+    lib = Path(unzipdir) / "binaries" / fmpy.platform / "crane3d.so"
+    r = subprocess.run(
+        [str(host), str(lib), md.guid], input=controls, capture_output=True, text=True
+    )
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    lines = r.stdout.splitlines()
+    x = np.array([[float(v) for v in ln.split()] for ln in lines[: len(sc.U) + 1]])
+    dop = crane3d.simulate(sc.crane, sc.x0, sc.t_grid, sc.U, method="dop853")
+    assert np.max(np.abs(x - dop.x)) < 1e-10
+    logs = [ln for ln in lines if ln.startswith("LOG ")]
+    assert logs == ["LOG 3 logStatusError fmi2SetReal: parameter 'm_load' = -1 must be > 0"]
+    assert lines[-1] == "STATUS 3"
