@@ -217,8 +217,9 @@ def model_description(params=None, **overrides) -> str:
 def _model_description(values: dict) -> str:
     fields = _real_fields()
     actuator = bool(values["actuator"])
+    sources = [p.read_bytes() for p in sorted(source_file().parent.iterdir()) if p.is_file()]
     digest = hashlib.sha256(
-        repr((_core.__version__, sorted(values.items()), source_file().read_bytes())).encode()
+        repr((_core.__version__, sorted(values.items()), sources)).encode()
     ).hexdigest()
     guid = "{" + str(uuid.UUID(digest[:32])) + "}"
 

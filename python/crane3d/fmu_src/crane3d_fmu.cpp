@@ -2,296 +2,20 @@
 //
 // Compiled by `crane3d fmu` (python/crane3d/fmu.py) against the header-only core, with a
 // generated crane3d_fmu_config.h that holds the GUID and the parameter defaults baked into
-// the modelDescription.xml written next to it. Value references, fixed here and in fmu.py:
-//   Real     0..7    the states x_M, y_M, alpha_x, alpha_y, xdot_M, ydot_M, alphadot_x,
-//                    alphadot_y (x_M, y_M are outputs as well)
-//            8..15   their derivatives der(...)
-//            16, 17  inputs u_x, u_y
-//            18, 19  outputs beta_x, beta_y (the encoder angles of eq. 4)
-//            20..    the real Params fields, in the order of kParamNames
-//   Integer  kVrFriction   friction (enumeration none / viscous / coulomb_viscous)
-//   Boolean  kVrActuator   actuator
+// the modelDescription.xml written next to it; the value references and everything the FMI
+// versions share are in crane3d_fmu_core.hpp.
 // Model Exchange: the derivatives are F(x, u) of CraneModel. Co-Simulation: fmi2DoStep
 // integrates with the core's DOP853 (integration/erk.hpp), the input held over the step and
 // the step-size controller carried from one communication step to the next, as
 // crane3d::simulate does from one control interval to the next.
-//
-// Every failure (invalid parameter, state outside the model's domain, integration failure,
-// a call out of sequence) is fmi2Error with a message through the host's logger; no
-// exception crosses the C interface.
-#include <cmath>
-#include <cstdio>
-#include <cstring>
-#include <exception>
-#include <memory>
-#include <new>
-#include <string>
-
-#include "crane3d/crane3d.hpp"
-#include "crane3d/integration/erk.hpp"
-#include "crane3d_fmu_config.h"
+#include "crane3d_fmu_core.hpp"
 #include "fmi2Functions.h"
 
 namespace {
 
-using crane3d::Control;
-using crane3d::CraneData;
-using crane3d::CraneModel;
-using crane3d::DomainStatus;
-using crane3d::kNu;
-using crane3d::kNx;
-using crane3d::Params;
-using crane3d::State;
-
-constexpr fmi2ValueReference kVrState = 0;
-constexpr fmi2ValueReference kVrDer = kVrState + kNx;
-constexpr fmi2ValueReference kVrInput = kVrDer + kNx;
-constexpr fmi2ValueReference kVrBeta = kVrInput + kNu;
-constexpr fmi2ValueReference kVrParam = kVrBeta + 2;
-constexpr int kNumParams = static_cast<int>(sizeof(kParamNames) / sizeof(kParamNames[0]));
-constexpr fmi2ValueReference kVrFriction = kVrParam + kNumParams;
-constexpr fmi2ValueReference kVrActuator = kVrFriction + 1;
-
-const char* const kStateNames[kNx] = {"x_M",    "y_M",    "alpha_x",    "alpha_y",
-                                      "xdot_M", "ydot_M", "alphadot_x", "alphadot_y"};
-
-// The FMI 2.0 state machine, reduced to what decides which calls are legal here.
-enum class Phase { instantiated, initialization, running, terminated, error };
-
-// The integrator and what it refers to: built at fmi2ExitInitializationMode, never moved.
-struct Stepper {
-  CraneModel model;
-  crane3d::SolverOptions opts;
-  crane3d::erk::Integrator<crane3d::erk::Dop853Tableau> integ;
-  crane3d::erk::Checkpoint cp;
-  bool started = false;
-
-  Stepper(const Params& p, const crane3d::SolverOptions& o)
-      : model(p), opts(o), integ(model, opts, nullptr) {}
-};
-
-struct Instance {
-  std::string name;
-  fmi2CallbackFunctions cb{};
-  bool cosim = false;
-  bool logging = false;
-  Phase phase = Phase::instantiated;
-
-  Params params;
-  State x = State::Zero();
-  Control u = Control::Zero();
-  double t = 0.0;
-  double rtol = kDefaultTolerance;
-
-  std::unique_ptr<CraneModel> model;  // for the current params; rebuilt when they change
-  std::unique_ptr<Stepper> stepper;   // Co-Simulation only
-  CraneData data;
-
-  Instance() { resetValues(); }
-
-  void resetValues() {
-    params = Params();
-    for (int i = 0; i < kNumParams; ++i) params.setField(kParamNames[i], kParamDefaults[i]);
-    params.friction = static_cast<crane3d::FrictionKind>(kFrictionDefault);
-    params.actuator = kActuatorDefault != 0;
-    x.setZero();
-    u.setZero();
-    t = 0.0;
-    rtol = kDefaultTolerance;
-    model.reset();
-    stepper.reset();
-    phase = Phase::instantiated;
-  }
-};
-
-// A failure that becomes fmi2Error with this message.
-struct FmuError {
-  std::string message;
-};
-
-std::string number(double v) {
-  char buf[40];
-  std::snprintf(buf, sizeof buf, "%.17g", v);
-  return buf;
-}
-
-void logMessage(const Instance* in, fmi2Status status, const char* category,
-                const std::string& msg) {
-  if (!in->cb.logger) return;
-  // errors are always reported; anything else only with debug logging on
-  if (status != fmi2Error && status != fmi2Fatal && !in->logging) return;
-  // the logger takes a printf format: a literal '%' must be doubled
-  std::string text;
-  text.reserve(msg.size());
-  for (char ch : msg) {
-    text += ch;
-    if (ch == '%') text += '%';
-  }
-  in->cb.logger(in->cb.componentEnvironment, in->name.c_str(), status, category, text.c_str());
-}
-
-// Runs body, turning every exception into fmi2Error with a logged message. A failure that
-// leaves the instance inconsistent (doStep, initialisation) moves it to the error phase.
 template <class F>
 fmi2Status guarded(fmi2Component c, const char* fn, bool fatal_for_instance, F&& body) {
-  if (!c) return fmi2Error;
-  auto* in = static_cast<Instance*>(c);
-  std::string msg;
-  try {
-    return body(*in);
-  } catch (const FmuError& e) {
-    msg = e.message;
-  } catch (const std::bad_alloc&) {
-    msg = "out of memory";
-  } catch (const std::exception& e) {
-    msg = e.what();
-  } catch (...) {
-    msg = "unknown error";
-  }
-  if (fatal_for_instance) in->phase = Phase::error;
-  try {
-    logMessage(in, fmi2Error, "logStatusError", std::string(fn) + ": " + msg);
-  } catch (...) {
-  }
-  return fmi2Error;
-}
-
-[[noreturn]] void fail(const std::string& msg) {
-  throw FmuError{msg};
-}
-
-const char* phaseName(Phase p) {
-  switch (p) {
-    case Phase::instantiated:
-      return "instantiated";
-    case Phase::initialization:
-      return "initialization mode";
-    case Phase::running:
-      return "simulation";
-    case Phase::terminated:
-      return "terminated";
-    case Phase::error:
-      return "error (after an earlier fmi2Error: call fmi2Reset or fmi2FreeInstance)";
-  }
-  return "unknown";
-}
-
-void requireNotFailed(const Instance& in) {
-  if (in.phase == Phase::error || in.phase == Phase::terminated)
-    fail(std::string("not allowed in phase ") + phaseName(in.phase));
-}
-
-bool beforeRunning(const Instance& in) {
-  return in.phase == Phase::instantiated || in.phase == Phase::initialization;
-}
-
-void requireArray(const void* p, size_t n, const char* what) {
-  if (n > 0 && !p) fail(std::string(what) + " is NULL");
-}
-
-const CraneModel& currentModel(Instance& in) {
-  if (!in.model) in.model = std::make_unique<CraneModel>(in.params);  // ParameterError
-  return *in.model;
-}
-
-void requireDomain(const DomainStatus& st, const char* what) {
-  if (!st) fail(std::string(what) + " is outside the model's domain: " + st.message());
-}
-
-// F(x, u) into in.data (and the Jacobians with diff), the domain checked.
-void evaluate(Instance& in, bool diff) {
-  const CraneModel& m = currentModel(in);
-  const DomainStatus st =
-      diff ? m.tryCalcDiff(in.data, in.x, in.u) : m.tryCalc(in.data, in.x, in.u);
-  requireDomain(st, "the state");
-}
-
-Eigen::Vector2d beta(const Instance& in, Eigen::Matrix2d* J) {
-  try {
-    return crane3d::sensorFromState(in.x[2], in.x[3], J);
-  } catch (const crane3d::DomainError& e) {
-    fail(std::string("beta_x, beta_y: the state is outside the model's domain: ") + e.what());
-  }
-}
-
-std::string variableName(fmi2ValueReference vr) {
-  if (vr < kVrDer) return kStateNames[vr - kVrState];
-  if (vr < kVrInput) return std::string("der(") + kStateNames[vr - kVrDer] + ")";
-  if (vr == kVrInput) return "u_x";
-  if (vr == kVrInput + 1) return "u_y";
-  if (vr == kVrBeta) return "beta_x";
-  if (vr == kVrBeta + 1) return "beta_y";
-  if (vr < kVrFriction) return kParamNames[vr - kVrParam];
-  return "value reference " + std::to_string(vr);
-}
-
-// The value of one Real variable; F and beta are evaluated once per fmi2GetReal call.
-struct Evaluated {
-  bool f = false, beta = false;
-  Eigen::Vector2d b = Eigen::Vector2d::Zero();
-};
-
-double getReal(Instance& in, fmi2ValueReference vr, Evaluated& done) {
-  if (vr < kVrDer) return in.x[static_cast<int>(vr - kVrState)];
-  if (vr < kVrInput) {
-    if (!done.f) evaluate(in, false);
-    done.f = true;
-    return in.data.f[static_cast<int>(vr - kVrDer)];
-  }
-  if (vr < kVrBeta) return in.u[static_cast<int>(vr - kVrInput)];
-  if (vr < kVrParam) {
-    if (!done.beta) done.b = beta(in, nullptr);
-    done.beta = true;
-    return done.b[static_cast<int>(vr - kVrBeta)];
-  }
-  if (vr < kVrFriction) return in.params.field(kParamNames[vr - kVrParam]);
-  fail("no Real variable has value reference " + std::to_string(vr));
-}
-
-void setParam(Instance& in, int i, double v) {
-  const char* name = kParamNames[i];
-  bool known = false;
-  crane3d::visitFields(in.params, [&](const crane3d::FieldInfo& f, double& field) {
-    if (known || std::strcmp(f.name, name) != 0) return;
-    known = true;
-    crane3d::checkField(f, v);  // ParameterError names the field and the value
-    field = v;
-  });
-  if (!known) fail(std::string("unknown parameter ") + name);
-  in.model.reset();
-}
-
-void setReal(Instance& in, fmi2ValueReference vr, double v) {
-  const std::string name = variableName(vr);
-  if (vr >= kVrFriction) fail("no Real variable has value reference " + std::to_string(vr));
-  if (!std::isfinite(v)) fail(name + " = " + number(v) + " must be finite");
-  if (vr < kVrDer) {
-    if (!beforeRunning(in))
-      fail(name + " is a state: set it before fmi2ExitInitializationMode" +
-           std::string(in.cosim ? "" : " (or with fmi2SetContinuousStates)"));
-    in.x[static_cast<int>(vr - kVrState)] = v;
-  } else if (vr < kVrInput) {
-    fail(name + " is computed by the FMU and cannot be set");
-  } else if (vr < kVrBeta) {
-    in.u[static_cast<int>(vr - kVrInput)] = v;
-  } else if (vr < kVrParam) {
-    fail(name + " is an output and cannot be set");
-  } else {
-    if (!beforeRunning(in))
-      fail(name + " is a fixed parameter: set it before fmi2ExitInitializationMode");
-    setParam(in, static_cast<int>(vr - kVrParam), v);
-  }
-}
-
-// The initial state, checked as crane3d::simulate checks x0 (domain, and for the
-// integrator the rope's margin from the horizontal).
-void checkInitialState(Instance& in) {
-  evaluate(in, false);
-  if (in.cosim) {
-    const crane3d::SolverOptions o;
-    requireDomain(crane3d::detail::horizontalMargin(in.data, o.horizontal_margin),
-                  "the initial state");
-  }
+  return guarded<fmi2Status>(c, fn, fatal_for_instance, fmi2Error, std::forward<F>(body));
 }
 
 }  // namespace
@@ -327,7 +51,19 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
   try {
     auto in = std::make_unique<Instance>();
     in->name = instanceName;
-    in->cb = *functions;
+    const fmi2CallbackFunctions cb = *functions;
+    const std::string name = in->name;
+    if (cb.logger)
+      in->log = [cb, name](int status, const char* category, const char* message) {
+        // the logger takes a printf format: a literal '%' must be doubled
+        std::string text;
+        for (const char* p = message; *p; ++p) {
+          text += *p;
+          if (*p == '%') text += '%';
+        }
+        cb.logger(cb.componentEnvironment, name.c_str(), static_cast<fmi2Status>(status), category,
+                  text.c_str());
+      };
     in->cosim = fmuType == fmi2CoSimulation;
     in->logging = loggingOn != fmi2False;
     return in.release();
@@ -363,14 +99,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     if (in.phase != Phase::instantiated)
       fail(std::string("must be called right after fmi2Instantiate, not in phase ") +
            phaseName(in.phase));
-    if (!std::isfinite(startTime)) fail("startTime = " + number(startTime) + " must be finite");
-    if (toleranceDefined) {
-      if (!(std::isfinite(tolerance) && tolerance > 0 && tolerance <= 0.1))
-        fail("tolerance = " + number(tolerance) + " must be in (0, 0.1]");
-      // below what double precision delivers the controller would only grind
-      in.rtol = std::max(tolerance, 1e-14);
-    }
-    in.t = startTime;
+    setTolerance(in, toleranceDefined != fmi2False, tolerance, startTime);
     return fmi2OK;
   });
 }
@@ -386,18 +115,7 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
   return guarded(c, "fmi2ExitInitializationMode", true, [&](Instance& in) {
-    if (in.phase != Phase::initialization)
-      fail(std::string("not allowed in phase ") + phaseName(in.phase));
-    currentModel(in);  // ParameterError for an invalid parameter set
-    checkInitialState(in);
-    if (in.cosim) {
-      crane3d::SolverOptions o;
-      o.method = crane3d::Method::dop853;
-      o.rtol = in.rtol;
-      o.atol = in.rtol * 1e-2;  // the ratio of the package's defaults (1e-8, 1e-10)
-      in.stepper = std::make_unique<Stepper>(in.params, o);
-    }
-    in.phase = Phase::running;
+    exitInitialization(in);
     return fmi2OK;
   });
 }
@@ -486,13 +204,7 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
     for (size_t i = 0; i < nvr; ++i) {
       if (vr[i] != kVrFriction)
         fail("no Integer variable has value reference " + std::to_string(vr[i]));
-      if (!beforeRunning(in))
-        fail("friction is a fixed parameter: set it before fmi2ExitInitializationMode");
-      if (value[i] < 0 || value[i] > 2)
-        fail("friction = " + std::to_string(value[i]) +
-             " must be 0 (none), 1 (viscous) or 2 (coulomb_viscous)");
-      in.params.friction = static_cast<crane3d::FrictionKind>(value[i]);
-      in.model.reset();
+      setFriction(in, value[i]);
     }
     return fmi2OK;
   });
@@ -507,10 +219,7 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     for (size_t i = 0; i < nvr; ++i) {
       if (vr[i] != kVrActuator)
         fail("no Boolean variable has value reference " + std::to_string(vr[i]));
-      if (!beforeRunning(in))
-        fail("actuator is a fixed parameter: set it before fmi2ExitInitializationMode");
-      in.params.actuator = value[i] != fmi2False;
-      in.model.reset();
+      setActuator(in, value[i] != fmi2False);
     }
     return fmi2OK;
   });
@@ -557,57 +266,13 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte[], size_t, fm
   });
 }
 
-// Partial derivatives of the states, their derivatives and beta with respect to the states
-// and inputs: the analytic dF/dx, dF/du of CraneModel::calcDiff and d(beta)/d(alpha) of
-// sensorFromState.
+// From the analytic Jacobian (directionalDerivative in crane3d_fmu_core.hpp).
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
                                         size_t nUnknown, const fmi2ValueReference vKnown_ref[],
                                         size_t nKnown, const fmi2Real dvKnown[],
                                         fmi2Real dvUnknown[]) {
   return guarded(c, "fmi2GetDirectionalDerivative", false, [&](Instance& in) {
-    requireNotFailed(in);
-    requireArray(vUnknown_ref, nUnknown, "vUnknown_ref");
-    requireArray(vKnown_ref, nKnown, "vKnown_ref");
-    requireArray(dvKnown, nKnown, "dvKnown");
-    requireArray(dvUnknown, nUnknown, "dvUnknown");
-    Eigen::Matrix<double, kNx, 1> dx = Eigen::Matrix<double, kNx, 1>::Zero();
-    Eigen::Vector2d du = Eigen::Vector2d::Zero();
-    for (size_t j = 0; j < nKnown; ++j) {
-      const fmi2ValueReference vr = vKnown_ref[j];
-      if (!std::isfinite(dvKnown[j]))
-        fail("dvKnown[" + std::to_string(j) + "] = " + number(dvKnown[j]) + " must be finite");
-      if (vr < kVrDer)
-        dx[static_cast<int>(vr)] += dvKnown[j];
-      else if (vr >= kVrInput && vr < kVrBeta)
-        du[static_cast<int>(vr - kVrInput)] += dvKnown[j];
-      else
-        fail("known " + variableName(vr) + " is neither a state nor an input");
-    }
-    bool need_f = false, need_beta = false;
-    for (size_t i = 0; i < nUnknown; ++i) {
-      const fmi2ValueReference vr = vUnknown_ref[i];
-      if (vr >= kVrDer && vr < kVrInput)
-        need_f = true;
-      else if (vr == kVrBeta || vr == kVrBeta + 1)
-        need_beta = true;
-      else if (vr >= kVrDer)
-        fail("unknown " + variableName(vr) + " is neither a state, a derivative nor an output");
-    }
-    if (need_f) evaluate(in, true);
-    Eigen::Matrix2d Jb = Eigen::Matrix2d::Zero();
-    if (need_beta) beta(in, &Jb);
-    for (size_t i = 0; i < nUnknown; ++i) {
-      const fmi2ValueReference vr = vUnknown_ref[i];
-      if (vr < kVrDer) {
-        dvUnknown[i] = dx[static_cast<int>(vr)];
-      } else if (vr < kVrInput) {
-        const int r = static_cast<int>(vr - kVrDer);
-        dvUnknown[i] = in.data.df_dx.row(r).dot(dx) + in.data.df_du.row(r).dot(du);
-      } else {
-        const int r = static_cast<int>(vr - kVrBeta);
-        dvUnknown[i] = Jb(r, 0) * dx[2] + Jb(r, 1) * dx[3];
-      }
-    }
+    directionalDerivative(in, vUnknown_ref, nUnknown, vKnown_ref, nKnown, dvKnown, dvUnknown);
     return fmi2OK;
   });
 }
@@ -735,31 +400,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize,
                       fmi2Boolean /*noSetFMUStatePriorToCurrentPoint*/) {
   return guarded(c, "fmi2DoStep", false, [&](Instance& in) {
-    if (!in.cosim) fail("a Co-Simulation function, called on a Model Exchange instance");
-    if (in.phase != Phase::running)
-      fail(std::string("not allowed in phase ") + phaseName(in.phase));
-    const double t0 = currentCommunicationPoint, h = communicationStepSize;
-    if (!(std::isfinite(h) && h > 0))
-      fail("communicationStepSize = " + number(h) + " must be finite and > 0");
-    if (!(std::abs(t0 - in.t) <= 1e-9 * std::max(1.0, std::abs(in.t))))
-      fail("currentCommunicationPoint = " + number(t0) + " is not the FMU's time " + number(in.t));
-    if (!in.u.allFinite()) fail("the inputs u_x, u_y must be finite");
-    Stepper& s = *in.stepper;
-    const double t1 = t0 + h;
-    if (!s.started) {
-      s.cp.h = s.integ.initialStep(t0, t1, in.x, in.u, 0);
-      s.started = true;
-    }
-    // the budget of SolverOptions::max_steps holds per communication step
-    s.integ.step_budget = s.integ.stats.steps + s.integ.stats.err_test_fails + s.opts.max_steps;
-    double q = 0.0;
-    try {
-      s.integ.interval(0, t0, t1, in.u, in.x, q, s.cp, nullptr, crane3d::erk::NoDense{});
-    } catch (...) {
-      in.phase = Phase::error;  // x is left somewhere inside the step
-      throw;
-    }
-    in.t = t1;
+    doStep(in, currentCommunicationPoint, communicationStepSize);
     return fmi2OK;
   });
 }
