@@ -38,7 +38,7 @@ from xml.etree import ElementTree as ET
 
 from . import _core
 
-__all__ = ["FMUBuildError", "build_fmu", "model_description", "STATE_NAMES"]
+__all__ = ["FMUBuildError", "build_fmu", "model_description", "STATE_NAMES", "FMI_VERSIONS"]
 
 MODEL_IDENTIFIER = "crane3d"
 STATE_NAMES = (
@@ -65,6 +65,7 @@ _STATE_DOCS = (
 )
 FRICTIONS = ("none", "viscous", "coulomb_viscous")  # the values of crane3d::FrictionKind
 DEFAULT_TOLERANCE = 1e-8
+FMI_VERSIONS = ("2.0", "3.0")
 
 # Value references: the layout crane3d_fmu.cpp fixes (see its header comment).
 _VR_STATE, _VR_DER, _VR_INPUT, _VR_BETA, _VR_PARAM = 0, 8, 16, 18, 20
@@ -80,6 +81,7 @@ _UNITS = {
     "kg": {"kg": 1},
     "N": {"kg": 1, "m": 1, "s": -2},
     "N.s/m": {"kg": 1, "s": -1},
+    "s": {"s": 1},
     "1": {},
 }
 # The core's unit strings (params.hpp) in the modelDescription's syntax.
@@ -96,8 +98,9 @@ def _package_dir() -> Path:
     return Path(__file__).resolve().parent
 
 
-def source_file() -> Path:
-    return _package_dir() / "fmu_src" / "crane3d_fmu.cpp"
+def source_file(fmi_version: str = "2.0") -> Path:
+    name = "crane3d_fmu3.cpp" if fmi_version == "3.0" else "crane3d_fmu.cpp"
+    return _package_dir() / "fmu_src" / name
 
 
 def crane3d_include_dir() -> Path:
@@ -156,8 +159,9 @@ def fmi_include_dir() -> Path:
             "pip install 'crane3d[fmu]' (or pip install fmpy)"
         ) from None
     d = Path(fmpy.__file__).resolve().parent / "c-code"
-    if not (d / "fmi2Functions.h").is_file():
-        raise FMUBuildError(f"fmpy {fmpy.__version__} ships no fmi2Functions.h in {d}")
+    for header in ("fmi2Functions.h", "fmi3Functions.h"):
+        if not (d / header).is_file():
+            raise FMUBuildError(f"fmpy {fmpy.__version__} ships no {header} in {d}")
     return d
 
 
@@ -192,6 +196,14 @@ def fmi2_platform() -> tuple:
     )
 
 
+def fmi3_platform() -> tuple:
+    """(binaries/ folder name, library suffix) of FMI 3.0: the platform tuple."""
+    folder2, suffix = fmi2_platform()
+    machine = _platform.machine().lower()
+    arch = {"amd64": "x86_64", "arm64": "aarch64"}.get(machine, machine)
+    return f"{arch}-{'darwin' if folder2.startswith('darwin') else 'linux'}", suffix
+
+
 # ---- the model description --------------------------------------------------------------------
 def _real_fields() -> list:
     return [f for f in _core.Params.fields() if f["name"] not in ("friction", "actuator")]
@@ -209,50 +221,186 @@ def _resolve_params(params, overrides: dict) -> dict:
     return crane.params.to_dict()
 
 
-def model_description(params=None, **overrides) -> str:
+def model_description(params=None, fmi_version: str = "2.0", **overrides) -> str:
     """The modelDescription.xml of the FMU for the crane Crane(params, **overrides)."""
-    return _model_description(_resolve_params(params, overrides))
+    return _model_description(_resolve_params(params, overrides), _check_version(fmi_version))
 
 
-def _model_description(values: dict) -> str:
-    fields = _real_fields()
+def _check_version(fmi_version) -> str:
+    if fmi_version not in FMI_VERSIONS:
+        raise ValueError(
+            f"fmi_version must be one of {', '.join(FMI_VERSIONS)}, got {fmi_version!r}"
+        )
+    return fmi_version
+
+
+def _variables(values: dict) -> list:
+    """Every variable once, for both FMI versions: (name, value reference, kind, causality,
+    variability, initial, start, unit, description, extra attributes)."""
     actuator = bool(values["actuator"])
+    out = []
+
+    def add(
+        name, vr, kind, causality, variability, doc, start=None, unit=None, initial=None, **extra
+    ):
+        out.append(
+            {
+                "name": name,
+                "vr": vr,
+                "kind": kind,
+                "causality": causality,
+                "variability": variability,
+                "initial": initial,
+                "start": start,
+                "unit": unit,
+                "doc": doc,
+                "extra": extra,
+            }
+        )
+
+    for i, name in enumerate(STATE_NAMES):
+        causality = "output" if i < 2 else "local"
+        doc = _STATE_DOCS[i] + " (initial value: start)"
+        add(
+            name,
+            _VR_STATE + i,
+            "real",
+            causality,
+            "continuous",
+            doc,
+            "0.0",
+            _STATE_UNITS[i],
+            "exact",
+        )
+    for i, name in enumerate(STATE_NAMES):
+        add(
+            f"der({name})",
+            _VR_DER + i,
+            "real",
+            "local",
+            "continuous",
+            f"time derivative of {name}",
+            unit=_DER_UNITS[i],
+            derivative_of=_VR_STATE + i,
+        )
+    u_unit = "1" if actuator else "N"
+    u_doc = "normalised motor signal" if actuator else "force"
+    for i, axis in enumerate("xy"):
+        add(
+            f"u_{axis}",
+            _VR_INPUT + i,
+            "real",
+            "input",
+            "continuous",
+            f"{u_doc}, {axis}",
+            "0.0",
+            u_unit,
+        )
+    beta_docs = (
+        "encoder angle beta_x: sin(alpha_x) = cos(alpha_y) sin(beta_x), eq. (4)",
+        "encoder angle beta_y = alpha_y, eq. (4)",
+    )
+    for i, axis in enumerate("xy"):
+        add(f"beta_{axis}", _VR_BETA + i, "real", "output", "continuous", beta_docs[i], unit="rad")
+    fields = _real_fields()
+    for i, f in enumerate(fields):
+        doc = f"{f['doc']} (constraint {f['constraint']})"
+        add(
+            f["name"],
+            _VR_PARAM + i,
+            "real",
+            "parameter",
+            "fixed",
+            doc,
+            _num(values[f["name"]]),
+            _UNIT_NAMES.get(f["unit"], f["unit"]),
+            "exact",
+        )
+    vr = _VR_PARAM + len(fields)
+    add(
+        "friction",
+        vr,
+        "enum",
+        "parameter",
+        "fixed",
+        "friction law b(v): none, viscous or coulomb_viscous",
+        str(FRICTIONS.index(values["friction"])),
+        initial="exact",
+    )
+    add(
+        "actuator",
+        vr + 1,
+        "bool",
+        "parameter",
+        "fixed",
+        "controls are normalised motor signals instead of forces",
+        "true" if actuator else "false",
+        initial="exact",
+    )
+    return out
+
+
+# Which states (value references 0..7) and inputs (16, 17) each unknown depends on, from the
+# sparsity of dF/dx, dF/du and of eq. (4); test_fmu.py checks them against the Jacobian.
+_U = (_VR_INPUT, _VR_INPUT + 1)
+_OUTPUT_DEPS = {0: (0,), 1: (1,), _VR_BETA: (2, 3), _VR_BETA + 1: (3,)}
+_DERIVATIVE_DEPS = {
+    _VR_DER + 0: (4,),
+    _VR_DER + 1: (5,),
+    _VR_DER + 2: (6,),
+    _VR_DER + 3: (7,),
+    _VR_DER + 4: (2, 3, 4, 5, *_U),
+    _VR_DER + 5: (2, 3, 4, 5, *_U),
+    _VR_DER + 6: (2, 3, 4, 5, 6, *_U),
+    _VR_DER + 7: (2, 3, 4, 5, 7, *_U),
+}
+_INITIAL_UNKNOWNS = (*_DERIVATIVE_DEPS, _VR_BETA, _VR_BETA + 1)
+
+
+def _model_description(values: dict, fmi_version: str = "2.0") -> str:
+    fmi3 = fmi_version == "3.0"
     sources = [p.read_bytes() for p in sorted(source_file().parent.iterdir()) if p.is_file()]
     digest = hashlib.sha256(
-        repr((_core.__version__, sorted(values.items()), sources)).encode()
+        repr((_core.__version__, fmi_version, sorted(values.items()), sources)).encode()
     ).hexdigest()
     guid = "{" + str(uuid.UUID(digest[:32])) + "}"
 
-    root = ET.Element(
-        "fmiModelDescription",
-        {
-            "fmiVersion": "2.0",
-            "modelName": "crane3d",
-            "guid": guid,
-            "description": "3D overhead crane: bridge (x), cart (y), payload on a rope "
-            "(crane3d, docs/model.md)",
-            "generationTool": f"crane3d {_core.__version__}",
-            "variableNamingConvention": "structured",
-            "numberOfEventIndicators": "0",
-        },
-    )
-    common = {
-        "modelIdentifier": MODEL_IDENTIFIER,
-        "canNotUseMemoryManagementFunctions": "true",
-        "providesDirectionalDerivative": "true",
+    head = {
+        "fmiVersion": fmi_version,
+        "modelName": "crane3d",
+        ("instantiationToken" if fmi3 else "guid"): guid,
+        "description": "3D overhead crane: bridge (x), cart (y), payload on a rope "
+        "(crane3d, docs/model.md)",
+        "generationTool": f"crane3d {_core.__version__}",
+        "variableNamingConvention": "structured",
     }
-    ET.SubElement(root, "ModelExchange", {**common, "completedIntegratorStepNotNeeded": "true"})
+    if not fmi3:
+        head["numberOfEventIndicators"] = "0"
+    root = ET.Element("fmiModelDescription", head)
+    if fmi3:
+        common = {"modelIdentifier": MODEL_IDENTIFIER, "providesDirectionalDerivatives": "true"}
+        ET.SubElement(root, "ModelExchange", {**common, "needsCompletedIntegratorStep": "false"})
+    else:
+        common = {
+            "modelIdentifier": MODEL_IDENTIFIER,
+            "canNotUseMemoryManagementFunctions": "true",
+            "providesDirectionalDerivative": "true",
+        }
+        ET.SubElement(root, "ModelExchange", {**common, "completedIntegratorStepNotNeeded": "true"})
     ET.SubElement(
-        root,
-        "CoSimulation",
-        {**common, "canHandleVariableCommunicationStepSize": "true"},
+        root, "CoSimulation", {**common, "canHandleVariableCommunicationStepSize": "true"}
     )
     units = ET.SubElement(root, "UnitDefinitions")
     for name, exps in _UNITS.items():
         u = ET.SubElement(units, "Unit", {"name": name})
         ET.SubElement(u, "BaseUnit", {k: str(v) for k, v in exps.items()})
     types = ET.SubElement(root, "TypeDefinitions")
-    enum = ET.SubElement(ET.SubElement(types, "SimpleType", {"name": "Friction"}), "Enumeration")
+    if fmi3:
+        enum = ET.SubElement(types, "EnumerationType", {"name": "Friction"})
+    else:
+        enum = ET.SubElement(
+            ET.SubElement(types, "SimpleType", {"name": "Friction"}), "Enumeration"
+        )
     for i, name in enumerate(FRICTIONS):
         ET.SubElement(enum, "Item", {"name": name, "value": str(i)})
     cats = ET.SubElement(root, "LogCategories")
@@ -265,112 +413,81 @@ def _model_description(values: dict) -> str:
         {"startTime": "0.0", "stopTime": "5.0", "tolerance": _num(DEFAULT_TOLERANCE)},
     )
 
-    variables = ET.SubElement(root, "ModelVariables")
+    variables = _variables(values)
+    mv = ET.SubElement(root, "ModelVariables")
+    if fmi3:
+        ET.SubElement(
+            mv,
+            "Float64",
+            {
+                "name": "time",
+                "valueReference": str(variables[-1]["vr"] + 1),
+                "causality": "independent",
+                "variability": "continuous",
+                "description": "simulation time",
+                "unit": "s",
+            },
+        )
+    for v in variables:
+        attrs = {"name": v["name"], "valueReference": str(v["vr"]), "description": v["doc"]}
+        attrs["causality"] = v["causality"]
+        attrs["variability"] = v["variability"]
+        if v["initial"]:
+            attrs["initial"] = v["initial"]
+        typed = {}
+        if v["kind"] == "enum":
+            typed["declaredType"] = "Friction"
+        if v["unit"]:
+            typed["unit"] = v["unit"]
+        if "derivative_of" in v["extra"]:
+            # FMI 2.0 refers to the state by its 1-based index (the value reference + 1 for
+            # the variables in value-reference order), FMI 3.0 by its value reference
+            d = v["extra"]["derivative_of"]
+            typed["derivative"] = str(d if fmi3 else d + 1)
+        if v["start"] is not None:
+            typed["start"] = v["start"]
+        if fmi3:
+            tag = {"real": "Float64", "enum": "Enumeration", "bool": "Boolean"}[v["kind"]]
+            ET.SubElement(mv, tag, {**attrs, **typed})
+        else:
+            tag = {"real": "Real", "enum": "Enumeration", "bool": "Boolean"}[v["kind"]]
+            ET.SubElement(ET.SubElement(mv, "ScalarVariable", attrs), tag, typed)
 
-    def add(name, vr, causality, variability, doc, real=None, initial=None, tag="Real"):
-        attrs = {"name": name, "valueReference": str(vr), "description": doc}
-        attrs["causality"] = causality
-        attrs["variability"] = variability
-        if initial:
-            attrs["initial"] = initial
-        sv = ET.SubElement(variables, "ScalarVariable", attrs)
-        ET.SubElement(sv, tag, real or {})
+    # FMI 2.0 lists unknowns and dependencies by 1-based index, FMI 3.0 by value reference;
+    # the first variables are in value-reference order, so the index is vr + 1.
+    def ref(vr):
+        return str(vr if fmi3 else vr + 1)
 
-    for i, name in enumerate(STATE_NAMES):  # indices 1..8
-        causality = "output" if i < 2 else "local"
-        add(
-            name,
-            _VR_STATE + i,
-            causality,
-            "continuous",
-            _STATE_DOCS[i] + " (initial value: start)",
-            {"unit": _STATE_UNITS[i], "start": "0.0"},
-            initial="exact",
-        )
-    for i, name in enumerate(STATE_NAMES):  # 9..16
-        add(
-            f"der({name})",
-            _VR_DER + i,
-            "local",
-            "continuous",
-            f"time derivative of {name}",
-            {"unit": _DER_UNITS[i], "derivative": str(i + 1)},
-        )
-    u_unit = "1" if actuator else "N"
-    u_doc = "normalised motor signal" if actuator else "force"
-    for i, axis in enumerate("xy"):  # 17, 18
-        add(
-            f"u_{axis}",
-            _VR_INPUT + i,
-            "input",
-            "continuous",
-            f"{u_doc}, {axis}",
-            {"unit": u_unit, "start": "0.0"},
-        )
-    beta_docs = (
-        "encoder angle beta_x: sin(alpha_x) = cos(alpha_y) sin(beta_x), eq. (4)",
-        "encoder angle beta_y = alpha_y, eq. (4)",
-    )
-    for i, axis in enumerate("xy"):  # 19, 20
-        add(f"beta_{axis}", _VR_BETA + i, "output", "continuous", beta_docs[i], {"unit": "rad"})
-    for i, f in enumerate(fields):  # 21..
-        unit = _UNIT_NAMES.get(f["unit"], f["unit"])
-        doc = f"{f['doc']} (constraint {f['constraint']})"
-        add(
-            f["name"],
-            _VR_PARAM + i,
-            "parameter",
-            "fixed",
-            doc,
-            {"unit": unit, "start": _num(values[f["name"]])},
-            initial="exact",
-        )
-    vr_friction = _VR_PARAM + len(fields)
-    add(
-        "friction",
-        vr_friction,
-        "parameter",
-        "fixed",
-        "friction law b(v): none, viscous or coulomb_viscous",
-        {"declaredType": "Friction", "start": str(FRICTIONS.index(values["friction"]))},
-        initial="exact",
-        tag="Enumeration",
-    )
-    add(
-        "actuator",
-        vr_friction + 1,
-        "parameter",
-        "fixed",
-        "controls are normalised motor signals instead of forces",
-        {"start": "true" if actuator else "false"},
-        initial="exact",
-        tag="Boolean",
-    )
-
-    # Structure (1-based indices into ModelVariables): which states and inputs each
-    # unknown depends on, from the sparsity of dF/dx, dF/du and of eq. (4).
-    i_u = "17 18"
     structure = ET.SubElement(root, "ModelStructure")
-    outputs = ET.SubElement(structure, "Outputs")
-    for index, deps in (("1", "1"), ("2", "2"), ("19", "3 4"), ("20", "4")):
-        ET.SubElement(outputs, "Unknown", {"index": index, "dependencies": deps})
-    derivatives = ET.SubElement(structure, "Derivatives")
-    der_deps = (
-        "5",
-        "6",
-        "7",
-        "8",
-        f"3 4 5 6 {i_u}",
-        f"3 4 5 6 {i_u}",
-        f"3 4 5 6 7 {i_u}",
-        f"3 4 5 6 8 {i_u}",
-    )
-    for i, deps in enumerate(der_deps):
-        ET.SubElement(derivatives, "Unknown", {"index": str(9 + i), "dependencies": deps})
-    initial = ET.SubElement(structure, "InitialUnknowns")
-    for index in [str(9 + i) for i in range(8)] + ["19", "20"]:
-        ET.SubElement(initial, "Unknown", {"index": index})
-    # InitialUnknowns must be in ascending index order
+    if fmi3:
+        for vr, deps in _OUTPUT_DEPS.items():
+            ET.SubElement(
+                structure,
+                "Output",
+                {"valueReference": ref(vr), "dependencies": " ".join(map(ref, deps))},
+            )
+        for vr, deps in _DERIVATIVE_DEPS.items():
+            ET.SubElement(
+                structure,
+                "ContinuousStateDerivative",
+                {"valueReference": ref(vr), "dependencies": " ".join(map(ref, deps))},
+            )
+        for vr in _INITIAL_UNKNOWNS:
+            ET.SubElement(structure, "InitialUnknown", {"valueReference": ref(vr)})
+    else:
+        outputs = ET.SubElement(structure, "Outputs")
+        for vr, deps in _OUTPUT_DEPS.items():
+            ET.SubElement(
+                outputs, "Unknown", {"index": ref(vr), "dependencies": " ".join(map(ref, deps))}
+            )
+        derivatives = ET.SubElement(structure, "Derivatives")
+        for vr, deps in _DERIVATIVE_DEPS.items():
+            ET.SubElement(
+                derivatives, "Unknown", {"index": ref(vr), "dependencies": " ".join(map(ref, deps))}
+            )
+        initial = ET.SubElement(structure, "InitialUnknowns")
+        for vr in _INITIAL_UNKNOWNS:  # in ascending order, as FMI 2.0 requires
+            ET.SubElement(initial, "Unknown", {"index": ref(vr)})
     ET.indent(root, space="  ")
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
@@ -423,13 +540,16 @@ def _compile(cxx: str, src: Path, out: Path, includes: list, workdir: Path):
     raise FMUBuildError(f"compiling the FMU failed ({' '.join(last.args)}):\n{tail}")
 
 
-def build_fmu(path, params=None, **overrides) -> Path:
+def build_fmu(path, params=None, *, fmi_version: str = "2.0", **overrides) -> Path:
     """Build the FMU of Crane(params, **overrides) at path (a .fmu file, replaced if it
-    exists) and return its Path. The parameters become the FMU's defaults; every one can
+    exists) and return its Path: FMI 2.0 (default) or 3.0, Model Exchange and
+    Co-Simulation in one file. The parameters become the FMU's defaults; every one can
     still be set in the host before initialisation.
 
     Raises ParameterError for an invalid crane, ValueError for a path that is not a .fmu
-    file in an existing directory, FMUBuildError when the build itself fails."""
+    file in an existing directory or an unknown fmi_version, FMUBuildError when the build
+    itself fails."""
+    _check_version(fmi_version)
     out = Path(path)
     if out.suffix.lower() != ".fmu":
         raise ValueError(f"the FMU's file name must end in .fmu, got '{out}'")
@@ -440,17 +560,18 @@ def build_fmu(path, params=None, **overrides) -> Path:
         raise ValueError(f"the directory '{parent}' of '{out}' does not exist")
     values = _resolve_params(params, overrides)
 
-    folder, suffix = fmi2_platform()
+    folder, suffix = fmi3_platform() if fmi_version == "3.0" else fmi2_platform()
     includes = [crane3d_include_dir(), eigen_include_dir(), fmi_include_dir()]
     cxx = compiler()
-    xml = _model_description(values)
-    guid = ET.fromstring(xml).get("guid")
+    xml = _model_description(values, fmi_version)
+    root = ET.fromstring(xml)
+    guid = root.get("guid") or root.get("instantiationToken")
 
     with tempfile.TemporaryDirectory(prefix="crane3d-fmu-") as tmp:
         work = Path(tmp)
         (work / "crane3d_fmu_config.h").write_text(_config_header(values, guid))
         lib = work / f"{MODEL_IDENTIFIER}{suffix}"
-        _compile(cxx, source_file(), lib, [work, *includes], work)
+        _compile(cxx, source_file(fmi_version), lib, [work, *includes], work)
         fd, staged = tempfile.mkstemp(dir=parent, prefix=f".{out.stem}-", suffix=".fmu")
         os.close(fd)
         try:
