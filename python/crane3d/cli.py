@@ -548,7 +548,7 @@ def cmd_transfer(args) -> int:
 
 
 def cmd_fmu(args) -> int:
-    from .fmu import FMUBuildError, build_fmu, fmi2_platform
+    from .fmu import FMUBuildError, build_fmu, fmi2_platform, fmi3_platform
 
     params = _parse_set(args.set)
     _make_crane({**_core.Params().to_dict(), **params})
@@ -557,7 +557,7 @@ def cmd_fmu(args) -> int:
         raise UsageError(f"--out must be a file name ending in .fmu, got {out!r}")
     t0 = time.perf_counter()
     try:
-        path = build_fmu(out, **params)
+        path = build_fmu(out, fmi_version=args.fmi_version, **params)
     except ValueError as e:  # the path (the parameters were checked above)
         raise UsageError(f"--out: {_oneline(e)}") from None
     except FMUBuildError as e:
@@ -566,9 +566,10 @@ def cmd_fmu(args) -> int:
         first_error = next((ln for ln in lines[1:] if "error" in ln), "")
         raise RunError(" ".join(x for x in (lines[0], first_error.strip()) if x)) from None
     changed = ", ".join(f"{k}={v}" for k, v in params.items()) or "lab crane defaults"
+    platform = fmi3_platform if args.fmi_version == "3.0" else fmi2_platform
     print(
-        f"crane3d fmu: wrote {path} (FMI 2.0, Model Exchange and Co-Simulation, "
-        f"{fmi2_platform()[0]}; {changed}) in {time.perf_counter() - t0:.1f} s"
+        f"crane3d fmu: wrote {path} (FMI {args.fmi_version}, Model Exchange and Co-Simulation, "
+        f"{platform()[0]}; {changed}) in {time.perf_counter() - t0:.1f} s"
     )
     return 0
 
@@ -718,9 +719,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     fm = sub.add_parser(
         "fmu",
-        help="export the crane as an FMI 2.0 FMU (Model Exchange and Co-Simulation)",
+        help="export the crane as an FMI 2.0 or 3.0 FMU (Model Exchange and Co-Simulation)",
         description=(
-            "Build an FMI 2.0 FMU of the crane for Simulink, Modelica tools, fmpy and other "
+            "Build an FMI 2.0 (or 3.0) FMU of the crane for Simulink, Modelica tools, fmpy "
+            "and other "
             "FMI hosts: inputs u_x, u_y; outputs x_M, y_M, beta_x, beta_y; the 8 states; "
             "every crane parameter under its own name, with the defaults given by --set. "
             "The library is compiled from the C++ core with the system C++ compiler ($CXX "
@@ -735,6 +737,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="the FMU's default for a crane parameter, e.g. --set m_load=2 (repeatable)",
     )
     fm.add_argument("--out", default="crane3d.fmu", help="the FMU file (default crane3d.fmu)")
+    fm.add_argument(
+        "--fmi-version",
+        choices=["2.0", "3.0"],
+        default="2.0",
+        help="FMI version (default 2.0, which every FMI tool imports)",
+    )
     fm.set_defaults(func=cmd_fmu)
     return p
 

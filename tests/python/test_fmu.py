@@ -1,7 +1,8 @@
-"""The FMU export (crane3d.fmu, `crane3d fmu`), checked through fmpy as an FMI host: its
-validation, Co-Simulation and Model Exchange against crane3d.simulate, the parameters
-and their defaults, directional derivatives against finite differences of the FMU's own
-derivatives, and every error through the host's channel (fmi2Error and the logger)."""
+"""The FMU export (crane3d.fmu, `crane3d fmu`), checked through fmpy as an FMI host, for
+FMI 2.0 and 3.0: its validation, Co-Simulation and Model Exchange against
+crane3d.simulate, the parameters and their defaults, directional derivatives against
+finite differences of the FMU's own derivatives, and every error through the host's
+channel (the error status and the logger)."""
 
 import shutil
 import subprocess
@@ -25,9 +26,23 @@ HEAVY = {"m_load": 2.0, "rope_length": 0.8}
 
 
 @pytest.fixture(scope="session")
-def fmu_file(tmp_path_factory):
-    """The lab crane's FMU, built once per session."""
+def fmu2_file(tmp_path_factory):
+    """The lab crane's FMI 2.0 FMU, built once per session."""
     return str(build_fmu(tmp_path_factory.mktemp("fmu") / "crane3d.fmu"))
+
+
+@pytest.fixture(scope="session")
+def fmu3_file(tmp_path_factory):
+    """The lab crane's FMI 3.0 FMU, built by the CLI."""
+    path = tmp_path_factory.mktemp("fmu") / "crane3d-fmi3.fmu"
+    assert main(["fmu", "--fmi-version", "3.0", "--out", str(path)]) == 0
+    return str(path)
+
+
+@pytest.fixture(scope="session", params=["2.0", "3.0"])
+def fmu_file(request, fmu2_file, fmu3_file):
+    """Each FMI version in turn."""
+    return fmu2_file if request.param == "2.0" else fmu3_file
 
 
 @pytest.fixture(scope="session")
@@ -45,13 +60,21 @@ def unzipped(fmu_file, tmp_path_factory):
     return extract(fmu_file, unzipdir=str(d)), read_model_description(fmu_file)
 
 
+@pytest.fixture(scope="session")
+def unzipped2(fmu2_file, tmp_path_factory):
+    d = tmp_path_factory.mktemp("unzipped")
+    return extract(fmu2_file, unzipdir=str(d)), read_model_description(fmu2_file)
+
+
 class Log:
     """A logger for fmpy: keeps (status, category, message)."""
 
     def __init__(self):
         self.messages = []
 
-    def __call__(self, env, instance, status, category, message):
+    def __call__(self, *args):
+        # FMI 2.0: (env, instance, status, category, message); FMI 3.0 has no instance
+        status, category, message = args[-3:]
         self.messages.append((status, category.decode(), message.decode()))
 
     def text(self) -> str:
@@ -60,7 +83,50 @@ class Log:
 
 def instance(unzipped, kind, log=None):
     unzipdir, md = unzipped
-    return instantiate_fmu(unzipdir, md, fmi_type=kind, logger=log or Log())
+    fmu = instantiate_fmu(unzipdir, md, fmi_type=kind, logger=log or Log())
+    return Fmi3As2(fmu) if md.fmiVersion.startswith("3") else fmu
+
+
+class Fmi3As2:
+    """fmpy's FMI 3.0 instance behind the FMI 2.0 calls the tests make (the same
+    operations under their 3.0 names)."""
+
+    def __init__(self, fmu):
+        self._fmu = fmu
+        self._start = (None, 0.0)
+
+    def __getattr__(self, name):
+        return getattr(self._fmu, name)
+
+    def setupExperiment(self, tolerance=None, startTime=0.0):
+        self._start = (tolerance, startTime)
+
+    def enterInitializationMode(self):
+        self._fmu.enterInitializationMode(*self._start)
+
+    def enterContinuousTimeMode(self):
+        self._fmu.updateDiscreteStates()  # 3.0 leaves initialisation in Event Mode
+        self._fmu.enterContinuousTimeMode()
+
+    def getReal(self, refs):
+        return self._fmu.getFloat64(refs)
+
+    def setReal(self, refs, values):
+        self._fmu.setFloat64(refs, values)
+
+    def getInteger(self, refs):
+        return self._fmu.getInt64(refs)
+
+    def setInteger(self, refs, values):
+        self._fmu.setInt64(refs, values)
+
+    def getDerivatives(self, dx, n):
+        self._fmu.getContinuousStateDerivatives(dx, n)
+
+
+def binary(md) -> str:
+    folder = fmpy.platform if md.fmiVersion == "2.0" else fmpy.platform_tuple
+    return f"binaries/{folder}/crane3d.so"
 
 
 def vr(md, *names):
@@ -108,15 +174,16 @@ def test_passes_fmpy_validation(fmu_file, heavy_fmu):
     assert validate_fmu(heavy_fmu) == []
     with zipfile.ZipFile(fmu_file) as z:
         names = set(z.namelist())
-    assert "modelDescription.xml" in names
-    assert f"binaries/{fmpy.platform}/crane3d.so" in names
+    assert names == {"modelDescription.xml", binary(read_model_description(fmu_file))}
 
 
 def test_variables_and_defaults(fmu_file, heavy_fmu):
     md = read_model_description(fmu_file)
-    assert md.fmiVersion == "2.0" and md.modelExchange and md.coSimulation
-    assert md.modelExchange.providesDirectionalDerivative
-    assert md.coSimulation.providesDirectionalDerivative
+    assert md.fmiVersion in ("2.0", "3.0") and md.modelExchange and md.coSimulation
+    with zipfile.ZipFile(fmu_file) as z:  # fmpy reads only the 2.0 spelling of the flag
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    flag = "providesDirectionalDerivative" + ("s" if md.fmiVersion == "3.0" else "")
+    assert root.find("ModelExchange").get(flag) == root.find("CoSimulation").get(flag) == "true"
     by = {v.name: v for v in md.modelVariables}
     assert [v.name for v in md.modelVariables if v.causality == "input"] == ["u_x", "u_y"]
     outputs = [v.name for v in md.modelVariables if v.causality == "output"]
@@ -143,8 +210,10 @@ def test_binary_defaults_match_the_model_description(unzipped, heavy_fmu, tmp_pa
     no start values gets the crane the FMU was built for)."""
     for unzipdir, md in (unzipped, (extract(heavy_fmu, str(tmp_path)), None)):
         md = md or read_model_description(unzipdir)
-        fmu = instantiate_fmu(unzipdir, md, fmi_type="CoSimulation")
-        reals = [v for v in md.modelVariables if v.type == "Real" and v.start is not None]
+        fmu = instance((unzipdir, md), "CoSimulation")
+        reals = [
+            v for v in md.modelVariables if v.type in ("Real", "Float64") and v.start is not None
+        ]
         got = fmu.getReal([v.valueReference for v in reals])
         assert got == [float(v.start) for v in reals]
         (friction,) = [v for v in md.modelVariables if v.name == "friction"]
@@ -297,7 +366,7 @@ def test_cosimulation_output_derivatives(unzipped):
 def expect_error(call, log, *words):
     with pytest.raises(FMICallException) as e:
         call()
-    assert e.value.status == 3  # fmi2Error
+    assert e.value.status == 3  # fmi2Error, fmi3Error
     text = log.text()
     for w in words:
         assert w in text, (w, text)
@@ -335,7 +404,7 @@ def test_state_leaving_the_domain_in_do_step(unzipped):
     fmu.exitInitializationMode()
     # a force far beyond the actuators throws the rope towards the horizontal
     fmu.setReal(vr(md, "u_x"), [5e4])
-    text = expect_error(lambda: fmu.doStep(0.0, 1.0), log, "fmi2DoStep", "domain")
+    text = expect_error(lambda: fmu.doStep(0.0, 1.0), log, "DoStep", "domain")
     assert "rope_horizontal" in text or "degenerate_system" in text
     # the instance refuses to go on, and can be reset and used again
     n = len(log.messages)
@@ -357,12 +426,12 @@ def test_model_exchange_state_outside_domain(unzipped):
     fmu = instance(unzipped, "ModelExchange", log)
     _me_at(fmu, md, [0.0] * 8, [0.0, 0.0])
     set_state(fmu, [0, 0, 1.2, 1.2, 0, 0, 0, 0])
-    expect_error(lambda: derivatives(fmu), log, "fmi2GetDerivatives", "rope_horizontal")
+    expect_error(lambda: derivatives(fmu), log, "Derivatives", "rope_horizontal")
     expect_error(lambda: fmu.getReal(vr(md, "beta_x")), log, "beta_x", "rope_horizontal")
     expect_error(
         lambda: fmu.getDirectionalDerivative(vr(md, "der(xdot_M)"), vr(md, "u_x"), [1.0]),
         log,
-        "fmi2GetDirectionalDerivative",
+        "GetDirectionalDerivative",
     )
     set_state(fmu, [0, 0, float("nan"), 0, 0, 0, 0, 0])
     expect_error(lambda: derivatives(fmu), log, "non_finite_state")
@@ -398,7 +467,7 @@ def test_guid_mismatch_is_refused(unzipped):
     md.guid = "{00000000-0000-0000-0000-000000000000}"
     with pytest.raises(Exception, match="[Ii]nstantiate"):
         instantiate_fmu(unzipdir, md, fmi_type="CoSimulation", logger=log)
-    assert "GUID" in log.text()
+    assert "GUID" in log.text() or "instantiationToken" in log.text()
 
 
 # ---- building: the command and its errors ------------------------------------------------------
@@ -451,8 +520,8 @@ def test_build_errors_name_the_missing_piece(tmp_path, monkeypatch, capsys):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_model_description_is_well_formed(fmu_file):
-    with zipfile.ZipFile(fmu_file) as z:
+def test_model_description_is_well_formed(fmu2_file):
+    with zipfile.ZipFile(fmu2_file) as z:
         root = ET.fromstring(z.read("modelDescription.xml"))
     n = len(root.find("ModelVariables"))
     for unknown in root.find("ModelStructure").iter("Unknown"):
@@ -512,6 +581,7 @@ def test_random_call_sequences_never_crash(unzipped):
     import random
 
     unzipdir, md = unzipped
+    fmi3 = md.fmiVersion == "3.0"
     log = Log()
     rng = random.Random(1)
     bad = [math.nan, math.inf, -math.inf, 1e308, -1e308, 5e-324, 0.0, -1.0, 1e6, 1.5]
@@ -527,7 +597,7 @@ def test_random_call_sequences_never_crash(unzipped):
     calls = 0
     for _ in range(60):
         kind = rng.choice(["ModelExchange", "CoSimulation"])
-        fmu = instantiate_fmu(unzipdir, md, fmi_type=kind, logger=log)
+        fmu = instance(unzipped, kind, log)
         for _ in range(40):
             op = rng.randrange(12)
             try:
@@ -559,6 +629,33 @@ def test_random_call_sequences_never_crash(unzipped):
                     x = [rng.choice([*bad, rng.uniform(-1, 1)]) for _ in range(8)]
                     fmu.setContinuousStates((ctypes.c_double * 8)(*x), rng.choice([8, 7, 0]))
                     fmu.getDerivatives((ctypes.c_double * 9)(), rng.choice([8, 9]))
+                elif op == 11 and fmi3:
+                    c = fmu.component
+                    assert raw(fmu, "fmi3GetFloat64", P, N, P, N)(c, None, 3, None, 3) == 3
+                    assert raw(fmu, "fmi3SetFloat64", P, N, P, N)(c, None, 2, None, 2) == 3
+                    assert (
+                        raw(fmu, "fmi3GetFloat64", P, N, P, N)(
+                            c, (ctypes.c_uint * 1)(0), 1, None, 2
+                        )
+                        == 3
+                    )
+                    deriv = raw(fmu, "fmi3GetContinuousStateDerivatives", P, N)
+                    assert deriv(c, None, 8) == 3
+                    assert raw(fmu, "fmi3GetFloat64", P, N, P, N)(None, None, 0, None, 0) == 3
+                    dd = raw(fmu, "fmi3GetDirectionalDerivative", P, N, P, N, P, N, P, N)
+                    assert dd(c, None, 1, None, 1, None, 1, None, 1) == 3
+                    step = raw(
+                        fmu,
+                        "fmi3DoStep",
+                        ctypes.c_double,
+                        ctypes.c_double,
+                        ctypes.c_bool,
+                        P,
+                        P,
+                        P,
+                        P,
+                    )
+                    assert step(c, 0.0, 0.1, True, None, None, None, None) == 3
                 elif op == 11:
                     c = fmu.component
                     assert raw(fmu, "fmi2GetReal", P, N, P)(c, None, 3, None) == 3
@@ -608,7 +705,7 @@ def test_instances_are_independent(unzipped):
     assert alone_a != alone_b
 
 
-def test_plain_c_host(unzipped, tmp_path):
+def test_plain_c_host(unzipped2, tmp_path):
     """The FMU in a C program that loads it as FMI tools do (dlopen, a printf-style
     logger): the exported ABI alone, with no Python and no C++ runtime in the host."""
     from pathlib import Path
@@ -618,7 +715,7 @@ def test_plain_c_host(unzipped, tmp_path):
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
         pytest.skip("no C compiler")
-    unzipdir, md = unzipped
+    unzipdir, md = unzipped2
     host = tmp_path / "host"
     src = Path(__file__).with_name("fmu_c_host.c")
     subprocess.run(
