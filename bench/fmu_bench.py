@@ -1,5 +1,6 @@
 """The FMU export against crane3d.simulate on `transfer`, in one run: agreement of the
-Co-Simulation FMU (through fmpy's simulate_fmu) with crane3d.simulate, and its time.
+Co-Simulation FMU (through fmpy's simulate_fmu) with crane3d.simulate, and its time; the
+FMI 2.0 FMU throughout, the FMI 3.0 one for agreement and the first row's time.
 
     .venv/bin/python bench/fmu_bench.py [--quick] [--json FILE]
 
@@ -96,6 +97,8 @@ def run(quick: bool = False) -> dict:
         fmu = str(build_fmu(work / "crane.fmu"))
         build_s = time.perf_counter() - t0
         problems = validate_fmu(fmu)
+        fmu3 = str(build_fmu(work / "crane-fmi3.fmu", fmi_version="3.0"))
+        problems3 = validate_fmu(fmu3)
 
         def ours(method):
             return crane3d.simulate(
@@ -104,6 +107,7 @@ def run(quick: bool = False) -> dict:
 
         ref_dop, ref_bdf = ours("dop853"), ours("bdf")
         x_fmu = states_at_grid(simulate_cs(fmu, sc), sc.t_grid)
+        x_fmu3 = states_at_grid(simulate_cs(fmu3, sc), sc.t_grid)
 
         md = read_model_description(fmu)
         unzipdir = extract(fmu)
@@ -141,6 +145,7 @@ def run(quick: bool = False) -> dict:
                 "dop853": lambda: ours("dop853"),
                 "bdf": lambda: ours("bdf"),
                 "cold": lambda: simulate_cs(fmu, sc),
+                "cold3": lambda: simulate_cs(fmu3, sc),
                 "unpacked": lambda: simulate_cs(unzipdir, sc),
                 "unpack": lambda: unpack_and_clean(fmu),
                 "warm": warm,
@@ -160,6 +165,10 @@ def run(quick: bool = False) -> dict:
         return {
             "build_s": build_s,
             "validation_problems": len(problems),
+            "validation_problems_fmi3": len(problems3),
+            "max_abs_diff_fmi3_vs_dop853": err(x_fmu3, ref_dop),
+            "simulate_fmu3_cold_s": m["cold3"],
+            "cold3_over_dop853": m["cold3"] / t_dop,
             "max_abs_diff_vs_dop853": err(x_fmu, ref_dop),
             "max_abs_diff_vs_bdf": err(x_fmu, ref_bdf),
             "max_abs_diff_warm_vs_dop853": err(x_warm, ref_dop),

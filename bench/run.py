@@ -130,10 +130,15 @@ def fmu_rows(fmu: dict | None) -> list:
         return []
     rows = []
     for name, v, bound, unit in (
-        ("FMU: problems found by fmpy's validation", fmu["validation_problems"], 0, ""),
+        (
+            "FMU (FMI 2.0 and 3.0): problems found by fmpy's validation",
+            fmu["validation_problems"] + fmu.get("validation_problems_fmi3", 0),
+            0,
+            "",
+        ),
         (
             "FMU `transfer` (Co-Simulation, fmpy) vs `crane3d.simulate`: max \\|Δx\\|",
-            fmu["max_abs_diff_vs_dop853"],
+            max(fmu["max_abs_diff_vs_dop853"], fmu.get("max_abs_diff_fmi3_vs_dop853", 0.0)),
             1e-6,
             "",
         ),
