@@ -712,6 +712,33 @@ def cmd_transfer(args) -> int:
     return 0
 
 
+def cmd_fmu(args) -> int:
+    from .fmu import FMUBuildError, build_fmu, fmi2_platform, fmi3_platform
+
+    params = _parse_set(args.set)
+    _make_crane({**_core.Params().to_dict(), **params})
+    out = args.out
+    if not out.strip() or not out.lower().endswith(".fmu"):
+        raise UsageError(f"--out must be a file name ending in .fmu, got {out!r}")
+    t0 = time.perf_counter()
+    try:
+        path = build_fmu(out, fmi_version=args.fmi_version, **params)
+    except ValueError as e:  # the path (the parameters were checked above)
+        raise UsageError(f"--out: {_oneline(e)}") from None
+    except FMUBuildError as e:
+        # the reason, and the compiler's first error line rather than all of its output
+        lines = str(e).splitlines()
+        first_error = next((ln for ln in lines[1:] if "error" in ln), "")
+        raise RunError(" ".join(x for x in (lines[0], first_error.strip()) if x)) from None
+    changed = ", ".join(f"{k}={v}" for k, v in params.items()) or "lab crane defaults"
+    platform = fmi3_platform if args.fmi_version == "3.0" else fmi2_platform
+    print(
+        f"crane3d fmu: wrote {path} (FMI {args.fmi_version}, Model Exchange and Co-Simulation, "
+        f"{platform()[0]}; {changed}) in {time.perf_counter() - t0:.1f} s"
+    )
+    return 0
+
+
 # ---- the parser ---------------------------------------------------------------------------
 class _Parser(argparse.ArgumentParser):
     """argparse's errors as one line (`crane3d: error: ...`), raised as UsageError so
@@ -934,6 +961,34 @@ def build_parser() -> argparse.ArgumentParser:
     idp.add_argument("--no-plot", action="store_true", help="do not write the PNG plot")
     idp.add_argument("--quiet", action="store_true", help="no progress lines")
     idp.set_defaults(func=cmd_identify)
+
+    fm = sub.add_parser(
+        "fmu",
+        help="export the crane as an FMI 2.0 or 3.0 FMU (Model Exchange and Co-Simulation)",
+        description=(
+            "Build an FMI 2.0 (or 3.0) FMU of the crane for Simulink, Modelica tools, fmpy "
+            "and other "
+            "FMI hosts: inputs u_x, u_y; outputs x_M, y_M, beta_x, beta_y; the 8 states; "
+            "every crane parameter under its own name, with the defaults given by --set. "
+            "The library is compiled from the C++ core with the system C++ compiler ($CXX "
+            "or c++) and needs Eigen 3 and the FMI headers of the fmpy package "
+            "(pip install 'crane3d[fmu]'). See docs/fmu.md."
+        ),
+    )
+    fm.add_argument(
+        "--set",
+        action="append",
+        metavar="NAME=VALUE",
+        help="the FMU's default for a crane parameter, e.g. --set m_load=2 (repeatable)",
+    )
+    fm.add_argument("--out", default="crane3d.fmu", help="the FMU file (default crane3d.fmu)")
+    fm.add_argument(
+        "--fmi-version",
+        choices=["2.0", "3.0"],
+        default="2.0",
+        help="FMI version (default 2.0, which every FMI tool imports)",
+    )
+    fm.set_defaults(func=cmd_fmu)
     return p
 
 
@@ -953,7 +1008,8 @@ def main(argv=None) -> int:
         return e.code if isinstance(e.code, int) else 0
     if not getattr(args, "func", None):
         return _fail(
-            "a command is required: simulate, transfer or identify (see 'crane3d --help')", 2
+            "a command is required: simulate, transfer, identify or fmu (see 'crane3d --help')",
+            2,
         )
     try:
         return args.func(args)
