@@ -44,6 +44,8 @@ rm -rf build/venv-fresh
 "${PYTHON:-python3}" -m venv build/venv-fresh
 build/venv-fresh/bin/pip install -q --disable-pip-version-check . >/dev/null
 (cd build && venv-fresh/bin/python ../tests/python/readme_examples.py)
+# the FMU sources and the core's headers travel in the wheel (crane3d fmu compiles them)
+build/venv-fresh/bin/python -c "import crane3d.fmu as f; f.crane3d_include_dir(); assert f.source_file('2.0').is_file() and f.source_file('3.0').is_file()"
 
 echo "== formatting (clang-format, ruff)"
 files=$(git ls-files '*.hpp' '*.cpp')

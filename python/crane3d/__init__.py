@@ -45,6 +45,7 @@ from .integrate import (
     solver_options,
     transfer_scenario,
 )
+from .names import INPUT_NAMES, SENSOR_NAMES, STATE_NAMES
 from .scipy_interface import ivp_functions, piecewise_constant
 from .transfer import (
     TransferComparison,
@@ -58,6 +59,9 @@ from .transfer import (
 
 __all__ = [
     "__version__",
+    "STATE_NAMES",
+    "INPUT_NAMES",
+    "SENSOR_NAMES",
     "Crane",
     "FrozenParams",
     "Params",

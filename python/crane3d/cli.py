@@ -22,6 +22,7 @@ import numpy as np
 
 from . import _core
 from .errors import DomainError, ParameterError, SolverError
+from .names import INPUT_NAMES, STATE_NAMES
 
 # Bounds that keep a mistyped number from exhausting memory or running for hours; far
 # beyond anything the lab crane needs.
@@ -386,19 +387,7 @@ class _Outputs:
         self._made = []
 
 
-TRAJECTORY_COLUMNS = [
-    "t",
-    "x_M",
-    "y_M",
-    "alpha_x",
-    "alpha_y",
-    "xdot_M",
-    "ydot_M",
-    "alphadot_x",
-    "alphadot_y",
-    "u_x",
-    "u_y",
-]
+TRAJECTORY_COLUMNS = ["t", *STATE_NAMES, *INPUT_NAMES]
 
 
 def _write_trajectory(path: Path, r, fmt: str):

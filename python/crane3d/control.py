@@ -29,6 +29,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from ._core import Crane, sensor_from_state, sensor_jacobian
+from .names import INPUT_NAMES, SENSOR_NAMES, STATE_NAMES
 
 __all__ = [
     "STATE_NAMES",
@@ -39,20 +40,9 @@ __all__ = [
     "nonlinear_system",
 ]
 
-STATE_NAMES = (
-    "x_M",
-    "y_M",
-    "alpha_x",
-    "alpha_y",
-    "xdot_M",
-    "ydot_M",
-    "alphadot_x",
-    "alphadot_y",
-)
-INPUT_NAMES = ("u_x", "u_y")
 # beta_x, beta_y: the encoder angles of eq. (4); every state is an output too
 OUTPUT_NAMES = STATE_NAMES + ("beta_x", "beta_y")
-DEFAULT_OUTPUTS = ("x_M", "y_M", "beta_x", "beta_y")
+DEFAULT_OUTPUTS = SENSOR_NAMES
 
 
 class CoulombSlopeWarning(UserWarning):

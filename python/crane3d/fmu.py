@@ -37,20 +37,11 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from . import _core
+from .names import STATE_NAMES
 
 __all__ = ["FMUBuildError", "build_fmu", "model_description", "STATE_NAMES", "FMI_VERSIONS"]
 
 MODEL_IDENTIFIER = "crane3d"
-STATE_NAMES = (
-    "x_M",
-    "y_M",
-    "alpha_x",
-    "alpha_y",
-    "xdot_M",
-    "ydot_M",
-    "alphadot_x",
-    "alphadot_y",
-)
 _STATE_UNITS = ("m", "m", "rad", "rad", "m/s", "m/s", "rad/s", "rad/s")
 _DER_UNITS = ("m/s", "m/s", "rad/s", "rad/s", "m/s2", "m/s2", "rad/s2", "rad/s2")
 _STATE_DOCS = (

@@ -28,6 +28,7 @@ from . import _core
 from ._core import Crane
 from .errors import DomainError, SolverError
 from .integrate import solver_options
+from .names import SENSOR_NAMES
 
 __all__ = [
     "OUTPUTS",
@@ -274,7 +275,7 @@ def simulate_measurements(
     t,
     u,
     x0=None,
-    outputs=("x_M", "y_M", "beta_x", "beta_y"),
+    outputs=SENSOR_NAMES,
     noise=None,
     seed=None,
     method: str = "dop853",
