@@ -3,7 +3,7 @@
 // transfer_scenario, and the sampled-measurement least squares
 // (include/crane3d/measurements.hpp) behind crane3d.identify.
 #include "common.hpp"
-#include "crane3d/measurements.hpp"
+#include "crane3d/measurements.hpp"  // needs SUNDIALS, as integrate.hpp does
 
 namespace bind {
 
@@ -125,9 +125,6 @@ g = (x - r_k)^T Q (x - r_k) + u^T R u, phi = (x - r_f)^T Qf (x - r_f). x_ref: on
         const auto which = param_sensitivities ? erk::StepSensitivity::all
                            : sensitivities     ? erk::StepSensitivity::state_control
                                                : erk::StepSensitivity::none;
-        if (which != erk::StepSensitivity::none && !isExplicit(o.method))
-          throw py::value_error("step sensitivities need method 'dop853' or 'dopri5', not '" +
-                                method + "'");
         const Rows xr = rows(x, kNx, "x"), ur = rows(u, kNu, "u");
         matchRows(xr, ur, "x", "u");
         const bool single = xr.single, u_single = ur.single;
@@ -186,8 +183,8 @@ x (8,) with u (2,), or a batch x (N, 8) with u (N, 2) or (2,) (rows on several t
 the GIL released). Returns x+, or with sensitivities=True the tuple (x+, dx+/dx, dx+/du)
 ((8, 8) and (8, 2), with a leading N for a batch), and with param_sensitivities=True also
 dx+/dp (columns Crane.param_names). The sensitivities are the forward mode of the
-explicit Runge-Kutta method (exact for the computed x+), so they need method 'dop853' or
-'dopri5'; 'bdf' and 'adams' give x+ only.)doc");
+explicit Runge-Kutta method (exact for the computed x+) or, with 'bdf' and 'adams',
+CVODES forward sensitivities under the same error control as x+ (to the tolerance).)doc");
   // Sampled measurements (crane3d.identify); the Python side checks shapes and names.
   auto measurements = [](const Eigen::VectorXd& tm, const RowMatrixXd& y,
                          const std::vector<std::string>& names, const Eigen::VectorXd& w) {

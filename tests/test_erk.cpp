@@ -436,15 +436,28 @@ TEST_CASE("step: x+ and its sensitivities against central differences", "[erk]")
     CHECK(relErr(ra.dx_dx, fdxa) < 1e-5);
   }
   SolverOptions bdf;
-  CHECK_THROWS_WITH(crane3d::step(model, x, u, dt, bdf, crane3d::erk::StepSensitivity::all),
-                    Catch::Contains("dop853"));
-  // BDF gives x+ (no sensitivities); at tight tolerances it agrees with DOP853
+  // BDF: x+ and its CVODES forward sensitivities, an independent algorithm; at tight
+  // tolerances they agree with DOP853's forward mode
   SolverOptions tight = bdf, tight853 = bdf;
   tight.rtol = tight853.rtol = 1e-12;
   tight.atol = tight853.atol = 1e-14;
   tight853.method = crane3d::Method::dop853;
-  CHECK(relErr(crane3d::step(model, x, u, dt, tight).x,
-               crane3d::step(model, x, u, dt, tight853).x) < 1e-9);
+  const auto all = crane3d::erk::StepSensitivity::all;
+  const crane3d::erk::StepResult rb = crane3d::step(model, x, u, dt, tight, all);
+  const crane3d::erk::StepResult r8 = crane3d::step(model, x, u, dt, tight853, all);
+  INFO("BDF vs DOP853: x+ " << relErr(rb.x, r8.x) << ", dx+/dx " << relErr(rb.dx_dx, r8.dx_dx)
+                            << ", dx+/du " << relErr(rb.dx_du, r8.dx_du) << ", dx+/dp "
+                            << relErr(rb.dx_dp, r8.dx_dp));
+  CHECK(relErr(rb.x, r8.x) < 1e-9);
+  CHECK(relErr(rb.dx_dx, r8.dx_dx) < 1e-7);
+  CHECK(relErr(rb.dx_du, r8.dx_du) < 1e-7);
+  CHECK(relErr(rb.dx_dp, r8.dx_dp) < 1e-7);
+  CHECK(rb.dx_du.norm() > 0);
+  CHECK(rb.dx_dp.col(crane3d::kMLoad).norm() > 0);
+  // without sensitivities the same x+, with state_control no dx+/dp
+  CHECK((crane3d::step(model, x, u, dt, tight).x - rb.x).norm() <= 1e-9 * rb.x.norm());
+  CHECK(crane3d::step(model, x, u, dt, bdf, crane3d::erk::StepSensitivity::state_control)
+            .dx_dp.norm() == 0.0);
   CHECK_THROWS_WITH(crane3d::step(model, x, u, -1.0, bdf), Catch::Contains("dt"));
   Vec8 bad = x;
   bad[3] = 2.0;

@@ -239,6 +239,44 @@ TEST_CASE("The adjoint gradient equals J_r^T r and central differences of J", "[
   }
 }
 
+TEST_CASE("CVODES forward sensitivities give the residuals and Jacobian of the explicit scheme",
+          "[measurements]") {
+  // two independent algorithms (BDF with its sensitivity equations, DOP853's forward mode)
+  // on the same problem at tight tolerances
+  crane3d::Scenario sc = crane3d::transferScenario(20, 1.0);
+  Vec8 x0 = Vec8::Zero();
+  x0[2] = 0.04;
+  const Eigen::VectorXd tm = offGridTimes(1.0);
+  RowMatrixXd y = referenceData(sc, sc.params, Vec8::Zero(), tm);
+  y.array() += 0.001;
+  const Measurements meas(tm, y, kAll, Eigen::VectorXd::LinSpaced(6, 1.0, 6.0));
+  crane3d::JacobianColumns cols;
+  cols.params = {crane3d::kMLoad, crane3d::kRopeLength, crane3d::kCx, crane3d::kFcy};
+  for (auto m : {crane3d::Method::bdf, crane3d::Method::adams}) {
+    SolverOptions ob, o8;
+    ob.method = m;
+    o8.method = crane3d::Method::dop853;
+    ob.rtol = o8.rtol = 1e-11;
+    ob.atol = o8.atol = 1e-13;
+    const CraneModel model(sc.params);
+    const crane3d::ResidualResult rb =
+        crane3d::measurementResiduals(model, x0, sc.t_grid, sc.U, meas, ob, true, cols);
+    const crane3d::ResidualResult r8 =
+        crane3d::measurementResiduals(model, x0, sc.t_grid, sc.U, meas, o8, true, cols);
+    INFO(crane3d::methodName(m) << ": r " << relErr(rb.r, r8.r) << ", dr/dx0 "
+                                << relErr(rb.dr_dx0, r8.dr_dx0) << ", dr/dp "
+                                << relErr(rb.dr_dp, r8.dr_dp));
+    CHECK(relErr(rb.r, r8.r) < 1e-7);
+    CHECK(relErr(rb.dr_dx0, r8.dr_dx0) < 1e-6);
+    CHECK(relErr(rb.dr_dp, r8.dr_dp) < 1e-6);
+    CHECK(rb.dr_dp.cols() == 4);
+    CHECK(rb.stats.steps > 0);
+    // the gradient by the adjoint is the explicit methods' only
+    CHECK_THROWS_WITH(crane3d::measurementCostGradient(model, x0, sc.t_grid, sc.U, meas, ob),
+                      Catch::Matchers::Contains("dop853 or dopri5"));
+  }
+}
+
 TEST_CASE("Measurement times on the grid, between grid points and at its ends", "[measurements]") {
   crane3d::Scenario sc = crane3d::transferScenario(20, 1.0);
   // samples at every grid point give the trajectory of simulate (same grid, same steps)
@@ -284,9 +322,6 @@ TEST_CASE("Bad measurement input is a named std::invalid_argument", "[measuremen
                     Contains("outside the controls' grid"));
   SolverOptions bdf;
   bdf.method = crane3d::Method::bdf;
-  CHECK_THROWS_WITH(crane3d::measurementResiduals(model, Vec8::Zero(), sc.t_grid, sc.U,
-                                                  Measurements(t, y, two), bdf),
-                    Contains("dop853 or dopri5"));
   CHECK_THROWS_WITH(crane3d::measurementCostGradient(model, Vec8::Zero(), sc.t_grid, sc.U,
                                                      Measurements(t, y, two), bdf),
                     Contains("dop853 or dopri5"));
@@ -298,4 +333,25 @@ TEST_CASE("Bad measurement input is a named std::invalid_argument", "[measuremen
   CHECK_THROWS_AS(
       crane3d::measurementResiduals(model, Vec8::Zero(), sc.t_grid, U, Measurements(t, y, two), o),
       crane3d::SolverError);
+}
+
+TEST_CASE("CVODES sensitivities free everything, also when the run fails",
+          "[measurements][memcheck]") {
+  // valgrind runs the [memcheck] cases in CI: the sensitivity vectors and CVODES' own
+  // sensitivity memory on the normal path and on the exception path
+  crane3d::Scenario sc = crane3d::transferScenario(4, 0.2);
+  const CraneModel model(sc.params);
+  SolverOptions o;
+  o.method = crane3d::Method::bdf;
+  const crane3d::erk::StepResult r = crane3d::step(model, Vec8::Zero(), Vec2(5.0, 1.0), 0.05, o,
+                                                   crane3d::erk::StepSensitivity::all);
+  CHECK(r.dx_du.norm() > 0);
+  const Eigen::VectorXd tm = Eigen::VectorXd::LinSpaced(5, 0.0, 0.2);
+  const Measurements meas(tm, RowMatrixXd::Zero(5, 2), {Output::x_M, Output::beta_x});
+  CHECK(crane3d::measurementResiduals(model, Vec8::Zero(), sc.t_grid, sc.U, meas, o).dr_dp.cols() ==
+        crane3d::kNp);
+  RowMatrixX2 U = sc.U;
+  U.setConstant(1e5);
+  CHECK_THROWS_AS(crane3d::measurementResiduals(model, Vec8::Zero(), sc.t_grid, U, meas, o),
+                  crane3d::SolverError);
 }

@@ -17,6 +17,7 @@
 #pragma once
 
 #include "crane3d/integration/cvodes_integrator.hpp"
+#include "crane3d/integration/cvodes_sensitivity.hpp"
 #include "crane3d/integration/erk.hpp"
 #include "crane3d/integration/types.hpp"
 
@@ -111,9 +112,8 @@ inline CostGradient costGradient(const CraneModel& model, const State& x0,
 
 // x+ = Phi(x, u, dt) with u held over dt, and on request dx+/dx, dx+/du (and dx+/dp):
 // the discrete-time model of MPC and state estimators. The sensitivities are the forward
-// mode of the explicit methods (exact for the computed x+); with bdf or adams only x+ is
-// available (CVODES forward sensitivities are not wired up), so asking for sensitivities
-// there is a std::invalid_argument.
+// mode of the explicit methods (exact for the computed x+) or, with bdf and adams, CVODES
+// forward sensitivities under the same error control as x+ (to the tolerance).
 inline erk::StepResult step(const CraneModel& model, const State& x, const Control& u, double dt,
                             const SolverOptions& opts = SolverOptions(),
                             erk::StepSensitivity which = erk::StepSensitivity::none) {
@@ -135,17 +135,8 @@ inline erk::StepResult step(const CraneModel& model, const State& x, const Contr
       return checked(erk::step<erk::Dop853Tableau>(model, x, u, dt, opts, which));
     case Method::dopri5:
       return checked(erk::step<erk::Dopri5Tableau>(model, x, u, dt, opts, which));
-    default: {
-      if (which != erk::StepSensitivity::none)
-        throw std::invalid_argument(
-            std::string("step sensitivities need method dop853 or dopri5, not ") +
-            methodName(opts.method));
-      const Trajectory tr = cvodes::simulate(model, x, t, U, opts, Eigen::VectorXd());
-      erk::StepResult r;
-      r.x = tr.x.row(1).transpose();
-      r.stats = tr.stats;
-      return checked(r);
-    }
+    default:
+      return checked(cvodes::step(model, x, u, dt, opts, which));
   }
 }
 

@@ -434,8 +434,8 @@ class Crane:
         the GIL released). Returns x+, or with sensitivities=True the tuple (x+, dx+/dx, dx+/du)
         ((8, 8) and (8, 2), with a leading N for a batch), and with param_sensitivities=True also
         dx+/dp (columns Crane.param_names). The sensitivities are the forward mode of the
-        explicit Runge-Kutta method (exact for the computed x+), so they need method 'dop853' or
-        'dopri5'; 'bdf' and 'adams' give x+ only.
+        explicit Runge-Kutta method (exact for the computed x+) or, with 'bdf' and 'adams',
+        CVODES forward sensitivities under the same error control as x+ (to the tolerance).
         """
     def with_params(self, **kwargs) -> Crane:
         """

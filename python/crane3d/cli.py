@@ -588,7 +588,8 @@ def cmd_identify(args) -> int:
 
         try:
             res = identify(
-                crane, data, fit=fit, fit_x0=fit_x0, noise=noise or None, rtol=rtol, atol=atol,
+                crane, data, fit=fit, fit_x0=fit_x0, noise=noise or None, method=args.method,
+                rtol=rtol, atol=atol,
                 max_iterations=max_iterations, progress=progress,
             )  # fmt: skip
         except (IdentificationError, MeasurementError, DomainError, SolverError) as e:
@@ -939,7 +940,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="noise standard deviations for the weights, e.g. pos=0.5e-3,angle=0.1deg "
         "(default: estimated from the data)",
     )
-    idp.add_argument("--method", choices=["dop853", "dopri5"], default="dop853", help="integrator")
+    idp.add_argument(
+        "--method",
+        choices=METHODS,
+        default="dop853",
+        help="integrator (default dop853; bdf, adams: CVODES forward sensitivities)",
+    )
     idp.add_argument("--rtol", type=_float_arg, default=1e-8, help="relative tolerance")
     idp.add_argument("--atol", type=_float_arg, default=1e-10, help="absolute tolerance")
     idp.add_argument(

@@ -8,6 +8,11 @@ least squares on residuals taken at the sample times. The residuals, their Jacob
 dr/dp, dr/dx0 (forward sensitivities of the explicit Runge-Kutta scheme) and the states
 come from the C++ core (include/crane3d/measurements.hpp) in one call per evaluation.
 
+``method``: 'dop853' (the default, the fastest here) or 'dopri5' differentiate the
+explicit scheme (exact for the computed residuals); 'bdf' or 'adams' integrate CVODES'
+forward sensitivity equations (derivatives to the tolerance; the choice for stiff
+friction).
+
 The solver is SciPy's ``least_squares`` (trust-region reflective) with that analytic
 Jacobian: a well-kept, bounded Gauss-Newton/Levenberg-Marquardt-type method. Its Python
 overhead per iteration is microseconds against the milliseconds of one integration with
@@ -261,13 +266,7 @@ def _noise_std(noise, outputs) -> dict:
 
 
 def _options(method, rtol, atol):
-    o = solver_options(method, rtol, atol)
-    if o.method not in ("dop853", "dopri5"):
-        raise ValueError(
-            f"method '{method}': identification needs the forward sensitivities of an explicit "
-            "method, 'dop853' or 'dopri5'"
-        )
-    return o
+    return solver_options(method, rtol, atol)
 
 
 def simulate_measurements(

@@ -118,6 +118,17 @@ def test_subsets_of_outputs(truth, run10, outputs, fit):
         assert res.estimates[n] == pytest.approx(TRUTH[n], rel=1e-6), n
 
 
+@pytest.mark.parametrize("method", ["bdf", "dopri5"])
+def test_other_integrators_recover_the_parameters(truth, method):
+    # BDF differentiates by CVODES' forward sensitivity equations, DOPRI5 by its own
+    # forward mode: both find the truth on data from BDF at rtol 1e-12
+    t, u = excitation(T=4.0, dt=0.01)
+    data = bdf_log(truth, t, u)
+    res = identify(crane3d.Crane(), data, fit=FIT, method=method, rtol=1e-10, atol=1e-12)
+    for n, v in TRUTH.items():
+        assert res.estimates[n] == pytest.approx(v, rel=1e-5), (method, n)
+
+
 def test_initial_state_is_fitted_on_request(truth, run10):
     t, u = run10
     x0 = np.array([0.01, -0.02, 0.03, -0.01, 0.0, 0.0, 0.05, 0.0])
@@ -203,8 +214,8 @@ def test_bad_arguments(truth, run10):
         identify(truth, data, fit=("m_lode",))
     with pytest.raises(ValueError, match="twice"):
         identify(truth, data, fit=("c_x", "c_x"))
-    with pytest.raises(ValueError, match="dop853"):
-        identify(truth, data, fit=("c_x",), method="bdf")
+    with pytest.raises(ValueError, match="method"):
+        identify(truth, data, fit=("c_x",), method="rk4")
     with pytest.raises(ValueError, match="noise for x_M is 0"):
         identify(truth, data, fit=("c_x",), noise={"x_M": 0.0})
     with pytest.raises(ValueError, match="must stay > 0"):

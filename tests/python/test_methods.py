@@ -185,8 +185,12 @@ def test_step_batch_equals_rows_and_handles_errors():
         crane.step(X0, U0, 0.0)
     with pytest.raises(ValueError, match="u has 3 rows"):
         crane.step(X, np.zeros((3, 2)), 0.05)
-    with pytest.raises(ValueError, match="dop853"):
-        crane.step(X0, U0, 0.05, sensitivities=True, method="bdf")
+    # BDF's CVODES forward sensitivities against DOP853's forward mode, tight tolerances
+    tight = {"rtol": 1e-12, "atol": 1e-14}
+    got = crane.step(X0, U0, 0.05, param_sensitivities=True, method="bdf", **tight)
+    ref = crane.step(X0, U0, 0.05, param_sensitivities=True, **tight)
+    for g, r in zip(got, ref):
+        np.testing.assert_allclose(g, r, rtol=0, atol=1e-7 * np.abs(r).max())
     np.testing.assert_allclose(
         crane.step(X0, U0, 0.05, method="bdf", rtol=1e-12, atol=1e-14),
         crane.step(X0, U0, 0.05, rtol=1e-12, atol=1e-14),

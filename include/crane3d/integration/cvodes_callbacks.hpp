@@ -21,6 +21,10 @@ struct IntervalContext {
   CraneData data;
   State last_x = State::Constant(std::numeric_limits<double>::quiet_NaN());
   bool diff_valid = false;
+  bool params_valid = false;
+  // forward sensitivities (sensRhs): columns [x0 (sens_x0c) | u (sens_uc) | p (sens_np)]
+  int sens_x0c = 0, sens_uc = 0, sens_np = 0;
+  const int* sens_params = nullptr;
   DomainStatus domain_failure;
   double domain_failure_t = 0.0;
   std::exception_ptr exception;
@@ -45,6 +49,7 @@ struct IntervalContext {
       }
       last_x = x;
       diff_valid = false;
+      params_valid = false;
     }
     if (diff && !diff_valid) {
       model->calcDiff(data, x, u);
@@ -91,6 +96,32 @@ inline int quad(double t, N_Vector y, N_Vector q, void* ud) {
   return guarded(c, [&] {
     const State x = view<kNx>(y);
     N_VGetArrayPointer(q)[0] = c.cost->running(t, c.k, x, c.u, nullptr, nullptr);
+    return 0;
+  });
+}
+
+// Forward sensitivities s_i' = F_x s_i + F_theta_i for the columns theta of the context:
+// the initial state (no forcing), the controls (F_u e_j) and the parameters (dF/dp_c).
+inline int sensRhs(int Ns, double t, N_Vector y, N_Vector, N_Vector* yS, N_Vector* ySdot, void* ud,
+                   N_Vector, N_Vector) {
+  auto& c = *static_cast<IntervalContext*>(ud);
+  return guarded(c, [&] {
+    const State x = view<kNx>(y);
+    if (const int st = c.evaluate(t, x, true)) return st;
+    if (c.sens_np > 0 && !c.params_valid) {
+      c.model->calcDiffParams(c.data, x, c.u);
+      c.params_valid = true;
+    }
+    for (int i = 0; i < Ns; ++i) {
+      auto out = view<kNx>(ySdot[i]);
+      out.noalias() = c.data.df_dx * view<kNx>(yS[i]);
+      const int j = i - c.sens_x0c;
+      if (j >= 0 && j < c.sens_uc) {
+        out += c.data.df_du.col(j);
+      } else if (j >= c.sens_uc) {
+        out += c.data.df_dp.col(c.sens_params[j - c.sens_uc]);
+      }
+    }
     return 0;
   });
 }
