@@ -23,6 +23,7 @@
 
 #include "crane3d/cost.hpp"
 #include "crane3d/cvodes.hpp"
+#include "crane3d/measurements.hpp"
 #include "crane3d/model.hpp"
 #include "crane3d/sensors.hpp"
 
@@ -397,9 +398,39 @@ void fuzzIntegration(Input& in) {
   const crane3d::QuadraticCost cost(
       q.asDiagonal().toDenseMatrix(), 1e-3 * Eigen::Matrix2d::Identity(),
       100.0 * Eigen::Matrix<double, crane3d::kNx, crane3d::kNx>::Identity(), ref);
-  const int which = in.byte() % 4;
+  const int which = in.byte() % 6;
   try {
-    if (which == 3) {
+    if (which >= 4) {
+      // sampled measurements at the dense-output times (often unsorted, repeated or
+      // outside the grid on purpose), some outputs, data with adversarial entries
+      std::vector<crane3d::Output> outs;
+      const int mask = 1 + in.byte() % 63;
+      for (int j = 0; j < crane3d::kNumOutputs; ++j)
+        if (mask & (1 << j)) outs.push_back(static_cast<crane3d::Output>(j));
+      const auto m = static_cast<Eigen::Index>(outs.size());
+      crane3d::RowMatrixXd y(t_eval.size(), m);
+      for (Eigen::Index i = 0; i < y.size(); ++i)
+        y.data()[i] = in.byte() % 16 == 0 ? in.adversarial() : in.unit() - 0.5;
+      Eigen::VectorXd w = Eigen::VectorXd::Ones(m);
+      if (m > 0 && in.byte() % 8 == 0) w[in.byte() % m] = in.adversarial();
+      const crane3d::Measurements meas(t_eval, y, outs, w);
+      if (which == 4) {
+        crane3d::JacobianColumns cols;
+        cols.x0 = in.byte() & 1;
+        if (in.byte() & 1) cols.params = {in.byte() % crane3d::kNp};
+        const crane3d::ResidualResult r =
+            crane3d::measurementResiduals(model, x0, t, U, meas, o, in.byte() & 1, cols);
+        requireFinite(r.r, "measurementResiduals (r)");
+        requireFinite(r.dr_dx0, "measurementResiduals (dr_dx0)");
+        requireFinite(r.dr_dp, "measurementResiduals (dr_dp)");
+      } else {
+        const crane3d::CostGradient r =
+            crane3d::measurementCostGradient(model, x0, t, U, meas, o);
+        requireFinite(r.J, "measurementCostGradient (J)");
+        requireFinite(r.dJ_dU, "measurementCostGradient (dJ_dU)");
+        requireFinite(r.dJ_dp, "measurementCostGradient (dJ_dp)");
+      }
+    } else if (which == 3) {
       // the discrete step over the first interval, with every sensitivity on request
       const auto sens = static_cast<crane3d::erk::StepSensitivity>(in.byte() % 3);
       const crane3d::erk::StepResult r =
