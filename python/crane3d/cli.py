@@ -462,7 +462,7 @@ def _simulate_measurements(args, prob, samples: int, out) -> tuple:
         k = np.clip(np.searchsorted(t_grid, t, side="right") - 1, 0, len(prob["U"]) - 1)
         u = prob["U"][k]
     seed = None if args.seed is None else _integer("--seed", args.seed, 0, 2**63 - 1)
-    method = prob["method"] if prob["method"] in ("dop853", "dopri5") else "dop853"
+    method = prob["method"]
     try:
         data = simulate_measurements(
             prob["crane"], t, u, x0=prob["x0"], noise=noise, seed=seed, method=method,
@@ -526,7 +526,7 @@ def cmd_simulate(args) -> int:
     sway = np.degrees(np.max(np.abs(r.x_eval[:, 2:4])))
     print(
         f"crane3d simulate: {len(r.U)} intervals over {t_grid[-1] - t_grid[0]:g} s, "
-        f"{r.stats.get('method', prob['method'])}, rtol {prob['rtol']:g}"
+        f"{prob['method']}, rtol {prob['rtol']:g}"
     )
     if args.format == "measurements":
         print(
