@@ -64,7 +64,7 @@ SolverStats sensitivityPass(const CraneModel& model, const State& x0,
       s.create(t_grid[0], y.get(), nullptr, 0, U.row(0).transpose());
   void* mem = p->mem.get();
   SensMatrix S = SensMatrix::Zero(kNx, Ns);
-  S.leftCols(x0c).setIdentity();
+  if (Ns > 0) S.leftCols(x0c).setIdentity();
   VectorArray yS;
   if (Ns > 0) {
     yS = VectorArray(N_VCloneVectorArray(Ns, y.get()), Ns);
