@@ -40,6 +40,26 @@ def test_measurements_come_from_the_simulated_motion(comparison):
     assert np.hypot(*(opt.run.x[-1, :2] - [1.0, 0.5])) == pytest.approx(opt.final_error)
 
 
+def test_a_plan_measured_on_another_crane(comparison):
+    opt = comparison.results["optimal (L-BFGS-B)"]
+    # on its own crane: the plan's own figures, since it is the same simulation
+    same = crane3d.measure_transfer(crane3d.Crane(), opt)
+    assert same.final_error == pytest.approx(opt.final_error, rel=1e-9, abs=1e-12)
+    assert same.residual_sway == pytest.approx(opt.residual_sway, rel=1e-9, abs=1e-12)
+    assert np.array_equal(same.U, opt.U) and np.array_equal(same.target, opt.target)
+    # a heavier payload swings the pendulum at the same frequency (sqrt(g/l)) but loads the
+    # carts differently: the plan no longer stops it, and the run shows the model's motion
+    other = crane3d.Crane(m_load=2.0)
+    heavy = crane3d.measure_transfer(other, opt)
+    assert heavy.residual_sway > 100 * opt.residual_sway
+    ref = crane3d.simulate(other, np.zeros(8), opt.t_grid, opt.U)
+    assert heavy.final_error == pytest.approx(np.hypot(*(ref.x[-1, :2] - [1.0, 0.5])), rel=1e-6)
+    longer = crane3d.measure_transfer(other, opt, settle=2.0)
+    assert longer.settle.t[-1] == pytest.approx(opt.t_grid[-1] + 2.0)
+    with pytest.raises(TypeError, match="TransferResult"):
+        crane3d.measure_transfer(other, opt.U)
+
+
 def test_actuator_signals_are_bounded():
     crane = crane3d.Crane(actuator=True)
     opt = crane3d.optimize_transfer(crane, target=(0.6, 0.3), T=5.0, N=50, u_max=0.8)
