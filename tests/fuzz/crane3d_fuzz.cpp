@@ -424,8 +424,7 @@ void fuzzIntegration(Input& in) {
         requireFinite(r.dr_dx0, "measurementResiduals (dr_dx0)");
         requireFinite(r.dr_dp, "measurementResiduals (dr_dp)");
       } else {
-        const crane3d::CostGradient r =
-            crane3d::measurementCostGradient(model, x0, t, U, meas, o);
+        const crane3d::CostGradient r = crane3d::measurementCostGradient(model, x0, t, U, meas, o);
         requireFinite(r.J, "measurementCostGradient (J)");
         requireFinite(r.dJ_dU, "measurementCostGradient (dJ_dU)");
         requireFinite(r.dJ_dp, "measurementCostGradient (dJ_dp)");
