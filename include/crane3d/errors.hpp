@@ -128,21 +128,26 @@ class DomainError : public std::domain_error {
   DomainStatus status_;
 };
 
+namespace detail {
+// A double in an error message, to the last bit (the value can be pasted back).
+inline std::string exactNumber(double v) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.17g", v);
+  return buf;
+}
+}  // namespace detail
+
 class ParameterError : public std::invalid_argument {
  public:
   ParameterError(const std::string& field, double value, const std::string& requirement)
-      : std::invalid_argument("parameter '" + field + "' = " + format(value) + " " + requirement),
+      : std::invalid_argument("parameter '" + field + "' = " + detail::exactNumber(value) + " " +
+                              requirement),
         field_(field),
         value_(value) {}
   const std::string& field() const noexcept { return field_; }
   double value() const noexcept { return value_; }
 
  private:
-  static std::string format(double v) {
-    char buf[40];
-    std::snprintf(buf, sizeof buf, "%.17g", v);
-    return buf;
-  }
   std::string field_;
   double value_;
 };

@@ -43,7 +43,7 @@ struct VectorArray {
   }
 };
 
-using SensMatrix = Eigen::Matrix<double, kNx, Eigen::Dynamic, 0, kNx, kNx + kNu + kNp>;
+using SensMatrix = SensitivityMatrix;
 
 // Integrates over the merged grid segs with sensitivities for the columns [x0 (x0c) | u
 // (uc) | params]; node(segment index, x, S) is called at each piece's end with the state
@@ -118,38 +118,16 @@ inline ResidualResult measurementResiduals(const CraneModel& model, const State&
                                            const Eigen::Ref<const RowMatrixX2>& U,
                                            const Measurements& meas, const SolverOptions& o,
                                            bool jacobian, const JacobianColumns& columns) {
-  const Eigen::Index K = meas.samples(), m = meas.width();
-  std::vector<int> params = columns.params;
-  if (params.empty())
-    for (int i = 0; i < kNp; ++i) params.push_back(i);
-  const auto np = static_cast<Eigen::Index>(params.size());
-  const Eigen::Index x0c = columns.x0 ? kNx : 0;
-  detail::checkMemory(static_cast<double>(K) *
-                          static_cast<double>(m + kNx + (jacobian ? m * (x0c + np) : 0)) *
-                          sizeof(double),
-                      o, "the residuals and their Jacobians");
-  Eigen::Index at_start = 0;
-  const std::vector<detail::Segment> segs = detail::mergedGrid(t_grid, meas.t(), &at_start);
-  ResidualResult out;
-  out.r.resize(K, m);
-  out.x.resize(K, kNx);
-  if (jacobian) {
-    out.dr_dx0.resize(K * m, x0c);
-    out.dr_dp.resize(K * m, np);
-  }
-  RowMatrixXd H;
-  Eigen::VectorXd h(m);
-  detail_cv::SensMatrix S0 = detail_cv::SensMatrix::Zero(kNx, x0c + np);
-  S0.leftCols(x0c).setIdentity();
-  detail::sampleResiduals(meas, 0, at_start, x0, out, jacobian ? &S0 : nullptr, H, h, x0c);
+  detail::ResidualPass pass(meas, t_grid, x0, o, jacobian, columns);
+  const std::vector<detail::Segment>& segs = pass.segs;
+  ResidualResult& out = pass.out;
   out.stats = detail_cv::sensitivityPass(
-      model, x0, t_grid, U, segs, o, static_cast<int>(x0c), 0, params, jacobian,
+      model, x0, t_grid, U, segs, o, static_cast<int>(pass.x0c), 0, pass.params, jacobian,
       [&](std::size_t i, const State& x, const detail_cv::SensMatrix& S) {
-        detail::sampleResiduals(meas, segs[i].first, segs[i].last, x, out, jacobian ? &S : nullptr,
-                                H, h, x0c);
+        pass.node(segs[i].first, segs[i].last, x, S);
       });
   out.J = 0.5 * out.r.squaredNorm();
-  return out;
+  return std::move(out);
 }
 
 // x+ = Phi(x, u, dt) with dx+/dx, dx+/du (and dx+/dp) by forward sensitivities.

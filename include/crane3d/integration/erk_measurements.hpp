@@ -23,33 +23,9 @@ ResidualResult measurementResiduals(const Model& model, const State& x0,
                                     const Eigen::Ref<const RowMatrixX2>& U,
                                     const Measurements& meas, const SolverOptions& o, bool jacobian,
                                     const JacobianColumns& columns) {
-  const Eigen::Index K = meas.samples(), m = meas.width();
-  std::vector<int> params = columns.params;
-  if (params.empty())
-    for (int i = 0; i < kNp; ++i) params.push_back(i);
-  const auto np = static_cast<Eigen::Index>(params.size());
-  const Eigen::Index x0c = columns.x0 ? kNx : 0;
-  // r, x and the two Jacobians; the tape holds one piece at a time
-  const double bytes = static_cast<double>(K) *
-                       static_cast<double>(m + kNx + (jacobian ? m * (x0c + np) : 0)) *
-                       sizeof(double);
-  detail::checkMemory(bytes, o, "the residuals and their Jacobians");
-  Eigen::Index at_start = 0;
-  const std::vector<detail::Segment> segs = detail::mergedGrid(t_grid, meas.t(), &at_start);
-  ResidualResult out;
-  out.r.resize(K, m);
-  out.x.resize(K, kNx);
-  if (jacobian) {
-    out.dr_dx0.resize(K * m, x0c);
-    out.dr_dp.resize(K * m, np);
-  }
-  using Sens = Eigen::Matrix<double, kNx, Eigen::Dynamic, 0, kNx, kNx + kNp>;
-  Sens S = Sens::Zero(kNx, x0c + np);
-  S.leftCols(x0c).setIdentity();
-  const Sens* Sp = jacobian ? &S : nullptr;
-  RowMatrixXd H;
-  Eigen::VectorXd h(m);
-  detail::sampleResiduals(meas, 0, at_start, x0, out, Sp, H, h, x0c);
+  // the tape holds one piece at a time
+  detail::ResidualPass pass(meas, t_grid, x0, o, jacobian, columns);
+  const std::vector<detail::Segment>& segs = pass.segs;
 
   Integrator<Tab, Model> in(model, o, nullptr);
   Integrator<Tab, Model> tan(model, o, nullptr);
@@ -66,15 +42,17 @@ ResidualResult measurementResiduals(const Model& model, const State& x0,
     in.interval(sg.k, sg.t0, sg.t1, u, x, q, cp, jacobian ? &tape : nullptr, NoDense{},
                 sg.control_jump_after);
     for (const StepRecord& rec : tape)
-      tan.tangentStepColumns(rec, u, S, static_cast<int>(x0c), params.data(), static_cast<int>(np));
-    detail::sampleResiduals(meas, sg.first, sg.last, x, out, Sp, H, h, x0c);
+      tan.tangentStepColumns(rec, u, pass.S, static_cast<int>(pass.x0c), pass.params.data(),
+                             pass.np());
+    pass.node(sg.first, sg.last, x, pass.S);
   }
+  ResidualResult& out = pass.out;
   out.J = 0.5 * out.r.squaredNorm();
   out.stats = in.stats;
   out.stats.restarts = static_cast<long>(t_grid.size() - 1);
   out.stats.jac_evals = tan.stats.jac_evals;
   out.stats.rhs_evals += tan.stats.rhs_evals;
-  return out;
+  return std::move(out);
 }
 
 // J = 1/2 |r|^2 and its gradient dJ/dU, dJ/dx0, dJ/dp (CostGradient::x holds x(t_k) on
@@ -89,15 +67,9 @@ CostGradient measurementCostGradient(const Model& model, const State& x0,
   const double fixed = detail::baseGradientBytes(N) +
                        static_cast<double>(K) * static_cast<double>(m + kNx) * sizeof(double);
   detail::checkMemory(fixed, o, "the gradient's outputs and residuals");
-  Eigen::Index at_start = 0;
-  const std::vector<detail::Segment> segs = detail::mergedGrid(t_grid, meas.t(), &at_start);
-  ResidualResult res;
-  res.r.resize(K, m);
-  res.x.resize(K, kNx);
-  RowMatrixXd H;
-  Eigen::VectorXd h(m);
-  using NoSens = Eigen::Matrix<double, kNx, Eigen::Dynamic, 0, kNx, kNx + kNp>;
-  detail::sampleResiduals<NoSens>(meas, 0, at_start, x0, res, nullptr, H, h);
+  detail::ResidualPass pass(meas, t_grid, x0, o, false, JacobianColumns{false, {}});
+  const std::vector<detail::Segment>& segs = pass.segs;
+  const ResidualResult& res = pass.out;
 
   Integrator<Tab, Model> in(model, o, nullptr);
   in.step_budget = o.max_steps;
@@ -121,7 +93,7 @@ CostGradient measurementCostGradient(const Model& model, const State& x0,
                           "the adjoint's tape of accepted steps");
     seg_end[i] = tape.size();
     if (sg.control_jump_after) out.x.row(sg.k + 1) = x.transpose();
-    detail::sampleResiduals<NoSens>(meas, sg.first, sg.last, x, res, nullptr, H, h);
+    pass.node(sg.first, sg.last, x, pass.S);
   }
   out.forward = in.stats;
   out.forward.restarts = N;
@@ -131,8 +103,8 @@ CostGradient measurementCostGradient(const Model& model, const State& x0,
   const Eigen::VectorXd& w = meas.weights();
   auto jump = [&](Eigen::Index first, Eigen::Index last, State& lam) {
     for (Eigen::Index i = first; i < last; ++i) {
-      measurementOutputs(meas.outputs(), res.x.row(i).transpose(), h, &H);
-      lam += H.transpose() * (w.array() * res.r.row(i).transpose().array()).matrix();
+      measurementOutputs(meas.outputs(), res.x.row(i).transpose(), pass.h, &pass.H);
+      lam += pass.H.transpose() * (w.array() * res.r.row(i).transpose().array()).matrix();
     }
   };
   Integrator<Tab, Model> back(model, o, nullptr);
@@ -148,7 +120,7 @@ CostGradient measurementCostGradient(const Model& model, const State& x0,
       back.adjointStep(tape[s], sg.k, u, lam, dU, out.dJ_dp, o.param_gradient);
     out.dJ_dU.row(sg.k) += dU.transpose();
   }
-  jump(0, at_start, lam);
+  jump(0, pass.at_start, lam);
   out.dJ_dx0 = lam;
   out.backward = back.stats;
   out.backward.restarts = N;

@@ -139,11 +139,7 @@ class Measurements {
   }
 
  private:
-  static std::string num(double v) {
-    char b[32];
-    std::snprintf(b, sizeof b, "%.17g", v);
-    return b;
-  }
+  static std::string num(double v) { return detail::exactNumber(v); }
   Eigen::VectorXd t_;
   RowMatrixXd y_;
   std::vector<Output> outputs_;
@@ -170,6 +166,10 @@ struct ResidualResult {
 };
 
 namespace detail {
+
+// Sensitivities of the state, columns [dx/dx0 | dx/du | dx/dp (some)]: fixed maximum size,
+// so no heap in the integrators' loops.
+using SensitivityMatrix = Eigen::Matrix<double, kNx, Eigen::Dynamic, 0, kNx, kNx + kNu + kNp>;
 
 // One piece of the merged grid: [t0, t1] inside control interval k; the samples
 // [first, last) are taken at t1.
@@ -241,6 +241,50 @@ void sampleResiduals(const Measurements& meas, Eigen::Index first, Eigen::Index 
     }
   }
 }
+
+// What every back end's residual pass starts with: the Jacobian's columns, the memory
+// check, the merged grid, the outputs sized, the sensitivity at t_0 (identity on the x0
+// columns) and the residuals of the samples taken at t_0.
+struct ResidualPass {
+  std::vector<int> params;  // the dr/dp columns, ParamIndex values
+  Eigen::Index x0c = 0;     // dr/dx0 columns: 0 or kNx
+  Eigen::Index at_start = 0;
+  std::vector<Segment> segs;
+  ResidualResult out;
+  SensitivityMatrix S;
+  RowMatrixXd H;  // dh/dx, reused
+  Eigen::VectorXd h;
+  const Measurements& meas;
+  bool jacobian;
+
+  ResidualPass(const Measurements& m, const Eigen::Ref<const Eigen::VectorXd>& t_grid,
+               const State& x0, const SolverOptions& o, bool jac, const JacobianColumns& columns)
+      : params(columns.params), x0c(columns.x0 ? kNx : 0), meas(m), jacobian(jac) {
+    if (params.empty())
+      for (int i = 0; i < kNp; ++i) params.push_back(i);
+    const Eigen::Index K = m.samples(), w = m.width();
+    const auto np = static_cast<Eigen::Index>(params.size());
+    checkMemory(static_cast<double>(K) * static_cast<double>(w + kNx + (jac ? w * (x0c + np) : 0)) *
+                    sizeof(double),
+                o, "the residuals and their Jacobians");
+    segs = mergedGrid(t_grid, m.t(), &at_start);
+    out.r.resize(K, w);
+    out.x.resize(K, kNx);
+    if (jac) {
+      out.dr_dx0.resize(K * w, x0c);
+      out.dr_dp.resize(K * w, np);
+    }
+    S = SensitivityMatrix::Zero(kNx, x0c + np);
+    S.leftCols(x0c).setIdentity();
+    h.resize(w);
+    node(0, at_start, x0, S);
+  }
+  // The samples [first, last) taken at state x with sensitivity Sx.
+  void node(Eigen::Index first, Eigen::Index last, const State& x, const SensitivityMatrix& Sx) {
+    sampleResiduals(meas, first, last, x, out, jacobian ? &Sx : nullptr, H, h, x0c);
+  }
+  int np() const { return static_cast<int>(params.size()); }
+};
 
 }  // namespace detail
 
