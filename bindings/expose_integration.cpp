@@ -3,6 +3,7 @@
 // transfer_scenario, and the sampled-measurement least squares
 // (include/crane3d/measurements.hpp) behind crane3d.identify.
 #include "common.hpp"
+#include "crane3d/ensemble.hpp"
 #include "crane3d/measurements.hpp"  // needs SUNDIALS, as integrate.hpp does
 
 namespace bind {
@@ -101,6 +102,109 @@ g = (x - r_k)^T Q (x - r_k) + u^T R u, phi = (x - r_f)^T Qf (x - r_f). x_ref: on
       },
       py::arg("crane"), py::arg("x0"), py::arg("t_grid"), py::arg("U"), py::arg("cost"),
       py::arg("options"));
+  // Ensembles: the cranes are read under the GIL, then run on threads without it.
+  auto models = [](const py::sequence& cranes) {
+    std::vector<const CraneModel*> ms;
+    ms.reserve(cranes.size());
+    for (const py::handle h : cranes) ms.push_back(&h.cast<const Crane&>().model());
+    return ms;
+  };
+  auto failureList = [](const std::vector<EnsembleFailure>& fs) {
+    py::list out;
+    for (const EnsembleFailure& f : fs)
+      out.append(f ? py::object(py::make_tuple(f.message, f.flag_name, f.t)) : py::none());
+    return out;
+  };
+  m.def(
+      "ensemble_cost",
+      [models, failureList](const py::sequence& cranes, const State& x0, const Grid& t,
+                            const Controls& U, const QuadraticCost& cost, const SolverOptions& o,
+                            bool gradient) {
+        const std::vector<const CraneModel*> ms = models(cranes);
+        EnsembleCost r;
+        {
+          py::gil_scoped_release release;
+          r = crane3d::ensembleCost(ms, x0, t, U, cost, o, gradient);
+        }
+        const auto S = static_cast<py::ssize_t>(ms.size());
+        const auto N = static_cast<py::ssize_t>(U.rows());
+        py::array_t<double> g({S, N, static_cast<py::ssize_t>(kNu)});
+        double* out = g.mutable_data();
+        for (py::ssize_t i = 0; i < S; ++i) {
+          double* gi = out + i * N * kNu;
+          const RowMatrixX2& d = r.dJ_dU[static_cast<std::size_t>(i)];
+          if (d.rows() == N)
+            Eigen::Map<RowMatrixX2>(gi, N, kNu) = d;
+          else
+            std::fill(gi, gi + N * kNu, std::numeric_limits<double>::quiet_NaN());
+        }
+        return py::make_tuple(r.J, g, r.x_final, failureList(r.failures), r.steps);
+      },
+      py::arg("cranes"), py::arg("x0"), py::arg("t_grid"), py::arg("U"), py::arg("cost"),
+      py::arg("options"), py::arg("gradient"),
+      "(J (S,), dJ/dU (S, N, 2), x(t_N) (S, 8), failures, steps): one run per crane on "
+      "threads; failures[i] is None or (message, flag name, t), with NaN in its rows");
+  m.def(
+      "ensemble_final_jacobian",
+      [models, failureList](const py::sequence& cranes, const State& x0, const Grid& t,
+                            const Controls& U, const SolverOptions& o) {
+        const std::vector<const CraneModel*> ms = models(cranes);
+        EnsembleJacobian r;
+        {
+          py::gil_scoped_release release;
+          r = crane3d::ensembleFinalJacobian(ms, x0, t, U, o);
+        }
+        const auto S = static_cast<py::ssize_t>(ms.size());
+        const auto C = static_cast<py::ssize_t>(kNu * U.rows());
+        py::array_t<double> jac({S, static_cast<py::ssize_t>(kNx), C});
+        for (py::ssize_t i = 0; i < S; ++i) {
+          double* ji = jac.mutable_data() + i * kNx * C;
+          const auto& d = r.dx_dU[static_cast<std::size_t>(i)];
+          if (d.cols() == C)
+            Eigen::Map<Eigen::Matrix<double, kNx, Eigen::Dynamic, Eigen::RowMajor>>(ji, kNx, C) = d;
+          else
+            std::fill(ji, ji + kNx * C, std::numeric_limits<double>::quiet_NaN());
+        }
+        return py::make_tuple(r.x_final, jac, failureList(r.failures), r.steps);
+      },
+      py::arg("cranes"), py::arg("x0"), py::arg("t_grid"), py::arg("U"), py::arg("options"),
+      "(x(t_N) (S, 8), dx(t_N)/dU (S, 8, 2 N) in U's row-major order, failures, steps): "
+      "chained step() sensitivities per crane on threads (explicit methods)");
+  m.def(
+      "ensemble_simulate",
+      [models, failureList](const py::sequence& cranes, const State& x0, const Grid& t,
+                            const Controls& U, const Eigen::VectorXd& t_eval,
+                            const SolverOptions& o) {
+        const std::vector<const CraneModel*> ms = models(cranes);
+        EnsembleTrajectories r;
+        {
+          py::gil_scoped_release release;
+          r = crane3d::ensembleSimulate(ms, x0, t, U, o, t_eval);
+        }
+        const auto S = static_cast<py::ssize_t>(ms.size());
+        const auto K = static_cast<py::ssize_t>(t.size());
+        const auto E = static_cast<py::ssize_t>(t_eval.size());
+        py::array_t<double> x({S, K, static_cast<py::ssize_t>(kNx)});
+        py::array_t<double> xe({S, E, static_cast<py::ssize_t>(kNx)});
+        const double nan = std::numeric_limits<double>::quiet_NaN();
+        for (py::ssize_t i = 0; i < S; ++i) {
+          const Trajectory& tr = r.runs[static_cast<std::size_t>(i)];
+          double* xi = x.mutable_data() + i * K * kNx;
+          double* ei = xe.mutable_data() + i * E * kNx;
+          if (tr.x.rows() == K) {
+            Eigen::Map<RowMatrixX8>(xi, K, kNx) = tr.x;
+            if (E > 0) Eigen::Map<RowMatrixX8>(ei, E, kNx) = tr.x_eval;
+          } else {
+            std::fill(xi, xi + K * kNx, nan);
+            std::fill(ei, ei + E * kNx, nan);
+          }
+        }
+        return py::make_tuple(x, xe, failureList(r.failures));
+      },
+      py::arg("cranes"), py::arg("x0"), py::arg("t_grid"), py::arg("U"), py::arg("t_eval"),
+      py::arg("options"),
+      "(x (S, N + 1, 8), x at t_eval (S, K, 8), failures): one simulation per crane on "
+      "threads; failures[i] is None or (message, flag name, t), with NaN in its rows");
   m.def(
       "transfer_scenario",
       [](int N, double T) {

@@ -52,7 +52,10 @@ class TransferResult:
     residual_sway: max rope angle from the vertical during the settling window [deg];
     max_sway: the same over the whole move [deg]; J: the optimiser's cost (None for
     baselines) and J_initial (its value at the starting controls); iterations,
-    function_evals, wall_time [s]; message: the optimiser's or the baseline's note."""
+    function_evals, wall_time [s]; message: the optimiser's or the baseline's note;
+    params: the crane it was measured on (Params.to_dict()). A robust plan also has
+    scenarios (the ScenarioSet it was optimised over), scenario_J (each one's terminal
+    cost) and rejected_trials (trial points at which a scenario's run failed)."""
 
     method: str
     t_grid: np.ndarray
@@ -69,6 +72,10 @@ class TransferResult:
     wall_time: float = 0.0
     message: str = ""
     target: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    params: dict | None = None
+    scenarios: object = None
+    scenario_J: np.ndarray | None = None
+    rejected_trials: int = 0
 
 
 @dataclass
@@ -187,6 +194,7 @@ def _measure(crane, method, start, target, t_grid, U, settle: float, **info) -> 
             max(_rope_angle_deg(crane, run.x_eval).max(), _rope_angle_deg(crane, free.x_eval).max())
         ),
         target=np.asarray(target, dtype=float),
+        params=crane.params.to_dict(),
         **info,
     )
 
@@ -204,6 +212,10 @@ def measure_transfer(crane: Crane, plan: TransferResult, settle: float | None = 
 
 
 # ---- baselines ---------------------------------------------------------------------------
+# The vibration an EI shaper tolerates at the design frequency (the usual 5%).
+EI_VIBRATION = 0.05
+
+
 def _shaper(kind: str | None, omega: float):
     half = np.pi / omega
     if kind is None or kind == "none":
@@ -212,7 +224,12 @@ def _shaper(kind: str | None, omega: float):
         return np.array([0.5, 0.5]), np.array([0.0, half])
     if kind == "zvd":
         return np.array([0.25, 0.5, 0.25]), np.array([0.0, half, 2 * half])
-    raise ValueError(f"shaper must be None, 'zv' or 'zvd', got {kind!r}")
+    if kind == "ei":
+        # extra-insensitive (Singhose, Seering and Singer 1994) for a tolerable vibration
+        # V = 5%: the undamped pendulum's impulses at 0, T/2 and T
+        V = EI_VIBRATION
+        return np.array([(1 + V) / 4, (1 - V) / 2, (1 + V) / 4]), np.array([0.0, half, 2 * half])
+    raise ValueError(f"shaper must be None, 'zv', 'zvd' or 'ei', got {kind!r}")
 
 
 def _trapezoid(t: np.ndarray, dist: float, D: float, ta: float):
@@ -320,6 +337,9 @@ def optimize_transfer(
     rtol: float = 1e-8,
     atol: float = 1e-10,
     method: str = "dop853",
+    uncertainty: dict | None = None,
+    samples=None,
+    objective: str = "mean",
 ) -> TransferResult:
     """Optimal anti-sway transfer over N piecewise-constant controls within |u| <= u_max.
 
@@ -330,9 +350,31 @@ def optimize_transfer(
     progress=True prints one line per iteration to stderr. `method` integrates J and its
     gradient: DOP853 with its discrete adjoint by default (the fastest that meets rtol on
     the lab crane, see docs/integration.md); the result is measured with BDF, a second,
-    independent integrator."""
+    independent integrator.
+
+    Robust planning: with uncertainty={"rope_length": (0.4, 0.6), "m_load": (0.5, 1.5)}
+    (any real Params fields), J is taken on every crane of a scenario set over that box
+    (crane3d.scenario_set(crane, uncertainty, samples): a grid with the corners, 7 levels
+    of rope length and 3 of anything else by default) and objective="mean" minimises their
+    mean, "worst" their maximum. The scenarios run in parallel in C++; the optimiser is
+    Gauss-Newton with bounds (then SLSQP on the epigraph form for "worst"), which the
+    stacked least-squares structure allows (see crane3d.robust.robust_plan); max_iter
+    bounds its evaluations, rtol the scenarios' DOP853 tolerance (1e-6 is plenty there, and
+    the default for a robust plan). The default start is the ZVD-shaped move, itself robust
+    to the rope length. A trial point at which any scenario fails (the load swung towards
+    the horizontal, a solver giving up) is rejected like a step that raised the cost. The
+    result is measured on `crane` (the nominal one), and carries the scenario set."""
     _check_settings(T, N, settle)
     u_max = _bounds(crane, u_max)
+    if objective not in ("mean", "worst"):
+        raise ValueError(f"objective must be 'mean' or 'worst', got {objective!r}")
+    scenarios = None
+    if uncertainty is not None:
+        from .robust import scenario_set
+
+        scenarios = scenario_set(crane, uncertainty, samples)  # named errors before any work
+    elif samples is not None:
+        raise ValueError("samples applies to a robust plan only: give uncertainty too")
     start, target = _check_request(crane, start, target, T, N, u_max)
     t_grid = np.linspace(0.0, T, N + 1)
     x0 = np.zeros(8)
@@ -342,8 +384,43 @@ def optimize_transfer(
     scale = np.array([1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 5e-3, 5e-3])
     cost = QuadraticCost(np.zeros(8), effort_weight / u_max**2, 1.0 / scale**2, x_ref)
     if initial is None:
-        initial = baseline_transfer(crane, start, target, T, N, u_max, settle=0.1).U
-    z0 = np.clip(np.asarray(initial, dtype=float) / u_max, -1.0, 1.0).ravel()
+        shaper = "zvd" if scenarios is not None else None
+        try:
+            initial = baseline_transfer(crane, start, target, T, N, u_max, shaper, settle=0.1).U
+        except TransferInfeasibleError:  # T shorter than the shaper: start unshaped
+            initial = baseline_transfer(crane, start, target, T, N, u_max, settle=0.1).U
+    initial = np.asarray(initial, dtype=float)
+    if initial.shape != (N, 2):
+        raise ValueError(f"initial must have shape ({N}, 2), got {initial.shape}")
+    z0 = np.clip(initial / u_max, -1.0, 1.0).ravel()
+    if scenarios is not None:
+        from .robust import robust_plan
+
+        z, info = robust_plan(
+            scenarios,
+            x0,
+            t_grid,
+            x_ref,
+            scale,
+            u_max,
+            z0,
+            effort_weight,
+            objective,
+            max_iter,
+            1e-6 if rtol == 1e-8 else rtol,
+            progress,
+        )
+        return _measure(
+            crane,
+            f"robust ({objective})",
+            start,
+            target,
+            t_grid,
+            z.reshape(N, 2) * u_max,
+            settle,
+            scenarios=scenarios,
+            **info,
+        )
     t_start = time.perf_counter()
     evals = [0]
     best = [np.inf]

@@ -1,0 +1,675 @@
+"""Planning and evaluation over what is not known about the crane.
+
+A real crane's rope length and payload are known to within a band, not exactly. The plan of
+`optimize_transfer` on the nominal model leaves degrees of sway a few centimetres of rope
+away from it; this module plans over a set of models instead, and evaluates any plan over
+parameter values (a sensitivity curve), a grid of them, or random samples (Monte Carlo, on
+any `concurrent.futures.Executor`, Dask distributed's included).
+
+Every crane of a set runs in one C++ call on several threads (`_core.ensemble_*`): the
+scenario set of a plan is a batch of cranes, not a Python loop.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import itertools
+import math
+import multiprocessing
+import sys
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import _core
+from ._core import Crane, Params
+from .errors import ParameterError
+
+__all__ = [
+    "ScenarioSet",
+    "scenario_set",
+    "evaluation_grid",
+    "RobustnessReport",
+    "evaluate_plan",
+    "SensitivityCurve",
+    "sensitivity_curve",
+    "MonteCarloResult",
+    "monte_carlo",
+]
+
+# Params fields that a set may vary: the real-valued ones (friction and actuator pick a
+# model, they are not a quantity with an error band).
+_NUMERIC = tuple(k for k, v in Params().to_dict().items() if isinstance(v, float))
+# The pendulum frequency sqrt(g / l) sets how the residual sway varies along the rope
+# length: with three levels the sway between them reached 0.3 deg, with seven the worst
+# over the box fell to 0.095 deg (T = 5 s, N = 100), so the rope length gets more levels.
+_DEFAULT_LEVELS = {"rope_length": 7}
+_OTHER_LEVELS = 3
+_MAX_SCENARIOS = 1000
+# SLSQP iterations of the worst-case refinement: on 21 scenarios at T = 5 s, 60 took the
+# largest scenario cost from 2.9 to 1.56 in 6 s, 200 only to 1.46 in 26 s.
+_EPIGRAPH_ITERATIONS = 60
+
+
+class UncertaintyError(ValueError):
+    """An uncertainty set, a distribution or a sample count that cannot be used."""
+
+
+def _base_params(crane) -> dict:
+    if isinstance(crane, Crane):
+        return crane.params.to_dict()
+    if isinstance(crane, Params):
+        return crane.to_dict()
+    if isinstance(crane, Mapping):
+        return {**Params().to_dict(), **crane}
+    raise TypeError(f"crane must be a Crane, Params or dict, got {type(crane).__name__}")
+
+
+def _check_name(name) -> str:
+    if not isinstance(name, str) or name not in _NUMERIC:
+        raise UncertaintyError(
+            f"unknown parameter {name!r} in the uncertainty set; known: {', '.join(_NUMERIC)}"
+        )
+    return name
+
+
+def _check_uncertainty(uncertainty) -> dict:
+    if not isinstance(uncertainty, Mapping) or not uncertainty:
+        raise UncertaintyError(
+            f"uncertainty must be a non-empty dict {{parameter: (low, high)}}, got {uncertainty!r}"
+        )
+    out = {}
+    for name, band in uncertainty.items():
+        _check_name(name)
+        try:
+            lo, hi = (float(v) for v in band)
+        except (TypeError, ValueError):
+            raise UncertaintyError(
+                f"uncertainty[{name!r}] must be a (low, high) pair of numbers, got {band!r}"
+            ) from None
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            raise UncertaintyError(f"uncertainty[{name!r}] = ({lo:g}, {hi:g}) is not finite")
+        if not lo < hi:
+            raise UncertaintyError(
+                f"uncertainty[{name!r}] = ({lo:g}, {hi:g}) is empty or inverted: need low < high"
+            )
+        out[name] = (lo, hi)
+    return out
+
+
+def _cranes(base: dict, names, values) -> list:
+    """One Crane per row of values; a row the model rejects is named with its values."""
+    out = []
+    for row in values:
+        change = dict(zip(names, (float(v) for v in row)))
+        try:
+            out.append(Crane(Params.from_dict({**base, **change})))
+        except ParameterError as e:
+            at = ", ".join(f"{k} = {v:g}" for k, v in change.items())
+            raise UncertaintyError(f"the uncertainty set holds an invalid crane ({at}): {e}") from e
+    return out
+
+
+@dataclass
+class ScenarioSet:
+    """Cranes that differ from a base crane in `names`: values[i] is crane i's (one column
+    per name); `cranes` are built, validated models."""
+
+    names: tuple
+    values: np.ndarray
+    cranes: list
+    base: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.cranes)
+
+
+def _levels(uncertainty: dict, samples) -> dict:
+    if samples is None:
+        return {n: _DEFAULT_LEVELS.get(n, _OTHER_LEVELS) for n in uncertainty}
+    if isinstance(samples, Mapping):
+        unknown = set(samples) - set(uncertainty)
+        if unknown:
+            raise UncertaintyError(f"samples names parameters outside the set: {sorted(unknown)}")
+        given = dict(samples)
+        return {n: given.get(n, _DEFAULT_LEVELS.get(n, _OTHER_LEVELS)) for n in uncertainty}
+    return {n: samples for n in uncertainty}
+
+
+def scenario_set(crane, uncertainty: dict, samples=None) -> ScenarioSet:
+    """The models a robust plan is optimised over: a tensor grid of evenly spaced levels
+    per parameter, both ends included, so it covers the box's corners, edges and interior.
+
+    samples: levels per parameter, an int for all or a dict per name; by default 7 for
+    rope_length (the sway is most sensitive to it: it sets the pendulum frequency) and 3
+    for any other. Raises UncertaintyError for unknown names, empty or inverted intervals,
+    levels < 1, more than 1000 models, or an invalid model in the set (naming it)."""
+    unc = _check_uncertainty(uncertainty)
+    levels = _levels(unc, samples)
+    for n, k in levels.items():
+        if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 1:
+            raise UncertaintyError(f"samples for {n!r} must be an integer >= 1, got {k!r}")
+    count = math.prod(levels.values())
+    if count > _MAX_SCENARIOS:
+        raise UncertaintyError(
+            f"{count} scenarios ({' x '.join(map(str, levels.values()))}) is more than "
+            f"{_MAX_SCENARIOS}: use fewer levels"
+        )
+    axes = []
+    for n, (lo, hi) in unc.items():
+        k = int(levels[n])
+        axes.append(np.array([0.5 * (lo + hi)]) if k == 1 else np.linspace(lo, hi, k))
+    values = np.array(list(itertools.product(*axes)), dtype=float)
+    base = _base_params(crane)
+    return ScenarioSet(tuple(unc), values, _cranes(base, tuple(unc), values), base)
+
+
+def evaluation_grid(crane, uncertainty: dict, samples=None) -> ScenarioSet:
+    """A grid four times finer than the scenario set of the same arguments (4 (k - 1) + 1
+    levels per parameter): it holds the scenario points and three points between each pair
+    of neighbours, where a plan that only fits its scenarios would show it."""
+    unc = _check_uncertainty(uncertainty)
+    levels = _levels(unc, samples)
+    finer = {n: 4 * (int(k) - 1) + 1 if int(k) > 1 else 5 for n, k in levels.items()}
+    return scenario_set(crane, unc, finer)
+
+
+# ---- evaluating a plan over many cranes ------------------------------------------------------
+def _rope_angles_deg(params: dict, x: np.ndarray) -> np.ndarray:
+    """The rope's angle from the vertical along x (K, 8), as transfer.py measures it."""
+    from .transfer import _rope_angle_deg
+
+    return _rope_angle_deg(Crane(Params.from_dict(params)), x)
+
+
+def _run_set(base, names, values, start, t_grid, U, settle, method, threads=None):
+    """Residual sway [deg], final error vector and failure message per row of values: the
+    plan over [0, T], then free motion (u = 0) over the settling window, in one ensemble
+    call. Module-level and on plain data, so that an executor can ship it to a process."""
+    if threads is not None:
+        _core.set_num_threads(threads)
+    cranes = _cranes(base, names, values)
+    T = float(t_grid[-1])
+    n_settle = max(1, int(math.ceil(settle / 0.1)))
+    grid = np.concatenate([t_grid, np.linspace(T, T + settle, n_settle + 1)[1:]])
+    controls = np.vstack([U, np.zeros((n_settle, 2))])
+    t_eval = np.linspace(T, T + settle, 20 * n_settle + 1)
+    x0 = np.zeros(8)
+    x0[:2] = start
+    opts = _core.SolverOptions()
+    opts.method = method
+    x, xe, fails = _core.ensemble_simulate(cranes, x0, grid, controls, t_eval, opts)
+    N = len(U)
+    sway = np.full(len(cranes), np.nan)
+    for i, c in enumerate(cranes):
+        if fails[i] is None:
+            sway[i] = _rope_angles_deg(c.params.to_dict(), xe[i]).max()
+    msgs = [None if f is None else f[0] for f in fails]
+    return sway, x[:, N, :2], msgs
+
+
+@dataclass
+class RobustnessReport:
+    """A plan evaluated over a set of cranes: per point (rows of `values`, columns
+    `names`) the residual sway [deg] over the settling window and the final error [m];
+    `failed` lists the points whose run failed (their entries are NaN)."""
+
+    names: tuple
+    values: np.ndarray
+    residual_sway: np.ndarray
+    final_error: np.ndarray
+    failed: list
+
+    @property
+    def worst_sway(self) -> float:
+        return float(np.nanmax(self.residual_sway))
+
+    @property
+    def mean_sway(self) -> float:
+        return float(np.nanmean(self.residual_sway))
+
+    @property
+    def worst_error(self) -> float:
+        return float(np.nanmax(self.final_error))
+
+    @property
+    def mean_error(self) -> float:
+        return float(np.nanmean(self.final_error))
+
+    def meets(self, sway_tol: float, error_tol: float) -> bool:
+        """Every point within both tolerances (a failed point never is)."""
+        return not self.failed and self.worst_sway <= sway_tol and self.worst_error <= error_tol
+
+
+def _plan_arrays(plan, t_grid=None, start=None, target=None):
+    from .transfer import TransferResult
+
+    if isinstance(plan, TransferResult):
+        return (
+            np.asarray(plan.t_grid, float),
+            np.asarray(plan.U, float),
+            np.asarray(plan.run.x[0, :2], float),
+            np.asarray(plan.target, float),
+        )
+    U = np.asarray(plan, dtype=float)
+    if U.ndim != 2 or U.shape[1] != 2 or U.shape[0] < 1:
+        raise ValueError(f"U must have shape (N, 2), got {U.shape}")
+    if t_grid is None or target is None:
+        raise TypeError("with controls U, give t_grid and target too (or pass a TransferResult)")
+    t = np.asarray(t_grid, dtype=float)
+    if t.shape != (len(U) + 1,):
+        raise ValueError(f"t_grid must have shape ({len(U) + 1},), got {t.shape}")
+    s = np.zeros(2) if start is None else np.asarray(start, dtype=float)
+    return t, U, s, np.asarray(target, dtype=float)
+
+
+def evaluate_plan(plan, crane, points, settle: float = 5.0, method: str = "dop853", **plan_kw):
+    """Residual sway and final error of one plan (a TransferResult, or controls U with
+    t_grid= and target=) on every crane of `points` (a ScenarioSet, e.g. an
+    evaluation_grid)."""
+    if not isinstance(points, ScenarioSet):
+        raise TypeError(f"points must be a ScenarioSet, got {type(points).__name__}")
+    t_grid, U, start, target = _plan_arrays(plan, **plan_kw)
+    sway, xf, msgs = _run_set(
+        points.base, points.names, points.values, start, t_grid, U, settle, method
+    )
+    err = np.hypot(*(xf - target).T)
+    failed = [i for i, m in enumerate(msgs) if m is not None]
+    return RobustnessReport(points.names, points.values, sway, err, failed)
+
+
+@dataclass
+class SensitivityCurve:
+    """Residual sway [deg] and final error [m] against one parameter, one row per plan
+    (keys of `residual_sway` / `final_error`: the plans' names)."""
+
+    param: str
+    values: np.ndarray
+    residual_sway: dict
+    final_error: dict
+
+    def plot(self, path=None, title: str | None = None, tolerance: float | None = None):
+        from .plots import plot_sensitivity_curve
+
+        return plot_sensitivity_curve(self, path, title=title, tolerance=tolerance)
+
+
+def sensitivity_curve(
+    results, param: str = "rope_length", values=None, crane=None, settle: float = 5.0
+) -> SensitivityCurve:
+    """Residual vibration against a parameter's error, the figure input shaping is judged
+    by: each plan in `results` (a TransferResult, a list, or a dict name -> result, such as
+    TransferComparison.results) run on the crane with `param` set to each of `values`
+    (default: +-20% of its nominal value in 41 points), every other parameter nominal.
+    crane: the nominal crane (default: the one the first plan was measured on)."""
+    from .transfer import TransferResult
+
+    if isinstance(results, TransferResult):
+        results = {results.method: results}
+    elif isinstance(results, (list, tuple)):
+        results = {r.method: r for r in results}
+    if not isinstance(results, Mapping) or not results:
+        raise TypeError("results must be a TransferResult, a non-empty list or dict of them")
+    for r in results.values():
+        if not isinstance(r, TransferResult):
+            raise TypeError(f"results must hold TransferResults, got {type(r).__name__}")
+    _check_name(param)
+    first = next(iter(results.values()))
+    base = _base_params(crane) if crane is not None else dict(first.params or Params().to_dict())
+    if values is None:
+        values = np.linspace(0.8, 1.2, 41) * base[param]
+    v = np.asarray(values, dtype=float).ravel()
+    if v.size < 1 or not np.all(np.isfinite(v)):
+        raise UncertaintyError(f"values must be non-empty and finite, got {values!r}")
+    sway, error = {}, {}
+    for name, r in results.items():
+        points = ScenarioSet((param,), v[:, None], _cranes(base, (param,), v[:, None]), base)
+        rep = evaluate_plan(r, base, points, settle)
+        sway[name], error[name] = rep.residual_sway, rep.final_error
+    return SensitivityCurve(param, v, sway, error)
+
+
+# ---- Monte Carlo ------------------------------------------------------------------------------
+@dataclass
+class MonteCarloResult:
+    """n random cranes: samples (n, d) in the columns `names`, their residual sway [deg]
+    and final error [m] (NaN where the run failed; `failures` holds (index, message))."""
+
+    names: tuple
+    samples: np.ndarray
+    residual_sway: np.ndarray
+    final_error: np.ndarray
+    failures: list
+    wall_time: float = 0.0
+
+    def quantile(self, q) -> dict:
+        """Quantiles of sway [deg] and final error [m] over the runs that did not fail."""
+        return {
+            "residual_sway": np.nanquantile(self.residual_sway, q),
+            "final_error": np.nanquantile(self.final_error, q),
+        }
+
+    def fraction_within(self, sway_tol: float, error_tol: float) -> float:
+        ok = (self.residual_sway <= sway_tol) & (self.final_error <= error_tol)
+        return float(np.mean(ok))
+
+
+def _draw(distribution, n: int, rng: np.random.Generator):
+    if not isinstance(distribution, Mapping) or not distribution:
+        raise UncertaintyError(
+            "distribution must be a non-empty dict {parameter: (low, high) | "
+            "scipy.stats distribution | callable(rng, n)}"
+        )
+    names, cols = [], []
+    for name, d in distribution.items():
+        _check_name(name)
+        if hasattr(d, "rvs"):
+            col = np.asarray(d.rvs(size=n, random_state=rng), dtype=float)
+        elif callable(d):
+            col = np.asarray(d(rng, n), dtype=float)
+        else:
+            lo, hi = _check_uncertainty({name: d})[name]
+            col = rng.uniform(lo, hi, n)
+        if col.shape != (n,) or not np.all(np.isfinite(col)):
+            raise UncertaintyError(
+                f"the distribution of {name!r} must give {n} finite values, got shape {col.shape}"
+            )
+        names.append(name)
+        cols.append(col)
+    return tuple(names), np.column_stack(cols)
+
+
+def _default_executor():
+    # 'spawn': the parent holds threads (the C++ pool, BLAS); forking those is unsafe
+    ctx = multiprocessing.get_context("spawn")
+    workers = _core.get_num_threads()
+    return concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+
+
+def monte_carlo(
+    U,
+    t_grid=None,
+    distribution=None,
+    n: int = 1000,
+    executor: concurrent.futures.Executor | None = None,
+    crane=None,
+    target=None,
+    start=None,
+    settle: float = 5.0,
+    seed=None,
+    chunk: int = 250,
+    progress: bool = False,
+    method: str = "dop853",
+) -> MonteCarloResult:
+    """Residual sway and final error of a plan on n cranes drawn at random.
+
+    U: controls (N, 2) on t_grid with target= (and start=), or a TransferResult.
+    distribution: {parameter: (low, high) (uniform) | a scipy.stats frozen distribution |
+    callable(rng, n) -> (n,)}; the other parameters are crane's (default: the lab crane, or
+    the one the TransferResult was measured on). The samples are drawn here, from
+    numpy.random.default_rng(seed), so the result does not depend on the executor.
+
+    executor: any concurrent.futures.Executor (for many machines, Dask distributed's
+    `Client.get_executor()`); default: processes on this machine, one per core. Chunks of
+    `chunk` cranes are one task each, every chunk one C++ call over threads. A task that
+    raises ends the study with that error (nothing partial is returned)."""
+    from .transfer import TransferResult
+
+    t_grid, U, start, target = _plan_arrays(U, t_grid, start, target)
+    if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 1:
+        raise UncertaintyError(f"n must be an integer >= 1, got {n!r}")
+    if not isinstance(chunk, (int, np.integer)) or chunk < 1:
+        raise UncertaintyError(f"chunk must be an integer >= 1, got {chunk!r}")
+    if not (isinstance(settle, (int, float)) and math.isfinite(settle) and settle > 0):
+        raise UncertaintyError(f"settle must be finite and > 0 [s], got {settle!r}")
+    if crane is None and isinstance(U, TransferResult):
+        crane = U.params
+    base = _base_params(crane if crane is not None else Params())
+    rng = np.random.default_rng(seed)
+    names, samples = _draw(distribution, n, rng)
+    # fail before any work on an invalid crane in the draw, naming it
+    bad = _first_invalid(base, names, samples)
+    if bad is not None:
+        raise bad
+    own = executor is None
+    ex = _default_executor() if own else executor
+    t0 = time.perf_counter()
+    sway = np.full(n, np.nan)
+    err = np.full(n, np.nan)
+    failures = []
+    try:
+        futures = {}
+        for lo in range(0, n, chunk):
+            hi = min(n, lo + chunk)
+            fut = ex.submit(
+                _run_set,
+                base,
+                names,
+                samples[lo:hi],
+                start,
+                t_grid,
+                U,
+                settle,
+                method,
+                1 if own else None,
+            )
+            futures[fut] = lo
+        done = 0
+        for fut in concurrent.futures.as_completed(futures):
+            lo = futures[fut]
+            s, xf, msgs = fut.result()
+            hi = lo + len(s)
+            sway[lo:hi] = s
+            err[lo:hi] = np.hypot(*(xf - target).T)
+            failures += [(lo + i, m) for i, m in enumerate(msgs) if m is not None]
+            done += len(s)
+            if progress:
+                _progress("monte carlo", done, n, time.perf_counter() - t0)
+    finally:
+        if own:
+            ex.shutdown(cancel_futures=True)
+    if progress:
+        print(file=sys.stderr, flush=True)
+    failures.sort()
+    return MonteCarloResult(names, samples, sway, err, failures, time.perf_counter() - t0)
+
+
+def _first_invalid(base, names, samples):
+    for row in samples:
+        change = dict(zip(names, (float(v) for v in row)))
+        try:
+            Params.from_dict({**base, **change})
+        except ParameterError as e:
+            at = ", ".join(f"{k} = {v:g}" for k, v in change.items())
+            return UncertaintyError(f"the distribution drew an invalid crane ({at}): {e}")
+    return None
+
+
+def _progress(what: str, done: int, total: int, elapsed: float) -> None:
+    width = 30
+    k = int(width * done / total)
+    bar = "#" * k + "." * (width - k)
+    print(
+        f"\r  {what}: [{bar}] {done}/{total} ({elapsed:.1f} s)",
+        end="",
+        file=sys.stderr,
+        flush=True,
+    )
+
+
+# ---- the robust plan ---------------------------------------------------------------------------
+class _EnsembleLSQ:
+    """Scaled terminal residuals of every scenario and their Jacobian in z = U / u_max,
+    from one ensemble call per new z. A scenario whose run fails makes the point a
+    rejected trial (`failed`), never the end of the optimisation."""
+
+    def __init__(self, cranes, x0, t_grid, x_ref, scale, u_max, effort_weight, options):
+        self.cranes = cranes
+        self.x0 = x0
+        self.t_grid = t_grid
+        self.x_ref = x_ref
+        self.scale = scale
+        self.u_max = u_max
+        N = len(t_grid) - 1
+        # effort: effort_weight * int |u / u_max|^2 dt, as residuals sqrt(w dt_k) z_k
+        dt = np.repeat(np.diff(t_grid), 2)
+        self.effort = np.sqrt(effort_weight * dt)
+        self.col_scale = np.tile(u_max, N)
+        self.options = options
+        self.evals = 0
+        self.rejected = 0
+        self._key = None
+
+    def raw(self, z):
+        key = z.tobytes()
+        if key != self._key:
+            self.evals += 1
+            U = z.reshape(-1, 2) * self.u_max
+            xf, jac, fails, _ = _core.ensemble_final_jacobian(
+                self.cranes, self.x0, self.t_grid, U, self.options
+            )
+            failed = [f for f in fails if f is not None]
+            if failed:
+                self.rejected += 1
+            R = (xf - self.x_ref) / self.scale
+            D = jac / self.scale[None, :, None] * self.col_scale[None, None, :]
+            self._key, self._val = key, (R, D, failed)
+        return self._val
+
+    def scenario_costs(self, z) -> np.ndarray:
+        R, _, failed = self.raw(z)
+        return np.full(len(self.cranes), np.inf) if failed else np.sum(R**2, axis=1)
+
+    def residuals(self, z, penalty: float):
+        R, _, failed = self.raw(z)
+        S = len(self.cranes)
+        if failed:
+            # larger than anything the trust region has seen: the step is refused
+            return np.full(R.size + z.size, math.sqrt(penalty / (R.size + z.size)))
+        return np.concatenate([R.ravel() / math.sqrt(S), self.effort * z])
+
+    def jacobian(self, z):
+        R, D, failed = self.raw(z)
+        S = len(self.cranes)
+        if failed:  # never an accepted point; a zero Jacobian keeps it out of the model
+            return np.zeros((R.size + z.size, z.size))
+        return np.vstack([D.reshape(R.size, -1) / math.sqrt(S), np.diag(self.effort)])
+
+
+def robust_plan(
+    scenarios: ScenarioSet,
+    x0,
+    t_grid,
+    x_ref,
+    scale,
+    u_max,
+    z0,
+    effort_weight: float,
+    objective: str,
+    max_iter: int,
+    rtol: float,
+    progress: bool,
+):
+    """z = U / u_max minimising the scenarios' terminal costs J_s (their mean, or their
+    maximum) plus the effort. Returns (z, info).
+
+    mean: Gauss-Newton with bounds (SciPy's trust-region reflective least_squares) on all
+    scenarios' residuals stacked: the cost is a sum of squares, and with the Jacobian of
+    every terminal state (one ensemble call) it converges in tens of iterations where
+    L-BFGS-B on the summed gradient took over a thousand (measured: 100 evaluations,
+    4.4 s, against 1,000 L-BFGS-B iterations, 92 s, for 21 scenarios at T = 5 s).
+    worst: the mean solution, then the epigraph form min t s.t. J_s <= t for every s
+    (SLSQP with the exact constraint gradients 2 r_s' dr_s/dz), which lowers the largest
+    scenario cost where the mean leaves it (measured: 2.9 -> 1.6)."""
+    from scipy.optimize import least_squares, minimize
+    from threadpoolctl import threadpool_limits
+
+    opts = _core.SolverOptions()
+    opts.method = "dop853"
+    opts.rtol = rtol
+    opts.atol = rtol * 1e-2
+    opts.max_steps = 200_000
+    prob = _EnsembleLSQ(scenarios.cranes, x0, t_grid, x_ref, scale, u_max, effort_weight, opts)
+    t_start = time.perf_counter()
+    first = prob.scenario_costs(z0)
+    penalty = [1e3 * (1.0 + (np.mean(first) if np.all(np.isfinite(first)) else 1e6))]
+
+    def fun(z):
+        r = prob.residuals(z, penalty[0])
+        if progress and prob.evals % 10 == 0:
+            J = prob.scenario_costs(z)
+            print(
+                f"  robust transfer: evaluation {prob.evals:4d}  mean J = {np.mean(J):.6g}  "
+                f"worst J = {np.max(J):.6g}  ({time.perf_counter() - t_start:.1f} s)",
+                file=sys.stderr,
+                flush=True,
+            )
+        return r
+
+    # the Jacobians are small (8 S x 2 N): threaded BLAS only contends with the ensemble's
+    # own threads (measured: a 220 x 100 SVD took 0.29 s under load instead of 1 ms)
+    with threadpool_limits(limits=1, user_api="blas"):
+        res = least_squares(
+            fun,
+            z0,
+            jac=prob.jacobian,
+            bounds=(-1.0, 1.0),
+            method="trf",
+            ftol=1e-10,
+            xtol=1e-10,
+            gtol=1e-10,
+            max_nfev=max_iter,
+        )
+        z = res.x
+        message = str(res.message)
+        iterations = int(res.nfev)
+        if objective == "worst":
+            z, msg, nit = _epigraph(prob, z, effort_weight, t_grid, max_iter, minimize)
+            message += f"; epigraph (SLSQP): {msg}"
+            iterations += nit
+    J = prob.scenario_costs(z)
+    return z, {
+        "iterations": iterations,
+        "function_evals": prob.evals,
+        "rejected_trials": prob.rejected,
+        "scenario_J": J,
+        "J": float(np.mean(J) if objective == "mean" else np.max(J)),
+        "J_initial": float(np.mean(first) if objective == "mean" else np.max(first)),
+        "message": message,
+        "wall_time": time.perf_counter() - t_start,
+    }
+
+
+def _epigraph(prob: _EnsembleLSQ, z, effort_weight, t_grid, max_iter, minimize):
+    n = z.size
+    w = prob.effort**2
+
+    def cons(v):
+        R, _, failed = prob.raw(v[:n])
+        if failed:  # a rejected trial: as violated as the start was, many times over
+            return np.full(len(prob.cranes), -1e3 * (1.0 + abs(v[n])))
+        return v[n] - np.sum(R**2, axis=1)
+
+    def cons_jac(v):
+        R, D, failed = prob.raw(v[:n])
+        G = np.zeros((len(prob.cranes), n)) if failed else -2.0 * np.einsum("si,sij->sj", R, D)
+        return np.hstack([G, np.ones((len(prob.cranes), 1))])
+
+    J0 = prob.scenario_costs(z)
+    v0 = np.append(z, 1.01 * np.max(J0))
+    res = minimize(
+        lambda v: v[n] + np.sum(w * v[:n] ** 2),
+        v0,
+        jac=lambda v: np.append(2.0 * w * v[:n], 1.0),
+        method="SLSQP",
+        constraints=[{"type": "ineq", "fun": cons, "jac": cons_jac}],
+        bounds=[(-1.0, 1.0)] * n + [(0.0, None)],
+        options={"maxiter": min(_EPIGRAPH_ITERATIONS, max_iter), "ftol": 1e-10},
+    )
+    zz = np.clip(res.x[:n], -1.0, 1.0)
+    # keep the refinement only if it lowered the worst scenario (SLSQP may stop anywhere)
+    if np.max(prob.scenario_costs(zz)) < np.max(J0):
+        return zz, str(res.message), int(res.nit)
+    return z, f"{res.message} (kept the mean solution)", int(res.nit)
