@@ -106,7 +106,13 @@ g = (x - r_k)^T Q (x - r_k) + u^T R u, phi = (x - r_f)^T Qf (x - r_f). x_ref: on
   auto models = [](const py::sequence& cranes) {
     std::vector<const CraneModel*> ms;
     ms.reserve(cranes.size());
-    for (const py::handle h : cranes) ms.push_back(&h.cast<const Crane&>().model());
+    for (const py::handle h : cranes) {
+      if (!py::isinstance<Crane>(h))
+        throw py::type_error("cranes[" + std::to_string(ms.size()) + "] must be a Crane, got " +
+                             std::string(Py_TYPE(h.ptr())->tp_name));
+      requireConstructed(h);
+      ms.push_back(&h.cast<const Crane&>().model());
+    }
     return ms;
   };
   auto failureList = [](const std::vector<EnsembleFailure>& fs) {

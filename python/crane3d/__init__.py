@@ -46,6 +46,21 @@ from .integrate import (
     transfer_scenario,
 )
 from .names import INPUT_NAMES, SENSOR_NAMES, STATE_NAMES
+from .robust import (
+    MinimumTimeResult,
+    MonteCarloResult,
+    RobustnessReport,
+    ScenarioSet,
+    SensitivityCurve,
+    UncertaintyError,
+    evaluate_plan,
+    evaluation_grid,
+    minimum_time_transfer,
+    monte_carlo,
+    scenario_set,
+    sensitivity_curve,
+    shortest_shaped_transfer,
+)
 from .scipy_interface import ivp_functions, piecewise_constant
 from .transfer import (
     TransferComparison,
@@ -104,4 +119,17 @@ __all__ = [
     "compare_transfers",
     "optimize_transfer",
     "measure_transfer",
+    "MinimumTimeResult",
+    "MonteCarloResult",
+    "RobustnessReport",
+    "ScenarioSet",
+    "SensitivityCurve",
+    "UncertaintyError",
+    "evaluate_plan",
+    "evaluation_grid",
+    "minimum_time_transfer",
+    "monte_carlo",
+    "scenario_set",
+    "sensitivity_curve",
+    "shortest_shaped_transfer",
 ]

@@ -32,6 +32,7 @@ MAX_T = 1.0e5
 MAX_TRANSFER_N = 10_000
 MAX_TRANSFER_T = 1.0e3
 MAX_SETTLE = 1.0e3
+MAX_SHAPED_T = 12.0  # --T min: how far the shapers' durations are searched [s]
 
 CONFIG_KEYS = ("params", "x0", "T", "N", "U", "t_grid", "method", "rtol", "atol")
 METHODS = ("dop853", "dopri5", "bdf", "adams")
@@ -632,6 +633,11 @@ def cmd_identify(args) -> int:
 def cmd_transfer(args) -> int:
     from .transfer import compare_transfers, default_u_max
 
+    if args.robust is not None or args.T == "min":
+        return _cmd_transfer_robust(args)
+    for flag, given in (("--objective", args.objective != "mean"), ("--samples", args.samples)):
+        if given:
+            raise UsageError(f"{flag} applies with --robust only")
     start = [_real("--start", v) for v in args.start]
     target = [_real("--target", v) for v in args.target]
     T = _real("--T", args.T, lo=0.0, hi=MAX_TRANSFER_T)
@@ -702,6 +708,237 @@ def cmd_transfer(args) -> int:
     return 0
 
 
+def _robust_table(rows) -> str:
+    head = (
+        f"{'method':<20} {'worst sway [deg]':>16} {'mean sway [deg]':>15} "
+        f"{'worst error [mm]':>16} {'mean error [mm]':>15} {'max |u|':>8} {'plan [s]':>9}"
+    )
+    lines = [head, "-" * len(head)]
+    for name, plan, rep in rows:
+        lines.append(
+            f"{name:<20} {rep.worst_sway:>16.3g} {rep.mean_sway:>15.3g} "
+            f"{1e3 * rep.worst_error:>16.3g} {1e3 * rep.mean_error:>15.3g} "
+            f"{np.abs(plan.U).max():>8.3g} {plan.wall_time:>9.2f}"
+        )
+    return "\n".join(lines)
+
+
+def _cmd_transfer_robust(args) -> int:
+    from . import robust
+    from .transfer import (
+        TransferInfeasibleError,
+        baseline_transfer,
+        default_u_max,
+        optimize_transfer,
+    )
+
+    start = [_real("--start", v) for v in args.start]
+    target = [_real("--target", v) for v in args.target]
+    settle = _real("--settle", args.settle, lo=0.0, hi=MAX_SETTLE)
+    minimum = args.T == "min"
+    T = None if minimum else _real("--T", args.T, lo=0.0, hi=MAX_TRANSFER_T)
+    sway_tol = _real("--sway-tol", args.sway_tol, lo=0.0)
+    error_tol = _real("--error-tol", args.error_tol, lo=0.0) * 1e-3
+    if args.samples is not None:
+        _integer("--samples", args.samples, 1, 50)
+    if args.animation is not None:
+        raise UsageError("--animation applies without --robust and --T min only")
+    crane = _make_crane({**_core.Params().to_dict(), **_parse_set(args.set)})
+    u_max = default_u_max(crane)
+    if args.u_max is not None:
+        u_max = _real("--u-max", args.u_max, lo=0.0)
+    unc = _parse_robust(args.robust) if args.robust is not None else None
+    try:
+        points = (
+            robust.evaluation_grid(crane, unc, args.samples)
+            if unc is not None
+            else robust._points(crane, None, None)
+        )
+        if unc is not None:
+            robust.scenario_set(crane, unc, args.samples)
+    except robust.UncertaintyError as e:
+        raise UsageError(f"--robust: {_oneline(e)}") from None
+    out = _Outputs(args.out)
+    quiet = args.quiet
+    t0 = time.perf_counter()
+    try:
+        where = (
+            f"over {len(points)} cranes of "
+            + ", ".join(f"{k} in [{a:g}, {b:g}]" for k, (a, b) in unc.items())
+            if unc
+            else "on the nominal crane"
+        )
+        print(
+            f"crane3d transfer: ({start[0]:g}, {start[1]:g}) m -> ({target[0]:g}, "
+            f"{target[1]:g}) m, |u| <= {u_max:g}, evaluated {where} "
+            f"(settling window {settle:g} s)"
+        )
+        try:
+            if minimum:
+                _minimum_time(
+                    args, crane, start, target, u_max, unc, points, settle, sway_tol, error_tol, out
+                )
+            else:
+                N = args.N if args.N is not None else max(2, int(round(T * 20)))
+                N = _integer("--N", N, 2, MAX_TRANSFER_N)
+                rows = []
+                nominal = optimize_transfer(crane, start, target, T, N, u_max, settle=settle)
+                rows.append(("nominal optimum", nominal))
+                if unc is not None:
+                    plan = optimize_transfer(
+                        crane,
+                        start,
+                        target,
+                        T,
+                        N,
+                        u_max,
+                        settle=settle,
+                        uncertainty=unc,
+                        samples=args.samples,
+                        objective=args.objective,
+                        progress=not quiet,
+                    )
+                    rows.append((f"robust ({args.objective})", plan))
+                for shaper in ("zv", "zvd", "ei"):
+                    try:
+                        r = baseline_transfer(
+                            crane, start, target, T, N, u_max, shaper=shaper, settle=settle
+                        )
+                    except TransferInfeasibleError as e:
+                        print(f"{shaper.upper()}: {_oneline(e)}")
+                        continue
+                    rows.append((r.method, r))
+                reports = [
+                    (name, p, robust.evaluate_plan(p, crane, points, settle)) for name, p in rows
+                ]
+                print()
+                print(_robust_table(reports))
+                if unc is not None:
+                    best = rows[1][1]
+                    print(
+                        f"\nrobust plan: {len(best.scenarios)} scenarios, "
+                        f"{best.function_evals} evaluations, {best.wall_time:.2f} s, "
+                        f"{best.rejected_trials} rejected trial points; {best.message}"
+                    )
+                    _write_controls(out.stage("robust_controls.csv"), best)
+                if not args.no_plot:
+                    _robust_plots(crane, unc, rows, out, settle, sway_tol)
+        except (DomainError, SolverError, ValueError) as e:
+            raise RunError(_oneline(e)) from None
+        written = out.commit()
+    except BaseException:
+        out.abort()
+        raise
+    for path in written:
+        print(f"wrote {path}")
+    print(f"total {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def _write_controls(path, plan) -> None:
+    with open(path, "w") as f:
+        f.write("# t_start [s], u_x, u_y: piecewise constant on [t_k, t_k+1)\n")
+        f.write(f"# T = {plan.t_grid[-1]:.17g}\n")
+        f.write("t,u_x,u_y\n")
+        for t, u in zip(plan.t_grid[:-1], plan.U):
+            f.write(f"{t:.17g},{u[0]:.17g},{u[1]:.17g}\n")
+
+
+def _robust_plots(crane, unc, rows, out, settle, tolerance) -> None:
+    from . import robust
+    from .plots import plot_trajectory
+
+    param = "rope_length" if unc is None or "rope_length" in unc else next(iter(unc))
+    nominal = crane.params.to_dict()[param]
+    lo, hi = unc[param] if unc and param in unc else (0.8 * nominal, 1.2 * nominal)
+    values = np.linspace(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo), 49)
+    curve = robust.sensitivity_curve(dict(rows), param, values, crane=crane, settle=settle)
+    curve.plot(
+        out.stage("sensitivity.png"),
+        tolerance=tolerance,
+        title=f"residual sway against {param} (others nominal)",
+    )
+    plot_trajectory(
+        {name: p.run for name, p in rows},
+        out.stage("transfer.png"),
+        title="transfers on the nominal crane",
+    )
+
+
+def _minimum_time(
+    args, crane, start, target, u_max, unc, points, settle, sway_tol, error_tol, out
+) -> None:
+    from . import robust
+    from .transfer import TransferInfeasibleError
+
+    quiet = args.quiet
+    print(
+        f"shortest T with <= {sway_tol:g} deg residual sway and <= {1e3 * error_tol:g} mm "
+        f"final error"
+    )
+    rows = []
+    r = robust.minimum_time_transfer(
+        crane,
+        start,
+        target,
+        u_max,
+        sway_tol,
+        error_tol,
+        uncertainty=unc,
+        samples=args.samples,
+        objective=args.objective,
+        settle=settle,
+        progress=not quiet,
+    )
+    rows.append(("robust optimum" if unc else "optimum", r))
+    for shaper in ("zv", "zvd", "ei"):
+        try:
+            rows.append(
+                (
+                    f"{shaper.upper()} shaped",
+                    robust.shortest_shaped_transfer(
+                        crane,
+                        shaper,
+                        start,
+                        target,
+                        u_max,
+                        sway_tol,
+                        error_tol,
+                        uncertainty=unc,
+                        samples=args.samples,
+                        settle=settle,
+                        T_max=MAX_SHAPED_T,
+                    ),
+                )
+            )
+        except TransferInfeasibleError:
+            rows.append((f"{shaper.upper()} shaped", None))
+    head = (
+        f"{'method':<16} {'shortest T [s]':>14} {'worst sway [deg]':>16} "
+        f"{'worst error [mm]':>16} {'search [s]':>10}"
+    )
+    print()
+    print(head)
+    print("-" * len(head))
+    for name, m in rows:
+        if m is None:
+            print(f"{name:<16} {'> ' + format(MAX_SHAPED_T, 'g'):>14}")
+            continue
+        print(
+            f"{name:<16} {m.T:>14.3f} {m.report.worst_sway:>16.3g} "
+            f"{1e3 * m.report.worst_error:>16.3g} {m.wall_time:>10.1f}"
+        )
+    _write_controls(out.stage("min_time_controls.csv"), r.plan)
+    if not args.no_plot:
+        from .plots import plot_trajectory
+
+        plot_trajectory(
+            {n: m.plan.run for n, m in rows if m is not None},
+            out.stage("transfer.png"),
+            title="shortest transfers",
+        )
+
+
 def cmd_fmu(args) -> int:
     from .fmu import FMUBuildError, build_fmu, fmi2_platform, fmi3_platform
 
@@ -743,6 +980,28 @@ def _int_arg(text: str) -> int:
         return int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not an integer: '{text}'") from None
+
+
+def _time_arg(text: str):
+    if text.strip().lower() == "min":
+        return "min"
+    return _float_arg(text)
+
+
+def _parse_robust(text: str) -> dict:
+    """NAME=LO:HI,NAME=LO:HI -> {name: (lo, hi)}; the names and intervals are checked by
+    crane3d.scenario_set (UncertaintyError), the syntax here."""
+    out = {}
+    for item in text.split(","):
+        name, sep, band = item.partition("=")
+        lo, colon, hi = band.partition(":")
+        if not sep or not colon or not name.strip():
+            raise UsageError(f"--robust expects NAME=LO:HI[,NAME=LO:HI...], got '{item}'")
+        try:
+            out[name.strip()] = (float(lo), float(hi))
+        except ValueError:
+            raise UsageError(f"--robust: '{item}' needs numbers LO:HI") from None
+    return out
 
 
 def _float_arg(text: str) -> float:
@@ -861,9 +1120,44 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tr.add_argument(
         "--T",
-        type=_float_arg,
+        type=_time_arg,
         default=5.0,
-        help=f"transfer time [s], up to {MAX_TRANSFER_T:g} (default 5)",
+        help=f"transfer time [s], up to {MAX_TRANSFER_T:g} (default 5), or 'min': the "
+        "shortest T that meets --sway-tol and --error-tol (over --robust's set when given), "
+        "next to the shortest T at which each shaper does",
+    )
+    tr.add_argument(
+        "--robust",
+        metavar="NAME=LO:HI,...",
+        help="plan over an uncertainty box of crane parameters, e.g. "
+        "rope_length=0.4:0.6,m_load=0.5:1.5, and compare the nominal optimum, the robust "
+        "one and the ZV / ZVD / EI shapers over it; writes sensitivity.png",
+    )
+    tr.add_argument(
+        "--objective",
+        choices=["mean", "worst"],
+        default="mean",
+        help="robust plan: minimise the mean or the worst scenario's terminal cost (default mean)",
+    )
+    tr.add_argument(
+        "--samples",
+        type=_int_arg,
+        help="robust plan: levels per parameter of the scenario grid (default 7 for "
+        "rope_length, 3 for others)",
+    )
+    tr.add_argument(
+        "--sway-tol",
+        type=_float_arg,
+        dest="sway_tol",
+        default=0.1,
+        help="--T min: residual sway tolerance [deg] (default 0.1)",
+    )
+    tr.add_argument(
+        "--error-tol",
+        type=_float_arg,
+        dest="error_tol",
+        default=2.0,
+        help="--T min: final position tolerance [mm] (default 2)",
     )
     tr.add_argument(
         "--N",

@@ -148,3 +148,27 @@ def plot_identification(result, path=None, title: str = "crane3d identify"):
         fig.savefig(path, dpi=110)
         plt.close(fig)
     return fig
+
+
+def plot_sensitivity_curve(curve, path=None, title: str | None = None, tolerance=None):
+    """Residual sway [deg] against one parameter, one line per plan (a SensitivityCurve),
+    on a log scale: the sensitivity curve input shapers are compared by. `tolerance` [deg]
+    draws a horizontal line. Returns the figure; saves it as PNG when path is given."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 4.8))
+    for i, (name, sway) in enumerate(curve.residual_sway.items()):
+        # a plan that is exact on its model leaves ~1e-8 deg there: floor the log axis
+        ax.semilogy(curve.values, np.maximum(sway, 1e-4), color=f"C{i}", label=name)
+    if tolerance is not None:
+        ax.axhline(tolerance, color="k", ls=":", lw=1, label=f"{tolerance:g} deg")
+    unit = " [m]" if curve.param == "rope_length" else ""
+    ax.set_xlabel(f"{curve.param}{unit}")
+    ax.set_ylabel("residual sway [deg]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(title or f"sensitivity to {curve.param}")
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig

@@ -37,6 +37,10 @@ __all__ = [
     "sensitivity_curve",
     "MonteCarloResult",
     "monte_carlo",
+    "MinimumTimeResult",
+    "minimum_time_transfer",
+    "shortest_shaped_transfer",
+    "UncertaintyError",
 ]
 
 # Params fields that a set may vary: the real-valued ones (friction and actuator pick a
@@ -309,12 +313,14 @@ def sensitivity_curve(
     if isinstance(results, TransferResult):
         results = {results.method: results}
     elif isinstance(results, (list, tuple)):
-        results = {r.method: r for r in results}
+        results = dict(enumerate(results))
     if not isinstance(results, Mapping) or not results:
         raise TypeError("results must be a TransferResult, a non-empty list or dict of them")
     for r in results.values():
         if not isinstance(r, TransferResult):
             raise TypeError(f"results must hold TransferResults, got {type(r).__name__}")
+    if all(isinstance(k, int) for k in results):  # from a list: named by their methods
+        results = {r.method: r for r in results.values()}
     _check_name(param)
     first = next(iter(results.values()))
     base = _base_params(crane) if crane is not None else dict(first.params or Params().to_dict())
@@ -594,7 +600,15 @@ def robust_plan(
     prob = _EnsembleLSQ(scenarios.cranes, x0, t_grid, x_ref, scale, u_max, effort_weight, opts)
     t_start = time.perf_counter()
     first = prob.scenario_costs(z0)
-    penalty = [1e3 * (1.0 + (np.mean(first) if np.all(np.isfinite(first)) else 1e6))]
+    _, _, failed = prob.raw(z0)
+    if failed:
+        from .transfer import TransferInfeasibleError
+
+        raise TransferInfeasibleError(
+            f"the initial controls fail on {len(failed)} of {len(scenarios)} scenarios "
+            f"(first: {failed[0][0]}); start from other controls"
+        )
+    penalty = [1e3 * (1.0 + np.mean(first))]
 
     def fun(z):
         r = prob.residuals(z, penalty[0])
@@ -673,3 +687,227 @@ def _epigraph(prob: _EnsembleLSQ, z, effort_weight, t_grid, max_iter, minimize):
     if np.max(prob.scenario_costs(zz)) < np.max(J0):
         return zz, str(res.message), int(res.nit)
     return z, f"{res.message} (kept the mean solution)", int(res.nit)
+
+
+# ---- minimum time ------------------------------------------------------------------------------
+@dataclass
+class MinimumTimeResult:
+    """The shortest duration found: plan (a TransferResult at T) meets the tolerances on
+    every point of `report` (the evaluation set: the nominal crane, or an evaluation_grid
+    of the uncertainty); history lists every (T, met, worst sway [deg], worst error [m])
+    tried, in order; `bracket` is (longest T that failed, T)."""
+
+    T: float
+    plan: object
+    report: RobustnessReport
+    history: list
+    bracket: tuple
+    wall_time: float = 0.0
+
+
+def _points(crane, uncertainty, samples):
+    if uncertainty is None:
+        base = _base_params(crane)
+        return ScenarioSet((), np.zeros((1, 0)), [Crane(Params.from_dict(base))], base)
+    return evaluation_grid(crane, uncertainty, samples)
+
+
+def _resample(U: np.ndarray, N_new: int) -> np.ndarray:
+    """Controls over [0, T_old] stretched onto N_new intervals of a new duration: the same
+    shape in normalised time (a warm start for the neighbouring T)."""
+    s_old = (np.arange(len(U)) + 0.5) / len(U)
+    s_new = (np.arange(N_new) + 0.5) / N_new
+    return np.column_stack([np.interp(s_new, s_old, U[:, j]) for j in range(2)])
+
+
+def _bisect(met, T_lo, T_hi, resolution, history, progress, what):
+    """Shortest T in (T_lo, T_hi] with met(T), T_hi known to meet and T_lo not."""
+    while T_hi - T_lo > resolution:
+        T = 0.5 * (T_lo + T_hi)
+        if met(T):
+            T_hi = T
+        else:
+            T_lo = T
+        if progress:
+            print(f"  {what}: bracket [{T_lo:.3f}, {T_hi:.3f}] s", file=sys.stderr, flush=True)
+    return T_lo, T_hi
+
+
+def _check_tolerances(sway_tol, error_tol, resolution, T_max):
+    for name, v in (
+        ("sway_tol", sway_tol),
+        ("error_tol", error_tol),
+        ("resolution", resolution),
+        ("T_max", T_max),
+    ):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+
+
+def minimum_time_transfer(
+    crane: Crane,
+    start=(0.0, 0.0),
+    target=(1.0, 0.5),
+    u_max=None,
+    sway_tol: float = 0.1,
+    error_tol: float = 2e-3,
+    uncertainty: dict | None = None,
+    samples=None,
+    objective: str = "mean",
+    T_guess: float = 5.0,
+    T_max: float = 20.0,
+    resolution: float = 0.05,
+    per_second: int = 20,
+    settle: float = 5.0,
+    progress: bool = False,
+) -> MinimumTimeResult:
+    """The shortest transfer time T whose optimal (robust, with uncertainty) plan leaves at
+    most sway_tol [deg] of residual sway and error_tol [m] of final error on every crane of
+    the evaluation set (the nominal crane, or evaluation_grid(crane, uncertainty, samples):
+    finer than the scenarios and between them).
+
+    A bracketing search on T: from T_guess, T shrinks (or grows) by 15% until the
+    tolerances flip, then bisection down to `resolution` [s]; every plan is warm-started
+    from the nearest one met so far, stretched to its T. A T at which no admissible control
+    reaches the target, or the plan fails, counts as not met. Raises TransferInfeasibleError
+    if not even T_max meets the tolerances. N = per_second * T control intervals."""
+    from .transfer import TransferInfeasibleError, optimize_transfer
+
+    _check_tolerances(sway_tol, error_tol, resolution, T_max)
+    points = _points(crane, uncertainty, samples)
+    t0 = time.perf_counter()
+    history = []
+    plans = {}
+
+    def met(T: float) -> bool:
+        N = max(2, int(round(per_second * T)))
+        warm = None
+        if plans:
+            near = min(plans, key=lambda k: abs(k - T))
+            warm = _resample(plans[near].U, N)
+        try:
+            plan = optimize_transfer(
+                crane,
+                start,
+                target,
+                T,
+                N,
+                u_max,
+                settle=settle,
+                initial=warm,
+                uncertainty=uncertainty,
+                samples=samples,
+                objective=objective,
+            )
+        except TransferInfeasibleError:
+            history.append((T, False, math.inf, math.inf))
+            return False
+        rep = evaluate_plan(plan, crane, points, settle)
+        ok = rep.meets(sway_tol, error_tol)
+        history.append((T, ok, rep.worst_sway, rep.worst_error))
+        plans[T] = plan
+        if progress:
+            print(
+                f"  minimum time: T = {T:.3f} s  worst sway {rep.worst_sway:.3g} deg, "
+                f"worst error {1e3 * rep.worst_error:.3g} mm -> {'met' if ok else 'not met'}",
+                file=sys.stderr,
+                flush=True,
+            )
+        return ok
+
+    T = float(T_guess)
+    if met(T):
+        T_hi = T
+        while True:
+            T = 0.85 * T
+            if not met(T):
+                T_lo = T
+                break
+            T_hi = T
+    else:
+        T_lo = T
+        while True:
+            T = min(T_max, T / 0.85)
+            if met(T):
+                T_hi = T
+                break
+            T_lo = T
+            if T >= T_max:
+                raise TransferInfeasibleError(
+                    f"no T <= T_max = {T_max:g} s meets {sway_tol:g} deg and "
+                    f"{1e3 * error_tol:g} mm over the set (last: {history[-1][2]:.3g} deg, "
+                    f"{1e3 * history[-1][3]:.3g} mm)"
+                )
+    T_lo, T_hi = _bisect(met, T_lo, T_hi, resolution, history, progress, "minimum time")
+    plan = plans[T_hi]
+    rep = evaluate_plan(plan, crane, points, settle)
+    return MinimumTimeResult(
+        T_hi, plan, rep, history, (T_lo, T_hi), wall_time=time.perf_counter() - t0
+    )
+
+
+def shortest_shaped_transfer(
+    crane: Crane,
+    shaper: str,
+    start=(0.0, 0.0),
+    target=(1.0, 0.5),
+    u_max=None,
+    sway_tol: float = 0.25,
+    error_tol: float = 3e-3,
+    uncertainty: dict | None = None,
+    samples=None,
+    T_min: float = 1.0,
+    T_max: float = 12.0,
+    scan: float = 0.5,
+    resolution: float = 0.05,
+    per_second: int = 20,
+    settle: float = 5.0,
+) -> MinimumTimeResult:
+    """The shortest T at which the `shaper`-shaped move (baseline_transfer: None, 'zv',
+    'zvd' or 'ei', tuned to the nominal rope) meets the tolerances over the evaluation set,
+    as minimum_time_transfer's counterpart. A shaped move's sway need not fall steadily
+    with T, so T is scanned on a `scan` [s] grid from T_min up and only the first crossing
+    is refined by bisection. Raises TransferInfeasibleError if nothing up to T_max meets."""
+    from .transfer import TransferInfeasibleError, baseline_transfer
+
+    _check_tolerances(sway_tol, error_tol, resolution, T_max)
+    points = _points(crane, uncertainty, samples)
+    t0 = time.perf_counter()
+    history = []
+    plans = {}
+
+    def met(T: float) -> bool:
+        N = max(2, int(round(per_second * T)))
+        try:
+            plan = baseline_transfer(crane, start, target, T, N, u_max, shaper, settle=settle)
+        except TransferInfeasibleError:
+            history.append((T, False, math.inf, math.inf))
+            return False
+        rep = evaluate_plan(plan, crane, points, settle)
+        ok = rep.meets(sway_tol, error_tol)
+        history.append((T, ok, rep.worst_sway, rep.worst_error))
+        plans[T] = plan
+        return ok
+
+    T_lo = None
+    for T in np.arange(T_min, T_max + 1e-9, scan):
+        if met(float(T)):
+            T_hi = float(T)
+            break
+        T_lo = float(T)
+    else:
+        raise TransferInfeasibleError(
+            f"the {shaper or 'unshaped'} move meets {sway_tol:g} deg and {1e3 * error_tol:g} mm "
+            f"at no T in [{T_min:g}, {T_max:g}] s"
+        )
+    if T_lo is not None:
+        T_lo, T_hi = _bisect(met, T_lo, T_hi, resolution, history, False, "")
+    plan = plans[T_hi]
+    return MinimumTimeResult(
+        T_hi,
+        plan,
+        evaluate_plan(plan, crane, points, settle),
+        history,
+        (T_lo, T_hi),
+        wall_time=time.perf_counter() - t0,
+    )

@@ -194,7 +194,11 @@ inline SolverStats forwardPass(const CraneModel& model, const State& x0,
       if (!ye) ye = makeVector<kNx>(s.ctx(), opts.fixed_kernels);
       for (; next_eval < t_eval->size() && (*t_eval)[next_eval] < t1; ++next_eval) {
         const double te = (*t_eval)[next_eval];
-        if (te <= t0) {
+        // CVODE refuses a tout within 2 roundoffs of t0 (CV_TOO_CLOSE); such a te is t0 to
+        // the last bits (as in an output grid that meets a breakpoint up to rounding)
+        const double near =
+            4 * std::numeric_limits<double>::epsilon() * std::max(std::abs(t0), std::abs(te));
+        if (te <= t0 + near) {
           x_eval->row(next_eval) = view<kNx>(y.get()).transpose();
           continue;
         }
