@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['Crane', 'FrozenParams', 'Params', 'QuadraticCost', 'SolverOptions', 'cost_gradient', 'evaluate_cost', 'get_num_threads', 'measurement_cost_gradient', 'measurement_residuals', 'sensor_from_state', 'sensor_jacobian', 'set_num_threads', 'simulate', 'state_from_sensor', 'transfer_scenario']
+__all__: list[str] = ['Crane', 'FrozenParams', 'Params', 'QuadraticCost', 'SolverOptions', 'cost_gradient', 'ensemble_cost', 'ensemble_final_jacobian', 'ensemble_simulate', 'evaluate_cost', 'get_num_threads', 'measurement_cost_gradient', 'measurement_residuals', 'sensor_from_state', 'sensor_jacobian', 'set_num_threads', 'simulate', 'state_from_sensor', 'transfer_scenario']
 class Params:
     """
     Physical parameters of the crane (SI units). Params(**overrides) starts from the
@@ -551,6 +551,18 @@ class QuadraticCost:
         ...
 def cost_gradient(crane: Crane, x0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], t_grid: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], U: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]", "flags.c_contiguous"], cost: QuadraticCost, options: SolverOptions) -> tuple[float, typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 1]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[16, 1]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"], dict, dict]:
     ...
+def ensemble_cost(cranes: collections.abc.Sequence, x0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], t_grid: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], U: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]", "flags.c_contiguous"], cost: QuadraticCost, options: SolverOptions, gradient: bool) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], numpy.typing.NDArray[numpy.float64], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"], list, int]:
+    """
+    (J (S,), dJ/dU (S, N, 2), x(t_N) (S, 8), failures, steps): one run per crane on threads; failures[i] is None or (message, flag name, t), with NaN in its rows
+    """
+def ensemble_final_jacobian(cranes: collections.abc.Sequence, x0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], t_grid: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], U: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]", "flags.c_contiguous"], options: SolverOptions) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"], numpy.typing.NDArray[numpy.float64], list, int]:
+    """
+    (x(t_N) (S, 8), dx(t_N)/dU (S, 8, 2 N) in U's row-major order, failures, steps): chained step() sensitivities per crane on threads (explicit methods)
+    """
+def ensemble_simulate(cranes: collections.abc.Sequence, x0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], t_grid: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], U: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]", "flags.c_contiguous"], t_eval: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], options: SolverOptions) -> tuple[numpy.typing.NDArray[numpy.float64], numpy.typing.NDArray[numpy.float64], list]:
+    """
+    (x (S, N + 1, 8), x at t_eval (S, K, 8), failures): one simulation per crane on threads; failures[i] is None or (message, flag name, t), with NaN in its rows
+    """
 def evaluate_cost(crane: Crane, x0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], t_grid: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], U: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]", "flags.c_contiguous"], cost: QuadraticCost, options: SolverOptions) -> tuple[float, typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"], dict]:
     ...
 def get_num_threads() -> int:

@@ -100,3 +100,36 @@ def test_transfer_prints_the_table_and_writes_pictures(tmp_path, capsys):
 def test_transfer_infeasible_is_an_error_message(tmp_path, capsys):
     assert main(["transfer", "--T", "0.5", "--out", str(tmp_path), "--no-plot", "--quiet"]) == 1
     assert "not possible" in capsys.readouterr().err
+
+
+def test_transfer_robust_compares_the_plans_over_the_set(tmp_path, capsys):
+    argv = ["transfer", "--robust", "rope_length=0.45:0.55", "--samples", "3", "--T", "5",
+            "--N", "40", "--settle", "2", "--quiet", "--out", str(tmp_path)]  # fmt: skip
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "over 9 cranes of rope_length in [0.45, 0.55]" in out
+    for name in ("nominal optimum", "robust (mean)", "ZV shaped", "ZVD shaped", "EI shaped"):
+        assert name in out
+    rows = (tmp_path / "robust_controls.csv").read_text().splitlines()
+    data = np.array([r.split(",") for r in rows[3:]], dtype=float)
+    assert rows[2] == "t,u_x,u_y" and data.shape == (40, 3)
+    assert np.all(np.abs(data[:, 1:]) <= 30.0)
+    for png in ("sensitivity.png", "transfer.png"):
+        assert (tmp_path / png).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_transfer_minimum_time(tmp_path, capsys):
+    argv = ["transfer", "--T", "min", "--target", "0.5", "0", "--sway-tol", "0.3",
+            "--error-tol", "3", "--settle", "2", "--quiet", "--no-plot",
+            "--out", str(tmp_path)]  # fmt: skip
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "shortest T with <= 0.3 deg" in out
+    lines = {ln.split()[0]: ln.split() for ln in out.splitlines() if ln.strip()}
+    T_opt = float(lines["optimum"][1])
+    # the optimum is never slower than a shaped move that meets the same tolerances
+    for shaper in ("ZV", "ZVD", "EI"):
+        cells = lines[shaper]
+        if cells[2] != ">":
+            assert T_opt <= float(cells[2]) + 0.05
+    assert (tmp_path / "min_time_controls.csv").exists()

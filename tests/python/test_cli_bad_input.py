@@ -10,6 +10,7 @@ import pytest
 
 import crane3d
 import crane3d.integrate
+import crane3d.robust
 import crane3d.transfer
 from crane3d.cli import main
 
@@ -203,6 +204,18 @@ CASES = [
     ("tr-animation-no-animation", tr("--animation", "mp4", "--no-animation"), 2, "cannot apply"),
     ("tr-animation-no-plot", tr("--animation", "gif"), 2, "cannot apply with --no-plot"),
     ("tr-animation-unknown", tr("--animation", "avi"), 2, "invalid choice"),
+    ("tr-robust-syntax", tr("--robust", "rope_length=0.4"), 2, "--robust expects NAME=LO:HI"),
+    ("tr-robust-text", tr("--robust", "m_load=a:b"), 2, "needs numbers"),
+    ("tr-robust-unknown", tr("--robust", "rope=0.4:0.6"), 2, "unknown parameter 'rope'"),
+    ("tr-robust-inverted", tr("--robust", "rope_length=0.6:0.4"), 2, "inverted"),
+    ("tr-robust-invalid", tr("--robust", "m_load=-1:1"), 2, "invalid crane"),
+    ("tr-robust-samples-zero", tr("--robust", "m_load=1:2", "--samples", "0"), 2, "--samples"),
+    ("tr-samples-alone", tr("--samples", "3"), 2, "--samples applies with --robust only"),
+    ("tr-objective-alone", tr("--objective", "worst"), 2, "applies with --robust only"),
+    ("tr-objective-unknown", tr("--objective", "median"), 2, "invalid choice"),
+    ("tr-T-min-typo", tr("--T", "mini"), 2, "not a number"),
+    ("tr-sway-tol-zero", tr("--T", "min", "--sway-tol", "0"), 2, "--sway-tol must be > 0"),
+    ("tr-error-tol-nan", tr("--T", "min", "--error-tol", "nan"), 2, "--error-tol must be"),
     # failures of the run itself: the input was fine
     ("run-leaves-domain", cfg("c.json", '{"T": 1, "U": [[1e6, 1e6]]}'), 1, "left the model's"),
     (
@@ -240,6 +253,8 @@ def no_compute(monkeypatch):
 
     monkeypatch.setattr(crane3d.integrate, "simulate", refuse)
     monkeypatch.setattr(crane3d.transfer, "compare_transfers", refuse)
+    monkeypatch.setattr(crane3d.transfer, "optimize_transfer", refuse)
+    monkeypatch.setattr(crane3d.robust, "minimum_time_transfer", refuse)
 
 
 @pytest.mark.parametrize("name, case, code, text", CASES, ids=[c[0] for c in CASES])

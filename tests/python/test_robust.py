@@ -443,3 +443,17 @@ def test_shortest_shaped_move():
     assert T_lo is None or T_hi - T_lo <= 0.25 + 1e-12
     with pytest.raises(ValueError, match="sway_tol"):
         crane3d.shortest_shaped_transfer(c, "zv", sway_tol=0.0)
+
+
+def test_dense_output_at_a_time_within_roundoff_of_a_breakpoint():
+    # an output grid that meets a control breakpoint up to the last bit (as
+    # linspace(0, T, k N + 1) against linspace(0, T, N + 1) does for some T): CVODES
+    # refuses such a tout (CV_TOO_CLOSE); the value there is the breakpoint's state
+    c = crane3d.Crane()
+    t = np.linspace(0.0, 4.8125, 97)
+    U = np.tile([5.0, -3.0], (96, 1))
+    te = np.array([np.nextafter(t[9], 1.0), 1.0, np.nextafter(t[40], 10.0)])
+    for method in ("bdf", "adams", "dop853"):
+        r = crane3d.simulate(c, np.zeros(8), t, U, t_eval=te, method=method)
+        assert np.allclose(r.x_eval[0], r.x[9], atol=1e-12)
+        assert np.allclose(r.x_eval[2], r.x[40], atol=1e-12)
