@@ -47,8 +47,8 @@ __all__ = [
 # model, they are not a quantity with an error band).
 _NUMERIC = tuple(k for k, v in Params().to_dict().items() if isinstance(v, float))
 # The pendulum frequency sqrt(g / l) sets how the residual sway varies along the rope
-# length: with three levels the sway between them reached 0.3 deg, with seven the worst
-# over the box fell to 0.095 deg (T = 5 s, N = 100), so the rope length gets more levels.
+# length, and a plan swings most between its scenarios: over rope 0.4-0.6 m x payload
+# 0.5-1.5 kg (T = 5 s, N = 100) 5 levels left 0.098 deg at worst, 7 levels 0.095 deg.
 _DEFAULT_LEVELS = {"rope_length": 7}
 _OTHER_LEVELS = 3
 _MAX_SCENARIOS = 1000
@@ -196,10 +196,12 @@ def _run_set(base, names, values, start, t_grid, U, settle, method, threads=None
         _core.set_num_threads(threads)
     cranes = _cranes(base, names, values)
     T = float(t_grid[-1])
-    n_settle = max(1, int(math.ceil(settle / 0.1)))
-    grid = np.concatenate([t_grid, np.linspace(T, T + settle, n_settle + 1)[1:]])
-    controls = np.vstack([U, np.zeros((n_settle, 2))])
-    t_eval = np.linspace(T, T + settle, 20 * n_settle + 1)
+    # the settling window as one interval: u = 0 throughout, and the one-step methods
+    # would restart at every breakpoint of a finer grid (27% of a run's time, measured)
+    grid = np.append(t_grid, T + settle)
+    controls = np.vstack([U, np.zeros((1, 2))])
+    # the rope angle at 200 Hz: its maximum to 1e-4 relative at the pendulum's 0.7 Hz
+    t_eval = np.linspace(T, T + settle, int(math.ceil(200 * settle)) + 1)
     x0 = np.zeros(8)
     x0[:2] = start
     opts = _core.SolverOptions()
