@@ -630,6 +630,8 @@ def main(argv=None) -> int:
     (out / "results.json").write_text(json.dumps(res, indent=2, default=float))
     (out / "results.md").write_text("# crane3d benchmark results\n\n" + table + "\n")
     plot_scaling(scaling, out / "scaling.png")
+    if (Path(args.out) / ".sensitivity.png").exists():
+        shutil.move(Path(args.out) / ".sensitivity.png", out / "sensitivity.png")
     latest = Path(args.out) / "latest"
     if latest.exists():
         shutil.rmtree(latest)
@@ -639,8 +641,7 @@ def main(argv=None) -> int:
         docs = ROOT / "docs" / "images"
         docs.mkdir(parents=True, exist_ok=True)
         shutil.copy(out / "scaling.png", docs / "scaling.png")
-        if (Path(args.out) / ".sensitivity.png").exists():
-            shutil.move(Path(args.out) / ".sensitivity.png", docs / "sensitivity.png")
+
         update_readme(table, "docs/images/scaling.png")
         print("updated README.md")
     return 0

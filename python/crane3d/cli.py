@@ -1099,7 +1099,9 @@ def build_parser() -> argparse.ArgumentParser:
             "next to an unshaped bang-coast-bang move and its ZV / ZVD-shaped versions, all "
             "with the same T and bound, measured on the full model including a free "
             "settling window after T. Prints the table, writes transfer.png and an "
-            "animation transfer.gif."
+            "animation transfer.gif. With --robust, plans over a box of crane parameters "
+            "and compares the plans over it (with the EI shaper too); with --T min, finds "
+            "the shortest T that meets a sway and position tolerance."
         ),
     )
     tr.add_argument(
