@@ -722,7 +722,7 @@ def _resample(U: np.ndarray, N_new: int) -> np.ndarray:
     return np.column_stack([np.interp(s_new, s_old, U[:, j]) for j in range(2)])
 
 
-def _bisect(met, T_lo, T_hi, resolution, history, progress, what):
+def _bisect(met, T_lo, T_hi, resolution, progress, what):
     """Shortest T in (T_lo, T_hi] with met(T), T_hi known to meet and T_lo not."""
     while T_hi - T_lo > resolution:
         T = 0.5 * (T_lo + T_hi)
@@ -733,6 +733,48 @@ def _bisect(met, T_lo, T_hi, resolution, history, progress, what):
         if progress:
             print(f"  {what}: bracket [{T_lo:.3f}, {T_hi:.3f}] s", file=sys.stderr, flush=True)
     return T_lo, T_hi
+
+
+class _Trials:
+    """The durations a search tried: make(T, N) plans a move of length T, then it is
+    measured on the evaluation points; a request no admissible control meets counts as
+    not met. Keeps every plan (for warm starts and the answer) and the history."""
+
+    def __init__(self, crane, points, settle, sway_tol, error_tol, per_second, progress=False):
+        self.crane, self.points, self.settle = crane, points, settle
+        self.tol = (sway_tol, error_tol)
+        self.per_second = per_second
+        self.progress = progress
+        self.history, self.plans = [], {}
+
+    def met(self, T: float, make) -> bool:
+        from .transfer import TransferInfeasibleError
+
+        N = max(2, int(round(self.per_second * T)))
+        try:
+            plan = make(T, N)
+        except TransferInfeasibleError:
+            self.history.append((T, False, math.inf, math.inf))
+            return False
+        rep = evaluate_plan(plan, self.crane, self.points, self.settle)
+        ok = rep.meets(*self.tol)
+        self.history.append((T, ok, rep.worst_sway, rep.worst_error))
+        self.plans[T] = plan
+        if self.progress:
+            print(
+                f"  minimum time: T = {T:.3f} s  worst sway {rep.worst_sway:.3g} deg, "
+                f"worst error {1e3 * rep.worst_error:.3g} mm -> {'met' if ok else 'not met'}",
+                file=sys.stderr,
+                flush=True,
+            )
+        return ok
+
+    def result(self, T_lo, T_hi, t0) -> MinimumTimeResult:
+        plan = self.plans[T_hi]
+        rep = evaluate_plan(plan, self.crane, self.points, self.settle)
+        return MinimumTimeResult(
+            T_hi, plan, rep, self.history, (T_lo, T_hi), wall_time=time.perf_counter() - t0
+        )
 
 
 def _check_tolerances(sway_tol, error_tol, resolution, T_max):
@@ -770,52 +812,39 @@ def minimum_time_transfer(
 
     A bracketing search on T: from T_guess, T shrinks (or grows) by 15% until the
     tolerances flip, then bisection down to `resolution` [s]; every plan is warm-started
-    from the nearest one met so far, stretched to its T. A T at which no admissible control
-    reaches the target, or the plan fails, counts as not met. Raises TransferInfeasibleError
-    if not even T_max meets the tolerances. N = per_second * T control intervals."""
+    from the plan of the nearest T tried so far, stretched to its T. A T at which no
+    admissible control reaches the target counts as not met. Raises
+    TransferInfeasibleError if not even T_max meets the tolerances. N = per_second * T
+    control intervals."""
     from .transfer import TransferInfeasibleError, optimize_transfer
 
     _check_tolerances(sway_tol, error_tol, resolution, T_max)
     points = _points(crane, uncertainty, samples)
     t0 = time.perf_counter()
-    history = []
-    plans = {}
+    trials = _Trials(crane, points, settle, sway_tol, error_tol, per_second, progress)
+    history = trials.history
+
+    def plan(T: float, N: int):
+        warm = None
+        if trials.plans:
+            near = min(trials.plans, key=lambda k: abs(k - T))
+            warm = _resample(trials.plans[near].U, N)
+        return optimize_transfer(
+            crane,
+            start,
+            target,
+            T,
+            N,
+            u_max,
+            settle=settle,
+            initial=warm,
+            uncertainty=uncertainty,
+            samples=samples,
+            objective=objective,
+        )
 
     def met(T: float) -> bool:
-        N = max(2, int(round(per_second * T)))
-        warm = None
-        if plans:
-            near = min(plans, key=lambda k: abs(k - T))
-            warm = _resample(plans[near].U, N)
-        try:
-            plan = optimize_transfer(
-                crane,
-                start,
-                target,
-                T,
-                N,
-                u_max,
-                settle=settle,
-                initial=warm,
-                uncertainty=uncertainty,
-                samples=samples,
-                objective=objective,
-            )
-        except TransferInfeasibleError:
-            history.append((T, False, math.inf, math.inf))
-            return False
-        rep = evaluate_plan(plan, crane, points, settle)
-        ok = rep.meets(sway_tol, error_tol)
-        history.append((T, ok, rep.worst_sway, rep.worst_error))
-        plans[T] = plan
-        if progress:
-            print(
-                f"  minimum time: T = {T:.3f} s  worst sway {rep.worst_sway:.3g} deg, "
-                f"worst error {1e3 * rep.worst_error:.3g} mm -> {'met' if ok else 'not met'}",
-                file=sys.stderr,
-                flush=True,
-            )
-        return ok
+        return trials.met(T, plan)
 
     T = float(T_guess)
     if met(T):
@@ -840,12 +869,8 @@ def minimum_time_transfer(
                     f"{1e3 * error_tol:g} mm over the set (last: {history[-1][2]:.3g} deg, "
                     f"{1e3 * history[-1][3]:.3g} mm)"
                 )
-    T_lo, T_hi = _bisect(met, T_lo, T_hi, resolution, history, progress, "minimum time")
-    plan = plans[T_hi]
-    rep = evaluate_plan(plan, crane, points, settle)
-    return MinimumTimeResult(
-        T_hi, plan, rep, history, (T_lo, T_hi), wall_time=time.perf_counter() - t0
-    )
+    T_lo, T_hi = _bisect(met, T_lo, T_hi, resolution, progress, "minimum time")
+    return trials.result(T_lo, T_hi, t0)
 
 
 def shortest_shaped_transfer(
@@ -873,23 +898,17 @@ def shortest_shaped_transfer(
     from .transfer import TransferInfeasibleError, baseline_transfer
 
     _check_tolerances(sway_tol, error_tol, resolution, T_max)
-    points = _points(crane, uncertainty, samples)
+    trials = _Trials(crane, _points(crane, uncertainty, samples), settle, sway_tol, error_tol,
+                     per_second)  # fmt: skip
     t0 = time.perf_counter()
-    history = []
-    plans = {}
 
     def met(T: float) -> bool:
-        N = max(2, int(round(per_second * T)))
-        try:
-            plan = baseline_transfer(crane, start, target, T, N, u_max, shaper, settle=settle)
-        except TransferInfeasibleError:
-            history.append((T, False, math.inf, math.inf))
-            return False
-        rep = evaluate_plan(plan, crane, points, settle)
-        ok = rep.meets(sway_tol, error_tol)
-        history.append((T, ok, rep.worst_sway, rep.worst_error))
-        plans[T] = plan
-        return ok
+        return trials.met(
+            T,
+            lambda T, N: baseline_transfer(
+                crane, start, target, T, N, u_max, shaper, settle=settle
+            ),
+        )
 
     T_lo = None
     for T in np.arange(T_min, T_max + 1e-9, scan):
@@ -903,13 +922,5 @@ def shortest_shaped_transfer(
             f"at no T in [{T_min:g}, {T_max:g}] s"
         )
     if T_lo is not None:
-        T_lo, T_hi = _bisect(met, T_lo, T_hi, resolution, history, False, "")
-    plan = plans[T_hi]
-    return MinimumTimeResult(
-        T_hi,
-        plan,
-        evaluate_plan(plan, crane, points, settle),
-        history,
-        (T_lo, T_hi),
-        wall_time=time.perf_counter() - t0,
-    )
+        T_lo, T_hi = _bisect(met, T_lo, T_hi, resolution, False, "")
+    return trials.result(T_lo, T_hi, t0)
