@@ -80,9 +80,11 @@ TEST_CASE("dx(T)/dU of the chained steps against central differences of BDF", "[
       RowMatrixX2 up = sc.U, dn = sc.U;
       up(col / 2, col % 2) += h;
       dn(col / 2, col % 2) -= h;
-      const auto xp = crane3d::simulate(models[i], sc.x0, sc.t_grid, up, bdf).x.row(10);
-      const auto xm = crane3d::simulate(models[i], sc.x0, sc.t_grid, dn, bdf).x.row(10);
-      const Eigen::Matrix<double, 8, 1> fd = (xp - xm).transpose() / (2 * h);
+      const crane3d::State xp =
+          crane3d::simulate(models[i], sc.x0, sc.t_grid, up, bdf).x.row(10).transpose();
+      const crane3d::State xm =
+          crane3d::simulate(models[i], sc.x0, sc.t_grid, dn, bdf).x.row(10).transpose();
+      const crane3d::State fd = (xp - xm) / (2 * h);
       CHECK((r.dx_dU[i].col(col) - fd).cwiseAbs().maxCoeff() <
             1e-6 * std::max(1.0, fd.cwiseAbs().maxCoeff()));
     }
