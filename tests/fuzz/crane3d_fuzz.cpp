@@ -23,6 +23,7 @@
 
 #include "crane3d/cost.hpp"
 #include "crane3d/cvodes.hpp"
+#include "crane3d/ensemble.hpp"
 #include "crane3d/measurements.hpp"
 #include "crane3d/model.hpp"
 #include "crane3d/sensors.hpp"
@@ -398,9 +399,20 @@ void fuzzIntegration(Input& in) {
   const crane3d::QuadraticCost cost(
       q.asDiagonal().toDenseMatrix(), 1e-3 * Eigen::Matrix2d::Identity(),
       100.0 * Eigen::Matrix<double, crane3d::kNx, crane3d::kNx>::Identity(), ref);
-  const int which = in.byte() % 6;
+  const int which = in.byte() % 7;
   try {
-    if (which >= 4) {
+    if (which == 6) {
+      // the fuzzed crane beside the lab crane, on threads: a failure is an entry, a result
+      // is finite
+      const CraneModel lab;
+      const std::vector<const CraneModel*> ms = {&model, &lab};
+      const crane3d::EnsembleJacobian r = crane3d::ensembleFinalJacobian(ms, x0, t, U, o);
+      for (std::size_t i = 0; i < ms.size(); ++i)
+        if (!r.failures[i]) {
+          requireFinite(r.x_final.row(static_cast<Eigen::Index>(i)), "ensemble (x_final)");
+          requireFinite(r.dx_dU[i], "ensemble (dx_dU)");
+        }
+    } else if (which >= 4) {
       // sampled measurements at the dense-output times (often unsorted, repeated or
       // outside the grid on purpose), some outputs, data with adversarial entries
       std::vector<crane3d::Output> outs;
