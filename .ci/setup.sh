@@ -38,11 +38,13 @@ fi
 # hypothesis: property-based tests; mypy (stubtest) and pybind11-stubgen (pinned, so the
 # committed stub is reproducible): the type stub of crane3d._core. casadi and control: the
 # optional bridges crane3d.casadi and crane3d.control, tested in CI. fmpy: the FMI headers
-# `crane3d fmu` compiles against, and the host that tests the FMU.
+# `crane3d fmu` compiles against, and the host that tests the FMU. gymnasium: the optional
+# environment crane3d.envs.
 STUBGEN_VERSION=3.0.0
 PIP_REQS=("pybind11>=2.12" "scikit-build-core>=0.10" numpy scipy matplotlib pillow pytest ruff
-  hypothesis mypy "pybind11-stubgen==$STUBGEN_VERSION" "casadi>=3.6" "control>=0.10" fmpy)
-if ! .venv/bin/python -c "import pybind11, scikit_build_core, numpy, scipy, matplotlib, PIL, pytest, hypothesis, mypy.stubtest, casadi, control, fmpy" 2>/dev/null ||
+  hypothesis mypy "pybind11-stubgen==$STUBGEN_VERSION" "casadi>=3.6" "control>=0.10" fmpy
+  "gymnasium>=1.0")
+if ! .venv/bin/python -c "import pybind11, scikit_build_core, numpy, scipy, matplotlib, PIL, pytest, hypothesis, mypy.stubtest, casadi, control, fmpy, gymnasium" 2>/dev/null ||
   [ "$(.venv/bin/python -c "import importlib.metadata as m; print(m.version('pybind11-stubgen'))" 2>/dev/null)" != "$STUBGEN_VERSION" ] ||
   [ ! -x .venv/bin/ruff ]; then
   echo "setup: installing Python packages ${PIP_REQS[*]}"

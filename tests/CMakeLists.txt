@@ -14,3 +14,11 @@ if(CRANE3D_WITH_CVODES)
   target_link_libraries(crane3d_cvodes_tests PRIVATE crane3d::cvodes crane3d_warnings Catch2::Catch2)
   catch_discover_tests(crane3d_cvodes_tests)
 endif()
+
+# the closed loop (crane3d/closed_loop.hpp): its own target, it needs CVODES like step()
+if(CRANE3D_WITH_CVODES)
+  add_executable(crane3d_closed_loop_tests main.cpp test_closed_loop.cpp)
+  target_link_libraries(crane3d_closed_loop_tests PRIVATE crane3d::cvodes crane3d_warnings
+    Catch2::Catch2)
+  catch_discover_tests(crane3d_closed_loop_tests)
+endif()

@@ -152,4 +152,35 @@ class ParameterError : public std::invalid_argument {
   double value_;
 };
 
+// A controller of a closed-loop simulation (closed_loop.hpp) returned no usable control:
+// a non-finite entry or the wrong number of entries. Carries the sample index k, its time
+// t_k, the size returned and the first two entries (NaN where absent).
+class ControllerError : public std::invalid_argument {
+ public:
+  ControllerError(long step, double time, long size, std::array<double, 2> values)
+      : std::invalid_argument(describe(step, time, size, values)),
+        step_(step),
+        time_(time),
+        size_(size),
+        values_(values) {}
+  long step() const noexcept { return step_; }
+  double time() const noexcept { return time_; }
+  long size() const noexcept { return size_; }
+  const std::array<double, 2>& values() const noexcept { return values_; }
+
+ private:
+  static std::string describe(long step, double time, long size, std::array<double, 2> v) {
+    const std::string where =
+        "controller at step " + std::to_string(step) + " (t = " + detail::exactNumber(time) + ")";
+    if (size != 2)
+      return where + " returned " + std::to_string(size) + " entries, expected 2 (u_x, u_y)";
+    return where + " returned a non-finite control u = (" + detail::exactNumber(v[0]) + ", " +
+           detail::exactNumber(v[1]) + ")";
+  }
+  long step_;
+  double time_;
+  long size_;
+  std::array<double, 2> values_;
+};
+
 }  // namespace crane3d
