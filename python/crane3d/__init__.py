@@ -21,6 +21,7 @@ from ._core import (
     set_num_threads,
     state_from_sensor,
 )
+from .closed_loop import ClosedLoopResult, ControllerError, simulate_closed_loop
 from .errors import DomainError, IntegrationDomainError, ParameterError, SolverError
 from .gradcheck import GradientCheck, check_gradient
 from .identify import (
@@ -104,4 +105,7 @@ __all__ = [
     "compare_transfers",
     "optimize_transfer",
     "measure_transfer",
+    "ClosedLoopResult",
+    "ControllerError",
+    "simulate_closed_loop",
 ]

@@ -1,0 +1,201 @@
+"""Closed-loop simulation: a sampled controller on the crane's encoder measurements.
+
+Every dt the controller is called as ``u = controller(t, y)`` on what the lab crane
+measures, y = (x_M, y_M, beta_x, beta_y) (``crane3d.sensor_from_state``, eq. (4)), and the
+plant is advanced by the C++ discrete-time model ``Crane.step`` with u held over the
+sample: a digital controller with a zero-order hold. The same loop in C++ is
+``crane3d::simulateClosedLoop`` (include/crane3d/closed_loop.hpp).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._core import Crane, sensor_from_state
+from .errors import DomainError, SolverError
+
+__all__ = ["ClosedLoopResult", "ControllerError", "measure", "simulate_closed_loop"]
+
+
+class ControllerError(ValueError):
+    """The controller returned no usable control: not two finite numbers.
+
+    Attributes: ``step`` (sample index k), ``time`` (t_k [s]) and ``value`` (what it
+    returned, as given)."""
+
+    def __init__(self, message: str, step: int, time: float, value):
+        super().__init__(message)
+        self.step = step
+        self.time = time
+        self.value = value
+
+
+@dataclass
+class ClosedLoopResult:
+    """t: sample times (K + 1,); x: states at them (K + 1, 8); u: the controls applied
+    (K, 2); y: the measurements the controller was given (K, 4), noise and delay
+    included; solve_times: wall time of each controller call (K,) [s]; held_controls:
+    how many bad controls were replaced by the last good one (``on_bad_control="hold"``),
+    held_steps: at which samples."""
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    solve_times: np.ndarray
+    held_controls: int = 0
+    held_steps: list = field(default_factory=list)
+
+
+def measure(x) -> np.ndarray:
+    """The encoder measurements (x_M, y_M, beta_x, beta_y) of a state (8,) or states (N, 8)."""
+    x = np.asarray(x, dtype=np.float64)
+    return np.concatenate([x[..., :2], sensor_from_state(x[..., 2:4])], axis=-1)
+
+
+def _samples(dt, T) -> int:
+    if isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating, np.integer)):
+        raise TypeError(f"dt must be a real number, got {dt!r}")
+    if isinstance(T, bool) or not isinstance(T, (int, float, np.floating, np.integer)):
+        raise TypeError(f"T must be a real number, got {T!r}")
+    dt, T = float(dt), float(T)
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be finite and > 0, got {dt!r}")
+    if not (math.isfinite(T) and T >= dt):
+        raise ValueError(f"T must be finite and >= dt = {dt!r}, got {T!r}")
+    # T meant as a multiple of dt survives its rounding (6 / 0.05 = 119.99999999999999)
+    return int(math.floor(T / dt * (1 + 1e-12)))
+
+
+def _noise_std(noise) -> np.ndarray | None:
+    if noise is None:
+        return None
+    arr = np.asarray(noise, dtype=np.float64) if np.ndim(noise) == 1 else None
+    if arr is None or arr.shape != (2,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise ValueError(
+            "measurement_noise must be (position std [m], angle std [rad]), two finite "
+            f"numbers >= 0, got {noise!r}"
+        )
+    return np.repeat(arr, 2)
+
+
+def _control(out, k: int, t: float) -> np.ndarray | str:
+    """The control as (2,) float64, or the reason it is not one."""
+    try:
+        u = np.asarray(out, dtype=np.float64)
+    except (TypeError, ValueError):
+        return f"returned {out!r}, not two numbers"
+    if u.shape != (2,):
+        return f"returned shape {u.shape}, expected (2,) (u_x, u_y)"
+    if not np.all(np.isfinite(u)):
+        return f"returned a non-finite control u = {u.tolist()}"
+    return u
+
+
+def simulate_closed_loop(
+    plant: Crane,
+    x0,
+    controller,
+    dt: float,
+    T: float,
+    measurement_noise=None,
+    delay_steps: int = 0,
+    seed=None,
+    method: str = "dop853",
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    on_bad_control: str = "raise",
+) -> ClosedLoopResult:
+    """Run ``controller`` in closed loop with ``plant`` for K = floor(T / dt) samples.
+
+    At t_k = k dt the controller is called as ``controller(t_k, y)`` with y (4,) =
+    (x_M, y_M, beta_x, beta_y) [m, m, rad, rad] and must return u (2,) [the plant's
+    control units]; u is held while ``plant.step`` (``method``, ``rtol``, ``atol``)
+    advances the state to t_{k+1}.
+
+    measurement_noise: None, or (position std [m], angle std [rad]): each sample draws
+    Gaussian noise for (x_M, y_M, beta_x, beta_y) from ``numpy.random.default_rng(seed)``
+    (four standard normals per sample, in that order).
+
+    delay_steps d >= 0: at sample k the controller sees the (noisy) measurement of sample
+    k - d; during the first d samples it sees that of sample 0, as a sensor buffer filled
+    with the first reading would give it.
+
+    on_bad_control: "raise" (a control that is not two finite numbers raises
+    ControllerError with the step, time and value) or "hold" (the last good control is
+    applied instead, zero force before the first one; counted in ``held_controls``).
+
+    Raises TypeError/ValueError for bad dt, T, noise, delay or option, DomainError for an
+    x0 outside the domain; an exception raised by the controller propagates with a note
+    naming the step; a SolverError or IntegrationDomainError of the plant (the state left
+    the domain) propagates with ``step`` set and the step named in its message.
+    """
+    if not isinstance(plant, Crane):
+        raise TypeError(f"plant must be a crane3d.Crane, got {type(plant).__name__}")
+    if not callable(controller):
+        raise TypeError(f"controller must be callable as controller(t, y), got {controller!r}")
+    K = _samples(dt, T)
+    dt = float(dt)
+    std = _noise_std(measurement_noise)
+    if isinstance(delay_steps, bool) or not isinstance(delay_steps, (int, np.integer)):
+        raise TypeError(f"delay_steps must be an integer, got {delay_steps!r}")
+    if delay_steps < 0:
+        raise ValueError(f"delay_steps must be >= 0, got {delay_steps}")
+    if on_bad_control not in ("raise", "hold"):
+        raise ValueError(f"on_bad_control must be 'raise' or 'hold', got {on_bad_control!r}")
+    x = np.asarray(x0, dtype=np.float64)
+    if x.shape != (8,):
+        raise ValueError(f"x0 must have shape (8,), got {x.shape}")
+    plant.rhs(x, np.zeros(2))  # DomainError (from the model's own check) for a bad x0
+    rng = np.random.default_rng(seed)
+
+    t = np.arange(K + 1, dtype=np.float64) * dt
+    xs = np.empty((K + 1, 8))
+    us = np.empty((K, 2))
+    taken = np.empty((K, 4))
+    seen = np.empty((K, 4))
+    solve = np.empty(K)
+    u_last = np.zeros(2)
+    held: list = []
+    xs[0] = x
+    for k in range(K):
+        y = measure(xs[k])
+        if std is not None:
+            y = y + std * rng.standard_normal(4)
+        taken[k] = y
+        seen[k] = taken[max(k - delay_steps, 0)]
+        yk = seen[k].copy()  # the controller may keep or modify what it is given
+        start = time.perf_counter()
+        try:
+            out = controller(t[k], yk)
+        except Exception as e:
+            if hasattr(e, "add_note"):
+                e.add_note(f"raised by the controller at closed-loop step {k} (t = {t[k]!r})")
+            raise
+        solve[k] = time.perf_counter() - start
+        u = _control(out, k, t[k])
+        if isinstance(u, str):
+            if on_bad_control == "raise":
+                raise ControllerError(
+                    f"controller at step {k} (t = {t[k]!r}) {u}",
+                    step=k,
+                    time=float(t[k]),
+                    value=out,
+                )
+            u = u_last
+            held.append(k)
+        u_last = u
+        us[k] = u
+        try:
+            xs[k + 1] = plant.step(xs[k], u, dt, method=method, rtol=rtol, atol=atol)
+        except (SolverError, DomainError) as e:
+            e.step = k
+            e.args = (f"closed-loop step {k} (t = {t[k]!r}, u = {u.tolist()}): {e}",)
+            raise
+    return ClosedLoopResult(
+        t=t, x=xs, u=us, y=seen, solve_times=solve, held_controls=len(held), held_steps=held
+    )
