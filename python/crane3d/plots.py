@@ -14,6 +14,44 @@ def _pyplot():
     return plt
 
 
+class CraneScene:
+    """The 3D drawing of the crane on a matplotlib 3D axes: the bridge across the
+    workspace [lo, hi]^2, the cart, the rope, the payload with its trail and the target
+    (a cross at rope depth). animate_transfer draws its frames with it, and the
+    Gymnasium environment (crane3d.envs) its rgb_array renderings."""
+
+    def __init__(self, ax, lo: float, hi: float, rope: float, title: str = ""):
+        self.ax, self.lo, self.hi, self.rope = ax, lo, hi, rope
+        ax.set_xlim(lo, hi)
+        ax.set_ylim(lo, hi)
+        ax.set_zlim(-rope * 1.3, 0.15)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_title(title, fontsize=9)
+        (self.target,) = ax.plot([], [], [], "x", color="k", ms=7)
+        (self.bridge,) = ax.plot([], [], [], color="0.4", lw=3)
+        (self.rope_line,) = ax.plot([], [], [], color="k", lw=1)
+        (self.cart,) = ax.plot([], [], [], "s", color="C0", ms=6)
+        (self.load,) = ax.plot([], [], [], "o", color="C3", ms=7)
+        (self.trail,) = ax.plot([], [], [], color="C3", lw=0.8, alpha=0.5)
+        self.text = ax.text2D(0.02, 0.95, "", transform=ax.transAxes, fontsize=8)
+
+    def set_target(self, target) -> None:
+        self.target.set_data_3d([target[0]], [target[1]], [-self.rope])
+
+    def draw(self, x_cart: float, y_cart: float, load_xyz, text: str = "") -> list:
+        """The cart at (x_cart, y_cart), the payload at load_xyz[-1] and its trail
+        load_xyz (k, 3); returns the artists changed."""
+        px, py, pz = np.asarray(load_xyz).T
+        self.bridge.set_data_3d([x_cart, x_cart], [self.lo, self.hi], [0, 0])
+        self.cart.set_data_3d([x_cart], [y_cart], [0])
+        self.rope_line.set_data_3d([x_cart, px[-1]], [y_cart, py[-1]], [0, pz[-1]])
+        self.load.set_data_3d([px[-1]], [py[-1]], [pz[-1]])
+        self.trail.set_data_3d(px, py, pz)
+        self.text.set_text(text)
+        return [self.bridge, self.rope_line, self.cart, self.load, self.trail, self.text]
+
+
 def plot_trajectory(runs, path=None, title: str = "crane3d"):
     """Positions, rope angles and controls against time.
 
@@ -71,39 +109,18 @@ def animate_transfer(results: dict, crane, path, fps: int = 10, duration=None):
     lo = min(min(x[:, 0].min(), x[:, 1].min()) for _, x, _ in tracks) - 0.3
     hi = max(max(x[:, 0].max(), x[:, 1].max()) for _, x, _ in tracks) + 0.3
     fig = plt.figure(figsize=(4.2 * len(runs), 4.4))
-    axes, artists = [], []
-    for i, label in enumerate(labels):
-        ax = fig.add_subplot(1, len(runs), i + 1, projection="3d")
-        ax.set_xlim(lo, hi)
-        ax.set_ylim(lo, hi)
-        ax.set_zlim(-rope * 1.3, 0.15)
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.set_title(label, fontsize=9)
-        tgt = runs[i].target
-        ax.scatter([tgt[0]], [tgt[1]], [-rope], marker="x", color="k", s=30)
-        (bridge,) = ax.plot([], [], [], color="0.4", lw=3)
-        (rope_line,) = ax.plot([], [], [], color="k", lw=1)
-        (cart,) = ax.plot([], [], [], "s", color="C0", ms=6)
-        (load,) = ax.plot([], [], [], "o", color="C3", ms=7)
-        (trail,) = ax.plot([], [], [], color="C3", lw=0.8, alpha=0.5)
-        text = ax.text2D(0.02, 0.95, "", transform=ax.transAxes, fontsize=8)
-        axes.append(ax)
-        artists.append((bridge, rope_line, cart, load, trail, text))
+    scenes = [
+        CraneScene(fig.add_subplot(1, len(runs), i + 1, projection="3d"), lo, hi, rope, label)
+        for i, label in enumerate(labels)
+    ]
+    for scene, r in zip(scenes, runs):
+        scene.set_target(r.target)
 
     def draw(tf):
         out = []
-        for (t, x, load_xyz), (bridge, rope_line, cart, load, trail, text) in zip(tracks, artists):
+        for (t, x, load_xyz), scene in zip(tracks, scenes):
             k = min(np.searchsorted(t, tf), len(t) - 1)
-            xc, yc = x[k, 0], x[k, 1]
-            px, py, pz = load_xyz[: k + 1].T
-            bridge.set_data_3d([xc, xc], [lo, hi], [0, 0])
-            cart.set_data_3d([xc], [yc], [0])
-            rope_line.set_data_3d([xc, px[-1]], [yc, py[-1]], [0, pz[-1]])
-            load.set_data_3d([px[-1]], [py[-1]], [pz[-1]])
-            trail.set_data_3d(px, py, pz)
-            text.set_text(f"t = {tf:4.1f} s")
-            out += [bridge, rope_line, cart, load, trail, text]
+            out += scene.draw(x[k, 0], x[k, 1], load_xyz[: k + 1], f"t = {tf:4.1f} s")
         return out
 
     anim = animation.FuncAnimation(fig, draw, frames=frames, blit=False)

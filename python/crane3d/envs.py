@@ -1,0 +1,603 @@
+"""Gymnasium environments of the crane: ``crane3d/Transfer-v0``, registered on import.
+
+    >>> import gymnasium as gym
+    >>> import crane3d.envs  # registers crane3d/Transfer-v0
+    >>> from crane3d.envs import ENV_ID  # "crane3d/Transfer-v0"
+    >>> env = gym.make(ENV_ID)
+    >>> obs, info = env.reset(seed=0)
+    >>> obs.shape
+    (10,)
+    >>> envs = gym.make_vec(ENV_ID, num_envs=8, vectorization_mode="vector_entry_point")
+    >>> envs.observation_space.shape
+    (8, 10)
+
+The task: move the cart to a target and leave the payload hanging still there, as a crane
+operator does. The plant is the full model, advanced by the C++ discrete-time model
+``Crane.step`` with the action held over each sample (``dt``, 20 ms by default). The
+vector environment advances all its sub-environments with one batch call of
+``Crane.step`` (rows on several threads, the GIL released). Needs the optional
+``gymnasium`` (``pip install crane3d[gym]``).
+
+**Observation** (10,) float32: what the lab crane's encoders give a controller, plus the
+goal. [0:4] the measurement y = (x_M, y_M, beta_x, beta_y) [m, m, rad, rad]: the cart
+positions and the encoder angles of eq. (4) (``crane3d.sensor_from_state``); [4:8] its
+backward difference (y_k - y_{k-1}) / dt [m/s, rad/s], the rates a controller derives
+from encoders, since the crane measures no velocity (zero at reset: the crane starts at
+rest); [8:10] the target cart position (x_T, y_T) [m]. With ``measurement_noise =
+(position std [m], angle std [rad])`` the measurement carries Gaussian noise drawn from the
+environment's ``np_random``. The true state is in ``info["state"]``.
+
+**Action** (2,) float32 in [-1, 1]: the normalised forces; the crane receives u = u_max a
+(u_max = 30 N for force inputs, ``transfer.default_u_max``). Actions outside the box are
+clipped, non-finite ones raise ValueError.
+
+**Reward** per step, after the step:
+    r = -dt (||p - p_T|| + l ||beta|| + w_u ||a||^2)
+with p = (x_M, y_M) the cart position and p_T the target [m], l the rope length (so
+l ||beta|| is about how far the payload hangs off the rope's foot, in metres too), beta
+the encoder angles [rad], w_u = ``effort_weight`` (0.01). Measured on the true state, not
+on the noisy measurement. Leaving the rails (the workspace widened by ``rail_margin``)
+ends the episode with an extra -``rail_penalty`` (10).
+
+**Termination**: at the target and still, ||p - p_T|| < 1 cm, both |beta| < 0.2 deg, cart
+speed < 1 cm/s and rope rates < 0.02 rad/s (``tolerances``), or off the rails.
+**Truncation**: at ``time_limit`` (10 s, 500 steps of 20 ms).
+
+**Reset**: start and target cart positions uniform in the workspace ([0, 1] x [0, 0.8] m
+by default) from the seed, rope vertical, at rest; ``options={"start": (x, y),
+"target": (x, y)}`` fixes them.
+
+**Vector environment**: ``CraneTransferVectorEnv`` (``gymnasium.make_vec(...,
+vectorization_mode="vector_entry_point")``), next-step autoreset
+(``AutoresetMode.NEXT_STEP``): a sub-environment that terminated or was truncated is
+reset by the following ``step``, whose action for it is ignored and whose reward,
+terminated and truncated for it are 0, False, False. ``reset(seed=s)`` seeds sub-
+environment i with s + i, as ``SyncVectorEnv`` does, so its trajectories are those of
+num_envs single environments seeded s, s + 1, ...
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from ._core import Crane, sensor_from_state
+from .transfer import default_u_max
+
+__all__ = ["CraneTransferEnv", "CraneTransferVectorEnv", "ENV_ID"]
+
+ENV_ID = "crane3d/Transfer-v0"
+
+_DEFAULT_TOLERANCES = {
+    "position": 0.01,  # m
+    "sway": math.radians(0.2),  # rad
+    "speed": 0.01,  # m/s
+    "rope_rate": 0.02,  # rad/s
+}
+
+
+class _Task:
+    """The settings and the arithmetic both environments share: spaces, reset draws,
+    observations, rewards and episode ends, on (n, .) arrays."""
+
+    def __init__(
+        self,
+        crane: Crane | None,
+        dt: float,
+        time_limit: float,
+        u_max: float | None,
+        workspace,
+        measurement_noise,
+        effort_weight: float,
+        rail_margin: float,
+        rail_penalty: float,
+        tolerances: dict | None,
+        method: str,
+        rtol: float,
+        atol: float,
+    ):
+        self.crane = Crane() if crane is None else crane
+        if not isinstance(self.crane, Crane):
+            raise TypeError(f"crane must be a crane3d.Crane, got {type(crane).__name__}")
+        for name, v in (("dt", dt), ("time_limit", time_limit)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        self.dt = float(dt)
+        self.max_steps = max(1, int(math.floor(time_limit / dt * (1 + 1e-12))))
+        self.u_max = float(default_u_max(self.crane) if u_max is None else u_max)
+        if not (math.isfinite(self.u_max) and self.u_max > 0):
+            raise ValueError(f"u_max must be finite and > 0, got {u_max!r}")
+        ws = np.asarray(workspace, dtype=np.float64)
+        if ws.shape != (2, 2) or not np.all(np.isfinite(ws)) or np.any(ws[:, 1] <= ws[:, 0]):
+            raise ValueError(
+                "workspace must be ((x_min, x_max), (y_min, y_max)) with min < max, "
+                f"got {workspace!r}"
+            )
+        self.workspace = ws
+        if measurement_noise is None:
+            self.noise = None
+        else:
+            nz = np.asarray(measurement_noise, dtype=np.float64)
+            if nz.shape != (2,) or not np.all(np.isfinite(nz)) or np.any(nz < 0):
+                raise ValueError(
+                    "measurement_noise must be (position std [m], angle std [rad]), two "
+                    f"finite numbers >= 0, got {measurement_noise!r}"
+                )
+            self.noise = np.repeat(nz, 2)
+            self.noise_list = self.noise.tolist()
+        for name, v in (
+            ("effort_weight", effort_weight),
+            ("rail_margin", rail_margin),
+            ("rail_penalty", rail_penalty),
+        ):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+        self.effort_weight = float(effort_weight)
+        self.rails = ws + np.array([-rail_margin, rail_margin])
+        self.rails_list = self.rails.tolist()
+        self.rail_penalty = float(rail_penalty)
+        tol = dict(_DEFAULT_TOLERANCES)
+        for k, v in (tolerances or {}).items():
+            if k not in tol:
+                raise ValueError(f"unknown tolerance {k!r}; known: {', '.join(tol)}")
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"tolerance {k!r} must be a finite number > 0, got {v!r}")
+            tol[k] = float(v)
+        self.tolerances = tol
+        self.step_options = dict(method=method, rtol=rtol, atol=atol)
+        self.rope = self.crane.params.rope_length
+        # fail here, not in the first step, on a bad method or tolerance
+        self.crane.step(np.zeros(8), np.zeros(2), self.dt, **self.step_options)
+
+        # Bounds that hold by construction: the cart within a metre of the rails (an
+        # episode ends on leaving them, and a sample moves it far less), the angles
+        # below pi/2, the rates the differences of values within those bounds.
+        pos_lo, pos_hi = self.rails[:, 0] - 1.0, self.rails[:, 1] + 1.0
+        rate = np.concatenate([(pos_hi - pos_lo), [np.pi, np.pi]]) / self.dt
+        half_pi = [np.pi / 2] * 2
+        lo = np.concatenate([pos_lo, np.negative(half_pi), -rate, ws[:, 0]])
+        hi = np.concatenate([pos_hi, half_pi, rate, ws[:, 1]])
+        self.observation_space = spaces.Box(
+            lo.astype(np.float32), hi.astype(np.float32), dtype=np.float32
+        )
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+
+    # -- pieces on (n, .) arrays ---------------------------------------------------------
+    def draw_start(self, rng: np.random.Generator, options: dict | None, i: int | None = None):
+        """(start (2,), target (2,)): uniform in the workspace, or from options."""
+        lo, hi = self.workspace[:, 0], self.workspace[:, 1]
+        start = rng.uniform(lo, hi)
+        target = rng.uniform(lo, hi)
+        options = options or {}
+        unknown = set(options) - {"start", "target"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; known: 'start', 'target'")
+        for key in ("start", "target"):
+            if key in options:
+                v = np.asarray(options[key], dtype=np.float64)
+                if i is not None and v.ndim == 2:
+                    v = v[i]
+                box = self.workspace if key == "target" else self.rails
+                if (
+                    v.shape != (2,)
+                    or not np.all(np.isfinite(v))
+                    or np.any(v < box[:, 0])
+                    or np.any(v > box[:, 1])
+                ):
+                    where = "the workspace" if key == "target" else "the rails"
+                    raise ValueError(
+                        f"reset option {key!r} must be (x, y) [m] within {where} "
+                        f"{box.tolist()}, got {options[key]!r}"
+                    )
+                if key == "start":
+                    start = v
+                else:
+                    target = v
+        return start, target
+
+    # The single environment runs on Python floats (numpy's per-call cost on (1, .)
+    # arrays would be most of its step), the vector environment on (n, .) arrays. The
+    # two do the same IEEE operations in the same order, so their trajectories agree to
+    # the bit (tests/python/test_envs.py holds them to it).
+    def measure(self, x: np.ndarray, rngs) -> tuple:
+        """(y (n, 4), beta (n, 2)) of states (n, 8): the measurements, with the noise of
+        each row's generator, and the noise-free encoder angles."""
+        beta = sensor_from_state(x[:, 2:4])
+        y = np.concatenate([x[:, :2], beta], axis=1)
+        if self.noise is not None:
+            y += self.noise * np.stack([r.standard_normal(4) for r in rngs])
+        return y, beta
+
+    def measure1(self, x: list, rng) -> tuple:
+        beta = sensor_from_state(x[2:4]).tolist()
+        y = x[:2] + beta
+        if self.noise is not None:
+            z = rng.standard_normal(4).tolist()
+            y = [y[i] + self.noise_list[i] * z[i] for i in range(4)]
+        return y, beta
+
+    def observe(self, y: np.ndarray, y_prev: np.ndarray, target: np.ndarray) -> np.ndarray:
+        return np.concatenate([y, (y - y_prev) / self.dt, target], axis=1).astype(np.float32)
+
+    def observe1(self, y: list, y_prev: list, target: list) -> np.ndarray:
+        dt = self.dt
+        return np.array(y + [(y[i] - y_prev[i]) / dt for i in range(4)] + target, np.float32)
+
+    def force(self, action) -> np.ndarray:
+        a = np.asarray(action, dtype=np.float64)
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"actions must be finite, got {a.tolist()}")
+        return np.clip(a, -1.0, 1.0)
+
+    def outcome(self, x, beta, a, target, steps):
+        """(reward, terminated, truncated, at_target, distance) of rows x (n, 8) after
+        the step, with their encoder angles beta (n, 2)."""
+        dist = _distance(x, target)
+        sway = np.sqrt(beta[:, 0] * beta[:, 0] + beta[:, 1] * beta[:, 1])
+        effort = a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1]
+        reward = -self.dt * (dist + self.rope * sway + self.effort_weight * effort)
+        tol = self.tolerances
+        at_target = (
+            (dist < tol["position"])
+            & (np.maximum(np.abs(beta[:, 0]), np.abs(beta[:, 1])) < tol["sway"])
+            & (np.sqrt(x[:, 4] * x[:, 4] + x[:, 5] * x[:, 5]) < tol["speed"])
+            & (np.maximum(np.abs(x[:, 6]), np.abs(x[:, 7])) < tol["rope_rate"])
+        )
+        off_rails = np.any((x[:, :2] < self.rails[:, 0]) | (x[:, :2] > self.rails[:, 1]), axis=1)
+        reward[off_rails] -= self.rail_penalty
+        terminated = at_target | off_rails
+        truncated = (steps >= self.max_steps) & ~terminated
+        return reward, terminated, truncated, at_target, dist
+
+    def outcome1(self, x: list, beta: list, a: list, target: list, steps: int):
+        dx, dy = x[0] - target[0], x[1] - target[1]
+        dist = math.sqrt(dx * dx + dy * dy)
+        sway = math.sqrt(beta[0] * beta[0] + beta[1] * beta[1])
+        effort = a[0] * a[0] + a[1] * a[1]
+        reward = -self.dt * (dist + self.rope * sway + self.effort_weight * effort)
+        tol = self.tolerances
+        at_target = (
+            dist < tol["position"]
+            and max(abs(beta[0]), abs(beta[1])) < tol["sway"]
+            and math.sqrt(x[4] * x[4] + x[5] * x[5]) < tol["speed"]
+            and max(abs(x[6]), abs(x[7])) < tol["rope_rate"]
+        )
+        (x_lo, x_hi), (y_lo, y_hi) = self.rails_list
+        off_rails = not (x_lo <= x[0] <= x_hi and y_lo <= x[1] <= y_hi)
+        if off_rails:
+            reward -= self.rail_penalty
+        terminated = at_target or off_rails
+        truncated = steps >= self.max_steps and not terminated
+        return reward, terminated, truncated, at_target, dist
+
+
+def _distance(x: np.ndarray, target: np.ndarray) -> np.ndarray:
+    dx, dy = x[:, 0] - target[:, 0], x[:, 1] - target[:, 1]
+    return np.sqrt(dx * dx + dy * dy)
+
+
+def _start_state(start) -> np.ndarray:
+    x = np.zeros(8)
+    x[:2] = start
+    return x
+
+
+class _Renderer:
+    """An off-screen figure with the crane's 3D drawing (plots.CraneScene), one per
+    environment, turned into (H, W, 3) uint8 frames."""
+
+    def __init__(self, task: _Task, size: tuple = (4.0, 4.0), dpi: int = 80):
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        from .plots import CraneScene
+
+        self.fig = Figure(figsize=size, dpi=dpi)
+        FigureCanvasAgg(self.fig)
+        ax = self.fig.add_subplot(1, 1, 1, projection="3d")
+        lo = float(task.rails.min())
+        hi = float(task.rails.max())
+        self.scene = CraneScene(ax, lo, hi, task.rope, "crane3d/Transfer-v0")
+        self.crane = task.crane
+        self.trail: list = []
+
+    def frame(self, x: np.ndarray, target: np.ndarray, t: float, new_episode: bool) -> np.ndarray:
+        if new_episode:
+            self.trail = []
+        self.trail.append(self.crane.payload_position(x))
+        self.scene.set_target(target)
+        self.scene.draw(x[0], x[1], np.array(self.trail), f"t = {t:4.2f} s")
+        self.fig.canvas.draw()
+        return np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()
+
+
+_DOC_ARGS = """
+    crane: the plant (a crane3d.Crane; the lab crane by default). dt: sampling period [s].
+    time_limit: episode length [s]. u_max: force of a full action (30 N). workspace:
+    ((x_min, x_max), (y_min, y_max)) [m] of starts and targets. measurement_noise: None or
+    (position std [m], angle std [rad]). effort_weight, rail_margin [m], rail_penalty,
+    tolerances ({"position", "sway", "speed", "rope_rate"}): see the module docstring.
+    method, rtol, atol: of Crane.step. render_mode: None or "rgb_array".
+"""
+
+
+class CraneTransferEnv(gym.Env):
+    __doc__ = "Move the cart to a target, the payload still (crane3d/Transfer-v0).\n" + _DOC_ARGS
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+
+    def __init__(
+        self,
+        crane: Crane | None = None,
+        dt: float = 0.02,
+        time_limit: float = 10.0,
+        u_max: float | None = None,
+        workspace=((0.0, 1.0), (0.0, 0.8)),
+        measurement_noise=None,
+        effort_weight: float = 0.01,
+        rail_margin: float = 0.2,
+        rail_penalty: float = 10.0,
+        tolerances: dict | None = None,
+        method: str = "dop853",
+        rtol: float = 1e-6,
+        atol: float = 1e-8,
+        render_mode: str | None = None,
+    ):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.task = _Task(
+            crane,
+            dt,
+            time_limit,
+            u_max,
+            workspace,
+            measurement_noise,
+            effort_weight,
+            rail_margin,
+            rail_penalty,
+            tolerances,
+            method,
+            rtol,
+            atol,
+        )
+        self.render_mode = render_mode
+        self.observation_space = self.task.observation_space
+        self.action_space = self.task.action_space
+        self._x = None
+        self._renderer = None
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        start, target = self.task.draw_start(self.np_random, options)
+        self._target = target.tolist()
+        self._x = _start_state(start)
+        self._steps = 0
+        self._new_episode = True
+        self._y, _ = self.task.measure1(self._x.tolist(), self.np_random)
+        obs = self.task.observe1(self._y, self._y, self._target)
+        dx, dy = start[0] - target[0], start[1] - target[1]
+        return obs, self._info(math.sqrt(dx * dx + dy * dy), False)
+
+    def step(self, action):
+        if self._x is None:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (2,):
+            raise ValueError(f"action must have shape (2,), got {a.shape}")
+        a0, a1 = a.tolist()
+        if not (math.isfinite(a0) and math.isfinite(a1)):
+            raise ValueError(f"actions must be finite, got {[a0, a1]}")
+        a0, a1 = min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0)
+        task = self.task
+        u_max = task.u_max
+        self._x = task.crane.step(self._x, [u_max * a0, u_max * a1], task.dt, **task.step_options)
+        self._steps += 1
+        x = self._x.tolist()
+        y, beta = task.measure1(x, self.np_random)
+        obs = task.observe1(y, self._y, self._target)
+        self._y = y
+        reward, term, trunc, at_target, dist = task.outcome1(
+            x, beta, [a0, a1], self._target, self._steps
+        )
+        return obs, reward, term, trunc, self._info(dist, at_target)
+
+    def _info(self, dist: float, at_target: bool) -> dict:
+        return {
+            "state": self._x.copy(),
+            "target": np.array(self._target),
+            "distance": dist,
+            "at_target": at_target,
+        }
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn(
+                'render_mode is None: make the environment with render_mode="rgb_array"'
+            )
+            return None
+        if self._x is None:
+            raise RuntimeError("call reset() before render()")
+        if self._renderer is None:
+            self._renderer = _Renderer(self.task)
+        frame = self._renderer.frame(
+            self._x, np.array(self._target), self._steps * self.task.dt, self._new_episode
+        )
+        self._new_episode = False
+        return frame
+
+    def close(self):
+        self._renderer = None
+
+
+class CraneTransferVectorEnv(VectorEnv):
+    __doc__ = (
+        "num_envs crane3d/Transfer-v0 environments advanced by one batch Crane.step call,\n"
+        "with next-step autoreset.\n" + _DOC_ARGS
+    )
+
+    metadata = {
+        "render_modes": ["rgb_array"],
+        "render_fps": 25,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, **kwargs):
+        if (
+            isinstance(num_envs, bool)
+            or not isinstance(num_envs, (int, np.integer))
+            or num_envs < 1
+        ):
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        defaults = dict(
+            crane=None,
+            dt=0.02,
+            time_limit=10.0,
+            u_max=None,
+            workspace=((0.0, 1.0), (0.0, 0.8)),
+            measurement_noise=None,
+            effort_weight=0.01,
+            rail_margin=0.2,
+            rail_penalty=10.0,
+            tolerances=None,
+            method="dop853",
+            rtol=1e-6,
+            atol=1e-8,
+        )
+        unknown = set(kwargs) - set(defaults)
+        if unknown:
+            raise TypeError(f"unknown arguments {sorted(unknown)}")
+        defaults.update(kwargs)
+        self.task = _Task(**defaults)
+        self.num_envs = int(num_envs)
+        self.render_mode = render_mode
+        self.single_observation_space = self.task.observation_space
+        self.single_action_space = self.task.action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._rngs = [seeding.np_random()[0] for _ in range(self.num_envs)]
+        self._x = None
+        self._renderers = None
+
+    def _reset_rows(self, rows, options=None):
+        for i in rows:
+            start, self._target[i] = self.task.draw_start(self._rngs[i], options, i)
+            self._x[i] = _start_state(start)
+        self._steps[rows] = 0
+        self._new_episode[rows] = True
+        y, _ = self.task.measure(self._x[rows], [self._rngs[i] for i in rows])
+        self._y[rows] = y
+        return y
+
+    def reset(self, *, seed=None, options: dict[str, Any] | None = None):
+        n = self.num_envs
+        if seed is not None:
+            seeds = list(seed) if isinstance(seed, (list, tuple)) else [seed + i for i in range(n)]
+            if len(seeds) != n:
+                raise ValueError(f"seed must be an int or {n} seeds, got {len(seeds)}")
+            super().reset(seed=seeds[0])
+            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        self._x = np.zeros((n, 8))
+        self._target = np.zeros((n, 2))
+        self._y = np.zeros((n, 4))
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._new_episode = np.ones(n, dtype=bool)
+        self._prev_done = np.zeros(n, dtype=bool)
+        rows = np.arange(n)
+        y = self._reset_rows(rows, options)
+        obs = self.task.observe(y, y, self._target)
+        dist = _distance(self._x, self._target)
+        return obs, self._info(dist, np.zeros(n, dtype=bool))
+
+    def step(self, actions):
+        if self._x is None:
+            raise RuntimeError("call reset() before step()")
+        a = self.task.force(actions)
+        if a.shape != (self.num_envs, 2):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {a.shape}")
+        done = self._prev_done
+        live = ~done
+        y_prev = self._y.copy()
+        # one C++ call for every sub-environment; those resetting are stepped too (their
+        # result is discarded) so that the batch keeps its shape and needs no gather
+        x_new = self.task.crane.step(
+            self._x, self.task.u_max * a, self.task.dt, **self.task.step_options
+        )
+        self._x[live] = x_new[live]
+        self._steps[live] += 1
+        if done.any():
+            rows = np.flatnonzero(live)
+            y = np.empty((self.num_envs, 4))
+            beta = np.zeros((self.num_envs, 2))
+            if rows.size:
+                y[live], beta[live] = self.task.measure(
+                    self._x[live], [self._rngs[i] for i in rows]
+                )
+        else:
+            y, beta = self.task.measure(self._x, self._rngs)
+        self._y[live] = y[live]
+        reward, term, trunc, at_target, dist = self.task.outcome(
+            self._x, beta, a, self._target, self._steps
+        )
+        if done.any():
+            rows = np.flatnonzero(done)
+            y[done] = self._reset_rows(rows)
+            y_prev[done] = y[done]
+            reward[done] = 0.0
+            term[done] = False
+            trunc[done] = False
+            at_target[done] = False
+            dist[done] = _distance(self._x[done], self._target[done])
+        self._prev_done = term | trunc
+        obs = self.task.observe(y, y_prev, self._target)
+        return obs, reward, term, trunc, self._info(dist, at_target)
+
+    def _info(self, dist, at_target) -> dict:
+        return {
+            "state": self._x.copy(),
+            "target": self._target.copy(),
+            "distance": dist,
+            "at_target": at_target,
+        }
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn(
+                'render_mode is None: make the environments with render_mode="rgb_array"'
+            )
+            return None
+        if self._x is None:
+            raise RuntimeError("call reset() before render()")
+        if self._renderers is None:
+            self._renderers = [_Renderer(self.task) for _ in range(self.num_envs)]
+        frames = tuple(
+            r.frame(
+                self._x[i], self._target[i], self._steps[i] * self.task.dt, self._new_episode[i]
+            )
+            for i, r in enumerate(self._renderers)
+        )
+        self._new_episode[:] = False
+        return frames
+
+    def close_extras(self, **kwargs):
+        self._renderers = None
+
+
+def _register() -> None:
+    if ENV_ID not in gym.registry:
+        gym.register(
+            id=ENV_ID,
+            entry_point="crane3d.envs:CraneTransferEnv",
+            vector_entry_point="crane3d.envs:CraneTransferVectorEnv",
+        )
+
+
+_register()
