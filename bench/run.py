@@ -4,8 +4,9 @@
     .venv/bin/python bench/run.py --quick    # about a minute, README untouched
 
 Runs the C++ Google Benchmark binaries (build/bench/), the Python benchmarks
-(bench_python.py), the FMU (fmu_bench.py, when fmpy is installed) and the alternatives
-(alternatives.py) in one run, and writes
+(bench_python.py), the closed loop and the Gymnasium environment (bench_env.py), the FMU
+(fmu_bench.py, when fmpy is installed) and the alternatives (alternatives.py) in one run,
+and writes
 results/<UTC timestamp>/{results.json, results.md, scaling.png} plus a copy in
 results/latest/. Figures are medians; comparisons are ratios measured in the same run
 (absolute times on this 2-core machine move by +-20%).
@@ -162,6 +163,51 @@ def fmu_rows(fmu: dict | None) -> list:
     return rows
 
 
+STEP_KEY = "BM_step/method:2/sens:1/rtol:8"
+
+
+def closed_loop_rows(k: dict, env: dict | None) -> list:
+    """The closed-loop targets (issue 12): the discrete step in C++, its batch from
+    Python, the Gymnasium environment single and vectorised (bench/bench_env.py)."""
+    rows = []
+    if STEP_KEY in k:
+        v = k[STEP_KEY] / 1e3
+        rows.append(
+            f"| `step` + ∂x⁺/∂x, ∂x⁺/∂u, dt = 20 ms, C++ (DOP853, rtol 1e-8) | {v:.3g} µs "
+            f"| ≤ 10 µs | {'yes' if v <= 10 else '**no**'} |"
+        )
+    if not env:
+        return rows
+
+    def at_least(name, v, bound):
+        met = "yes" if v >= bound else "**no**"
+        return f"| {name} | {v:,.0f} steps/s | ≥ {bound:,} steps/s | {met} |"
+
+    rows.append(
+        at_least(
+            f"batch `Crane.step` + sensitivities (N = {env['step_batch_n']}, dt = 20 ms, "
+            f"{env['threads']} threads)",
+            env["step_batch_sens_steps_per_s"],
+            200_000,
+        )
+    )
+    if "env_step_single_s" in env:
+        v = env["env_step_single_s"] * 1e6
+        rows.append(
+            f"| `crane3d/Transfer-v0` step (Gymnasium, dt = 20 ms) | {v:.3g} µs | ≤ 20 µs | "
+            f"{'yes' if v <= 20 else '**no**'} |"
+        )
+        rows.append(
+            at_least(
+                f"`crane3d/Transfer-v0` vectorised (N = {env['env_vector_n']}, one batch "
+                "`Crane.step`)",
+                env["env_vector_steps_per_s"],
+                100_000,
+            )
+        )
+    return rows
+
+
 def build_report(r: dict) -> tuple[str, list]:
     cpp, py, alt = r["cpp"], r["python"], r["alternatives"]
     k = {name: v["time_ns"] for name, v in cpp.items()}
@@ -271,6 +317,7 @@ def build_report(r: dict) -> tuple[str, list]:
                 f"| {what} | {q:.2f} | within 10% | {'yes' if abs(q - 1) <= 0.1 else '**no**'} |"
             )
     lines += fmu_rows(r.get("fmu"))
+    lines += closed_loop_rows(k, r.get("env"))
     loose = transfer_key("transfer_J", 2, atol=8)
     if loose in k:
         lines += [
@@ -419,6 +466,18 @@ def build_report(r: dict) -> tuple[str, list]:
         "| `cost_gradient` on `transfer`, BDF | "
         f"{fmt_time(py['cost_gradient_transfer_s'] * 1e9)} |",
     ]
+    env = r.get("env")
+    if env:
+        lines += [
+            f"| one `crane.step(x, u, 0.02)` (swinging state) / with sensitivities | "
+            f"{fmt_time(env['step_single_s'] * 1e9)} / "
+            f"{fmt_time(env['step_single_sens_s'] * 1e9)} |",
+            f"| batch `crane.step`, N = {env['step_batch_n']} / with sensitivities | "
+            f"{env['step_batch_steps_per_s']:,.0f} / {env['step_batch_sens_steps_per_s']:,.0f} "
+            "steps/s |",
+            "| `simulate_closed_loop`, per sample (linear feedback, step included) | "
+            f"{fmt_time(env['closed_loop_per_sample_s'] * 1e9)} |",
+        ]
     if "cost_gradient_transfer_dop853_s" in py:
         lines.append(
             f"| `cost_gradient` on `transfer`, DOP853 | "
@@ -535,7 +594,7 @@ def main(argv=None) -> int:
     print("  C++ kernels ...", flush=True)
     res["cpp"] = run_gbench(build / "bench" / "crane3d_bench_model", args.quick)
     print("  C++ integration ...", flush=True)
-    filt = "transfer_J|scaling/method:./N:(10|100)/" if args.quick else None
+    filt = "transfer_J|scaling/method:./N:(10|100)/|BM_step/method:2" if args.quick else None
     res["cpp"].update(run_gbench(build / "bench" / "crane3d_bench_integration", args.quick, filt))
     print("  Python ...", flush=True)
     # in a fresh interpreter, so nothing imported here (SciPy, CasADi) shares its cores
@@ -562,6 +621,16 @@ def main(argv=None) -> int:
         )
         res["fmu"] = json.loads(fmu_json.read_text())
         fmu_json.unlink()
+    print("  closed loop and environment ...", flush=True)
+    env_json = Path(args.out) / ".env.json"
+    subprocess.run(
+        [sys.executable, str(HERE / "bench_env.py"), "--json", str(env_json)]
+        + (["--quick"] if args.quick else []),
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
+    res["env"] = json.loads(env_json.read_text())
+    env_json.unlink()
     print("  alternatives ...", flush=True)
     res["alternatives"] = alternatives.run(quick=args.quick)
     if not args.quick and any(

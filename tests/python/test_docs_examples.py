@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 DOCS = Path(__file__).resolve().parents[2] / "docs"
-PAGES = ["control-design.md"]
+PAGES = ["control-design.md", "closed-loop.md"]
 
 
 def blocks(page: str) -> list:
