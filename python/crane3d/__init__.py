@@ -21,8 +21,14 @@ from ._core import (
     set_num_threads,
     state_from_sensor,
 )
-from .closed_loop import ClosedLoopResult, ControllerError, simulate_closed_loop
-from .errors import DomainError, IntegrationDomainError, ParameterError, SolverError
+from .closed_loop import ClosedLoopResult, simulate_closed_loop
+from .errors import (
+    ControllerError,
+    DomainError,
+    IntegrationDomainError,
+    ParameterError,
+    SolverError,
+)
 from .gradcheck import GradientCheck, check_gradient
 from .identify import (
     IdentifiabilityError,

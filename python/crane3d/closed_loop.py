@@ -16,22 +16,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._core import Crane, sensor_from_state
-from .errors import DomainError, SolverError
+from .errors import ControllerError, DomainError, SolverError
 
 __all__ = ["ClosedLoopResult", "ControllerError", "measure", "simulate_closed_loop"]
-
-
-class ControllerError(ValueError):
-    """The controller returned no usable control: not two finite numbers.
-
-    Attributes: ``step`` (sample index k), ``time`` (t_k [s]) and ``value`` (what it
-    returned, as given)."""
-
-    def __init__(self, message: str, step: int, time: float, value):
-        super().__init__(message)
-        self.step = step
-        self.time = time
-        self.value = value
 
 
 @dataclass

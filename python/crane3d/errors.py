@@ -36,3 +36,16 @@ class SolverError(RuntimeError):
 class IntegrationDomainError(SolverError, DomainError):
     """The state left the model's domain during integration: a SolverError with the
     DomainError's ``condition`` and ``values``, at ``time``."""
+
+
+class ControllerError(ValueError):
+    """A closed-loop controller returned no usable control: not two finite numbers.
+
+    Attributes: ``step`` (sample index k), ``time`` (t_k [s]) and ``value`` (what it
+    returned, as given)."""
+
+    def __init__(self, message: str, step: int, time: float, value):
+        super().__init__(message)
+        self.step = step
+        self.time = time
+        self.value = value

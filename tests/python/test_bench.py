@@ -27,7 +27,7 @@ def test_quick_mode_writes_results(tmp_path):
     latest = tmp_path / "latest"
     res = json.loads((latest / "results.json").read_text())
     assert res["quick"] is True
-    for key in ("machine", "cpp", "python", "alternatives", "scaling", "identify"):
+    for key in ("machine", "cpp", "python", "env", "alternatives", "scaling", "identify"):
         assert res[key], key
     for name in (
         "BM_F",
@@ -42,6 +42,7 @@ def test_quick_mode_writes_results(tmp_path):
             assert isinstance(a["agrees"], bool)
     md = (latest / "results.md").read_text()
     assert "| comparison (same run) |" in md and "Machine:" in md
+    assert "`crane3d/Transfer-v0` vectorised" in md and "batch `Crane.step`" in md
     assert "identification fit" in md and {r["variant"] for r in res["identify"]} >= {
         "crane3d.identify (analytic Jacobian, DOP853)"
     }
