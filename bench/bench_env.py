@@ -102,13 +102,15 @@ def env_figures(rep: int, quick: bool) -> dict:
         envs.ENV_ID, num_envs=N_BATCH, vectorization_mode="vector_entry_point"
     ).unwrapped
     vec.reset(seed=0)
-    AV = rng.uniform(-1, 1, (N_BATCH, 2)).astype(np.float32)
-    for _ in range(5):  # into the running regime: moving cranes, as in training
-        vec.step(AV)
+    # a new random action every step, as exploration has it: constant forces would keep
+    # the carts clear of v = 0, where the friction is stiff and a step costs most
     n_steps = 10 if quick else 25
+    AV = rng.uniform(-1, 1, (n_steps, N_BATCH, 2)).astype(np.float32)
+    for a in AV[:5]:  # into the running regime: moving cranes
+        vec.step(a)
     res["env_vector_n"] = N_BATCH
     res["env_vector_steps_per_s"] = (
-        N_BATCH * n_steps / median_time(lambda: [vec.step(AV) for _ in range(n_steps)], 1, rep)
+        N_BATCH * n_steps / median_time(lambda: [vec.step(a) for a in AV], 1, rep)
     )
     return res
 
