@@ -17,6 +17,7 @@ import numpy as np
 
 from ._core import Crane, sensor_from_state
 from .errors import ControllerError, DomainError, SolverError
+from .integrate import solver_options
 
 __all__ = ["ClosedLoopResult", "ControllerError", "measure", "simulate_closed_loop"]
 
@@ -70,7 +71,7 @@ def _noise_std(noise) -> np.ndarray | None:
     return np.repeat(arr, 2)
 
 
-def _control(out, k: int, t: float) -> np.ndarray | str:
+def _control(out) -> np.ndarray | str:
     """The control as (2,) float64, or the reason it is not one."""
     try:
         u = np.asarray(out, dtype=np.float64)
@@ -138,6 +139,10 @@ def simulate_closed_loop(
     if x.shape != (8,):
         raise ValueError(f"x0 must have shape (8,), got {x.shape}")
     plant.rhs(x, np.zeros(2))  # DomainError (from the model's own check) for a bad x0
+    solver_options(method, rtol, atol)  # ValueError for a bad method, before any step
+    for name, v in (("rtol", rtol), ("atol", atol)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be finite and > 0, got {v!r}")
     rng = np.random.default_rng(seed)
 
     t = np.arange(K + 1, dtype=np.float64) * dt
@@ -150,6 +155,7 @@ def simulate_closed_loop(
     held: list = []
     xs[0] = x
     for k in range(K):
+        tk = float(t[k])
         y = measure(xs[k])
         if std is not None:
             y = y + std * rng.standard_normal(4)
@@ -158,19 +164,19 @@ def simulate_closed_loop(
         yk = seen[k].copy()  # the controller may keep or modify what it is given
         start = time.perf_counter()
         try:
-            out = controller(t[k], yk)
+            out = controller(tk, yk)
         except Exception as e:
             if hasattr(e, "add_note"):
-                e.add_note(f"raised by the controller at closed-loop step {k} (t = {t[k]!r})")
+                e.add_note(f"raised by the controller at closed-loop step {k} (t = {tk!r})")
             raise
         solve[k] = time.perf_counter() - start
-        u = _control(out, k, t[k])
+        u = _control(out)
         if isinstance(u, str):
             if on_bad_control == "raise":
                 raise ControllerError(
-                    f"controller at step {k} (t = {t[k]!r}) {u}",
+                    f"controller at step {k} (t = {tk!r}) {u}",
                     step=k,
-                    time=float(t[k]),
+                    time=tk,
                     value=out,
                 )
             u = u_last
@@ -181,7 +187,7 @@ def simulate_closed_loop(
             xs[k + 1] = plant.step(xs[k], u, dt, method=method, rtol=rtol, atol=atol)
         except (SolverError, DomainError) as e:
             e.step = k
-            e.args = (f"closed-loop step {k} (t = {t[k]!r}, u = {u.tolist()}): {e}",)
+            e.args = (f"closed-loop step {k} (t = {tk!r}, u = {u.tolist()}): {e}",)
             raise
     return ClosedLoopResult(
         t=t, x=xs, u=us, y=seen, solve_times=solve, held_controls=len(held), held_steps=held

@@ -191,7 +191,7 @@ def test_bad_controls_raise_or_are_held():
     def nan_at_3(t, y):
         return [5.0 + t, math.nan if round(t / 0.1) == 3 else -2.0]
 
-    with pytest.raises(ControllerError, match=r"step 3 .*non-finite") as e:
+    with pytest.raises(ControllerError, match=r"step 3 \(t = 0\.30*4?\) .*non-finite") as e:
         simulate_closed_loop(crane, np.zeros(8), nan_at_3, 0.1, 1.0)
     assert e.value.step == 3 and e.value.time == pytest.approx(0.3)
     assert e.value.value[0] == pytest.approx(5.3) and math.isnan(e.value.value[1])
@@ -252,6 +252,13 @@ def test_bad_arguments_are_named_errors():
         simulate_closed_loop(crane, x0, None, 0.1, 1.0)
     with pytest.raises(TypeError, match="Crane"):
         simulate_closed_loop("crane", x0, zero, 0.1, 1.0)
+    calls = []
+    for kw, msg in (({"method": "euler"}, "method"), ({"rtol": -1.0}, "rtol")):
+        with pytest.raises(ValueError, match=msg):
+            simulate_closed_loop(
+                crane, x0, lambda t, y: calls.append(t) or np.zeros(2), 0.1, 1.0, **kw
+            )
+    assert calls == []  # refused before the controller ran
 
 
 def test_controller_and_plant_errors_name_the_step():
