@@ -98,6 +98,25 @@ def env_figures(rep: int, quick: bool) -> dict:
         return (time.perf_counter() - t0) / steps
 
     res["env_step_single_s"] = float(np.median([episode_run() for _ in range(rep)]))
+    # the same run's Crane.step calls alone, on the states and forces the episodes had:
+    # what is left is the environment's own cost per step
+    env.reset(seed=0)
+    pairs = []
+    for a in A:
+        x = env.unwrapped._x
+        pairs.append((x, env.task.u_max * np.clip(a.astype(np.float64), -1, 1)))
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+    crane, opts = env.task.crane, env.task.step_options
+
+    def steps_only():
+        t0 = time.perf_counter()
+        for x, u in pairs:
+            crane.step(x, u, env.task.dt, **opts)
+        return (time.perf_counter() - t0) / steps
+
+    res["env_crane_step_single_s"] = float(np.median([steps_only() for _ in range(rep)]))
     vec = gym.make_vec(
         envs.ENV_ID, num_envs=N_BATCH, vectorization_mode="vector_entry_point"
     ).unwrapped

@@ -478,6 +478,12 @@ def build_report(r: dict) -> tuple[str, list]:
             "| `simulate_closed_loop`, per sample (linear feedback, step included) | "
             f"{fmt_time(env['closed_loop_per_sample_s'] * 1e9)} |",
         ]
+        if "env_crane_step_single_s" in env:
+            own = env["env_step_single_s"] - env["env_crane_step_single_s"]
+            lines.append(
+                "| `crane3d/Transfer-v0` step: its `Crane.step` / the rest | "
+                f"{fmt_time(env['env_crane_step_single_s'] * 1e9)} / {fmt_time(own * 1e9)} |"
+            )
     if "cost_gradient_transfer_dop853_s" in py:
         lines.append(
             f"| `cost_gradient` on `transfer`, DOP853 | "
