@@ -215,9 +215,9 @@ class _Task:
             y += self.noise * np.stack([r.standard_normal(4) for r in rngs])
         return y, beta
 
-    def measure1(self, x: list, rng) -> tuple:
-        beta = sensor_from_state(x[2:4]).tolist()
-        y = x[:2] + beta
+    def measure1(self, x: np.ndarray, rng) -> tuple:
+        beta = sensor_from_state(x[2:4]).tolist()  # an array converts faster than a list
+        y = [float(x[0]), float(x[1])] + beta
         if self.noise is not None:
             z = rng.standard_normal(4).tolist()
             y = [y[i] + self.noise_list[i] * z[i] for i in range(4)]
@@ -380,7 +380,7 @@ class CraneTransferEnv(gym.Env):
         self._x = _start_state(start)
         self._steps = 0
         self._new_episode = True
-        self._y, _ = self.task.measure1(self._x.tolist(), self.np_random)
+        self._y, _ = self.task.measure1(self._x, self.np_random)
         obs = self.task.observe1(self._y, self._y, self._target)
         dx, dy = start[0] - target[0], start[1] - target[1]
         return obs, self._info(math.sqrt(dx * dx + dy * dy), False)
@@ -400,7 +400,7 @@ class CraneTransferEnv(gym.Env):
         self._x = task.crane.step(self._x, [u_max * a0, u_max * a1], task.dt, **task.step_options)
         self._steps += 1
         x = self._x.tolist()
-        y, beta = task.measure1(x, self.np_random)
+        y, beta = task.measure1(self._x, self.np_random)
         obs = task.observe1(y, self._y, self._target)
         self._y = y
         reward, term, trunc, at_target, dist = task.outcome1(
