@@ -85,7 +85,8 @@ _DEFAULT_TOLERANCES = {
 
 class _Task:
     """The settings and the arithmetic both environments share: spaces, reset draws,
-    observations, rewards and episode ends, on (n, .) arrays."""
+    observations, rewards and episode ends (on (n, .) arrays for the vector environment,
+    on Python floats for the single one)."""
 
     def __init__(
         self,
@@ -169,7 +170,6 @@ class _Task:
         )
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
 
-    # -- pieces on (n, .) arrays ---------------------------------------------------------
     def draw_start(self, rng: np.random.Generator, options: dict | None, i: int | None = None):
         """(start (2,), target (2,)): uniform in the workspace, or from options."""
         lo, hi = self.workspace[:, 0], self.workspace[:, 1]
