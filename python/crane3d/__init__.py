@@ -53,6 +53,21 @@ from .integrate import (
     transfer_scenario,
 )
 from .names import INPUT_NAMES, SENSOR_NAMES, STATE_NAMES
+from .robust import (
+    MinimumTimeResult,
+    MonteCarloResult,
+    RobustnessReport,
+    ScenarioSet,
+    SensitivityCurve,
+    UncertaintyError,
+    evaluate_plan,
+    evaluation_grid,
+    minimum_time_transfer,
+    monte_carlo,
+    scenario_set,
+    sensitivity_curve,
+    shortest_shaped_transfer,
+)
 from .scipy_interface import ivp_functions, piecewise_constant
 from .transfer import (
     TransferComparison,
@@ -111,6 +126,19 @@ __all__ = [
     "compare_transfers",
     "optimize_transfer",
     "measure_transfer",
+    "MinimumTimeResult",
+    "MonteCarloResult",
+    "RobustnessReport",
+    "ScenarioSet",
+    "SensitivityCurve",
+    "UncertaintyError",
+    "evaluate_plan",
+    "evaluation_grid",
+    "minimum_time_transfer",
+    "monte_carlo",
+    "scenario_set",
+    "sensitivity_curve",
+    "shortest_shaped_transfer",
     "ClosedLoopResult",
     "ControllerError",
     "simulate_closed_loop",
