@@ -21,7 +21,14 @@ from ._core import (
     set_num_threads,
     state_from_sensor,
 )
-from .errors import DomainError, IntegrationDomainError, ParameterError, SolverError
+from .closed_loop import ClosedLoopResult, simulate_closed_loop
+from .errors import (
+    ControllerError,
+    DomainError,
+    IntegrationDomainError,
+    ParameterError,
+    SolverError,
+)
 from .gradcheck import GradientCheck, check_gradient
 from .identify import (
     IdentifiabilityError,
@@ -132,4 +139,7 @@ __all__ = [
     "scenario_set",
     "sensitivity_curve",
     "shortest_shaped_transfer",
+    "ClosedLoopResult",
+    "ControllerError",
+    "simulate_closed_loop",
 ]
