@@ -175,7 +175,8 @@ g = (x - r_k)^T Q (x - r_k) + u^T R u, phi = (x - r_f)^T Qf (x - r_f). x_ref: on
       },
       py::arg("cranes"), py::arg("x0"), py::arg("t_grid"), py::arg("U"), py::arg("options"),
       "(x(t_N) (S, 8), dx(t_N)/dU (S, 8, 2 N) in U's row-major order, failures, steps): "
-      "chained step() sensitivities per crane on threads (explicit methods)");
+      "chained step() sensitivities per crane on threads (the forward mode of the explicit "
+      "methods; CVODES forward sensitivities with bdf and adams)");
   m.def(
       "ensemble_simulate",
       [models, failureList](const py::sequence& cranes, const State& x0, const Grid& t,

@@ -712,13 +712,15 @@ def _robust_table(rows) -> str:
     head = (
         f"{'method':<20} {'worst sway [deg]':>16} {'mean sway [deg]':>15} "
         f"{'worst error [mm]':>16} {'mean error [mm]':>15} {'max |u|':>8} {'plan [s]':>9}"
+        f" {'failed':>6}"
     )
     lines = [head, "-" * len(head)]
     for name, plan, rep in rows:
+        # a crane whose run failed makes the worst case inf; the means are over the others
         lines.append(
             f"{name:<20} {rep.worst_sway:>16.3g} {rep.mean_sway:>15.3g} "
             f"{1e3 * rep.worst_error:>16.3g} {1e3 * rep.mean_error:>15.3g} "
-            f"{np.abs(plan.U).max():>8.3g} {plan.wall_time:>9.2f}"
+            f"{np.abs(plan.U).max():>8.3g} {plan.wall_time:>9.2f} {len(rep.failed):>6d}"
         )
     return "\n".join(lines)
 
@@ -741,6 +743,12 @@ def _cmd_transfer_robust(args) -> int:
     error_tol = _real("--error-tol", args.error_tol, lo=0.0) * 1e-3
     if args.samples is not None:
         _integer("--samples", args.samples, 1, 50)
+    if args.robust is None:
+        for flag, given in (("--objective", args.objective != "mean"), ("--samples", args.samples)):
+            if given:
+                raise UsageError(f"{flag} applies with --robust only")
+    if minimum and args.N is not None:
+        raise UsageError("--N does not apply with --T min (it plans 20 intervals per second)")
     if args.animation is not None:
         raise UsageError("--animation applies without --robust and --T min only")
     crane = _make_crane({**_core.Params().to_dict(), **_parse_set(args.set)})
@@ -850,8 +858,9 @@ def _robust_plots(crane, unc, rows, out, settle, tolerance) -> None:
 
     param = "rope_length" if unc is None or "rope_length" in unc else next(iter(unc))
     nominal = crane.params.to_dict()[param]
+    # the box itself: beyond it a parameter may leave its valid range (a mass below 0)
     lo, hi = unc[param] if unc and param in unc else (0.8 * nominal, 1.2 * nominal)
-    values = np.linspace(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo), 49)
+    values = np.linspace(lo, hi, 49)
     curve = robust.sensitivity_curve(dict(rows), param, values, crane=crane, settle=settle)
     curve.plot(
         out.stage("sensitivity.png"),
@@ -924,8 +933,9 @@ def _minimum_time(
         if m is None:
             print(f"{name:<16} {'> ' + format(MAX_SHAPED_T, 'g'):>14}")
             continue
+        shortest = f"{m.T:.3f}" if m.bracket[0] is not None else f"<= {m.T:.3f}"
         print(
-            f"{name:<16} {m.T:>14.3f} {m.report.worst_sway:>16.3g} "
+            f"{name:<16} {shortest:>14} {m.report.worst_sway:>16.3g} "
             f"{1e3 * m.report.worst_error:>16.3g} {m.wall_time:>10.1f}"
         )
     _write_controls(out.stage("min_time_controls.csv"), r.plan)
@@ -997,6 +1007,8 @@ def _parse_robust(text: str) -> dict:
         lo, colon, hi = band.partition(":")
         if not sep or not colon or not name.strip():
             raise UsageError(f"--robust expects NAME=LO:HI[,NAME=LO:HI...], got '{item}'")
+        if name.strip() in out:
+            raise UsageError(f"--robust names '{name.strip()}' twice")
         try:
             out[name.strip()] = (float(lo), float(hi))
         except ValueError:

@@ -52,6 +52,13 @@ _NUMERIC = tuple(k for k, v in Params().to_dict().items() if isinstance(v, float
 _DEFAULT_LEVELS = {"rope_length": 7}
 _OTHER_LEVELS = 3
 _MAX_SCENARIOS = 1000
+# Evaluation sets are cheaper per crane (one simulation) and run in bounded batches.
+_MAX_EVALUATION = 20_000
+_MAX_SAMPLES = 10_000_000
+# The longest settling window an evaluation takes [s] (as the CLI's --settle).
+_MAX_SETTLE = 1.0e3
+# Dense-output rows held at once by one evaluation batch (8 doubles each: 128 MB).
+_EVAL_ROWS = 2_000_000
 # SLSQP iterations of the worst-case refinement: on 21 scenarios at T = 5 s, 60 took the
 # largest scenario cost from 2.9 to 1.56 in 6 s, 200 only to 1.46 in 26 s.
 _EPIGRAPH_ITERATIONS = 60
@@ -88,6 +95,8 @@ def _check_uncertainty(uncertainty) -> dict:
     for name, band in uncertainty.items():
         _check_name(name)
         try:
+            if isinstance(band, (str, bytes)):
+                raise TypeError
             lo, hi = (float(v) for v in band)
         except (TypeError, ValueError):
             raise UncertaintyError(
@@ -132,14 +141,35 @@ class ScenarioSet:
 
 def _levels(uncertainty: dict, samples) -> dict:
     if samples is None:
-        return {n: _DEFAULT_LEVELS.get(n, _OTHER_LEVELS) for n in uncertainty}
-    if isinstance(samples, Mapping):
+        out = {n: _DEFAULT_LEVELS.get(n, _OTHER_LEVELS) for n in uncertainty}
+    elif isinstance(samples, Mapping):
         unknown = set(samples) - set(uncertainty)
         if unknown:
             raise UncertaintyError(f"samples names parameters outside the set: {sorted(unknown)}")
         given = dict(samples)
-        return {n: given.get(n, _DEFAULT_LEVELS.get(n, _OTHER_LEVELS)) for n in uncertainty}
-    return {n: samples for n in uncertainty}
+        out = {n: given.get(n, _DEFAULT_LEVELS.get(n, _OTHER_LEVELS)) for n in uncertainty}
+    else:
+        out = {n: samples for n in uncertainty}
+    for n, k in out.items():
+        if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 1:
+            raise UncertaintyError(f"samples for {n!r} must be an integer >= 1, got {k!r}")
+    return {n: int(k) for n, k in out.items()}
+
+
+def _grid(crane, unc: dict, levels: dict, limit: int, what: str) -> ScenarioSet:
+    count = math.prod(levels.values())
+    if count > limit:
+        raise UncertaintyError(
+            f"{count} {what} ({' x '.join(map(str, levels.values()))} levels) is more than "
+            f"{limit}: use fewer levels or parameters"
+        )
+    axes = []
+    for n, (lo, hi) in unc.items():
+        k = levels[n]
+        axes.append(np.array([0.5 * (lo + hi)]) if k == 1 else np.linspace(lo, hi, k))
+    values = np.array(list(itertools.product(*axes)), dtype=float)
+    base = _base_params(crane)
+    return ScenarioSet(tuple(unc), values, _cranes(base, tuple(unc), values), base)
 
 
 def scenario_set(crane, uncertainty: dict, samples=None) -> ScenarioSet:
@@ -151,33 +181,18 @@ def scenario_set(crane, uncertainty: dict, samples=None) -> ScenarioSet:
     for any other. Raises UncertaintyError for unknown names, empty or inverted intervals,
     levels < 1, more than 1000 models, or an invalid model in the set (naming it)."""
     unc = _check_uncertainty(uncertainty)
-    levels = _levels(unc, samples)
-    for n, k in levels.items():
-        if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 1:
-            raise UncertaintyError(f"samples for {n!r} must be an integer >= 1, got {k!r}")
-    count = math.prod(levels.values())
-    if count > _MAX_SCENARIOS:
-        raise UncertaintyError(
-            f"{count} scenarios ({' x '.join(map(str, levels.values()))}) is more than "
-            f"{_MAX_SCENARIOS}: use fewer levels"
-        )
-    axes = []
-    for n, (lo, hi) in unc.items():
-        k = int(levels[n])
-        axes.append(np.array([0.5 * (lo + hi)]) if k == 1 else np.linspace(lo, hi, k))
-    values = np.array(list(itertools.product(*axes)), dtype=float)
-    base = _base_params(crane)
-    return ScenarioSet(tuple(unc), values, _cranes(base, tuple(unc), values), base)
+    return _grid(crane, unc, _levels(unc, samples), _MAX_SCENARIOS, "scenarios")
 
 
 def evaluation_grid(crane, uncertainty: dict, samples=None) -> ScenarioSet:
     """A grid four times finer than the scenario set of the same arguments (4 (k - 1) + 1
-    levels per parameter): it holds the scenario points and three points between each pair
-    of neighbours, where a plan that only fits its scenarios would show it."""
+    levels per parameter, 5 for a parameter with one level): it holds the scenario points
+    and three points between each pair of neighbours, where a plan that only fits its
+    scenarios would show it. At most 20,000 points."""
     unc = _check_uncertainty(uncertainty)
     levels = _levels(unc, samples)
-    finer = {n: 4 * (int(k) - 1) + 1 if int(k) > 1 else 5 for n, k in levels.items()}
-    return scenario_set(crane, unc, finer)
+    finer = {n: 4 * (k - 1) + 1 if k > 1 else 5 for n, k in levels.items()}
+    return _grid(crane, unc, finer, _MAX_EVALUATION, "evaluation points")
 
 
 # ---- evaluating a plan over many cranes ------------------------------------------------------
@@ -194,6 +209,18 @@ def _run_set(base, names, values, start, t_grid, U, settle, method, threads=None
     call. Module-level and on plain data, so that an executor can ship it to a process."""
     if threads is not None:
         _core.set_num_threads(threads)
+    values = np.asarray(values, dtype=float).reshape(len(values), -1)
+    rows = max(1, _EVAL_ROWS // (int(math.ceil(200 * settle)) + 1))
+    if len(values) > rows:  # bounded memory: the dense output of a batch at a time
+        parts = [
+            _run_set(base, names, values[i : i + rows], start, t_grid, U, settle, method)
+            for i in range(0, len(values), rows)
+        ]
+        return (
+            np.concatenate([p[0] for p in parts]),
+            np.vstack([p[1] for p in parts]),
+            [m for p in parts for m in p[2]],
+        )
     cranes = _cranes(base, names, values)
     T = float(t_grid[-1])
     # the settling window as one interval: u = 0 throughout, and the one-step methods
@@ -216,6 +243,33 @@ def _run_set(base, names, values, start, t_grid, U, settle, method, threads=None
     return sway, x[:, N, :2], msgs
 
 
+def _worst(v: np.ndarray, failed) -> float:
+    ok = v[np.isfinite(v)]
+    return math.inf if failed or ok.size == 0 else float(ok.max())
+
+
+def _mean(v: np.ndarray) -> float:
+    ok = v[np.isfinite(v)]
+    return float(ok.mean()) if ok.size else math.nan
+
+
+def _check_settle(settle) -> float:
+    if (
+        not isinstance(settle, (int, float, np.integer, np.floating))
+        or isinstance(settle, bool)
+        or not (math.isfinite(settle) and 0 < settle <= _MAX_SETTLE)
+    ):
+        raise UncertaintyError(f"settle must be in (0, {_MAX_SETTLE:g}] s, got {settle!r}")
+    return float(settle)
+
+
+def _check_target(target) -> np.ndarray:
+    t = np.asarray(target, dtype=float)
+    if t.shape != (2,) or not np.all(np.isfinite(t)):
+        raise ValueError(f"target must be a finite (x, y) pair [m], got {target!r}")
+    return t
+
+
 @dataclass
 class RobustnessReport:
     """A plan evaluated over a set of cranes: per point (rows of `values`, columns
@@ -228,21 +282,23 @@ class RobustnessReport:
     final_error: np.ndarray
     failed: list
 
+    # A failed point is outside any tolerance: the worst case is then inf; the means are
+    # over the points that ran (NaN when none did).
     @property
     def worst_sway(self) -> float:
-        return float(np.nanmax(self.residual_sway))
+        return _worst(self.residual_sway, self.failed)
 
     @property
     def mean_sway(self) -> float:
-        return float(np.nanmean(self.residual_sway))
+        return _mean(self.residual_sway)
 
     @property
     def worst_error(self) -> float:
-        return float(np.nanmax(self.final_error))
+        return _worst(self.final_error, self.failed)
 
     @property
     def mean_error(self) -> float:
-        return float(np.nanmean(self.final_error))
+        return _mean(self.final_error)
 
     def meets(self, sway_tol: float, error_tol: float) -> bool:
         """Every point within both tolerances (a failed point never is)."""
@@ -253,6 +309,8 @@ def _plan_arrays(plan, t_grid=None, start=None, target=None):
     from .transfer import TransferResult
 
     if isinstance(plan, TransferResult):
+        if t_grid is not None or start is not None or target is not None:
+            raise TypeError("a TransferResult carries its t_grid, start and target: give none")
         return (
             np.asarray(plan.t_grid, float),
             np.asarray(plan.U, float),
@@ -267,16 +325,24 @@ def _plan_arrays(plan, t_grid=None, start=None, target=None):
     t = np.asarray(t_grid, dtype=float)
     if t.shape != (len(U) + 1,):
         raise ValueError(f"t_grid must have shape ({len(U) + 1},), got {t.shape}")
-    s = np.zeros(2) if start is None else np.asarray(start, dtype=float)
-    return t, U, s, np.asarray(target, dtype=float)
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise ValueError("t_grid must be finite and strictly increasing")
+    if not np.all(np.isfinite(U)):
+        raise ValueError("U must be finite")
+    s = np.zeros(2) if start is None else _check_target(start)
+    return t, U, s, _check_target(target)
 
 
-def evaluate_plan(plan, crane, points, settle: float = 5.0, method: str = "dop853", **plan_kw):
+def evaluate_plan(plan, crane, points=None, settle: float = 5.0, method: str = "dop853", **plan_kw):
     """Residual sway and final error of one plan (a TransferResult, or controls U with
     t_grid= and target=) on every crane of `points` (a ScenarioSet, e.g. an
-    evaluation_grid)."""
+    evaluation_grid of crane), or on `crane` alone when points is None."""
+    if points is None:
+        base = _base_params(crane)
+        points = ScenarioSet((), np.zeros((1, 0)), [Crane(Params.from_dict(base))], base)
     if not isinstance(points, ScenarioSet):
         raise TypeError(f"points must be a ScenarioSet, got {type(points).__name__}")
+    settle = _check_settle(settle)
     t_grid, U, start, target = _plan_arrays(plan, **plan_kw)
     sway, xf, msgs = _run_set(
         points.base, points.names, points.values, start, t_grid, U, settle, method
@@ -322,10 +388,24 @@ def sensitivity_curve(
         if not isinstance(r, TransferResult):
             raise TypeError(f"results must hold TransferResults, got {type(r).__name__}")
     if all(isinstance(k, int) for k in results):  # from a list: named by their methods
-        results = {r.method: r for r in results.values()}
+        named = {}
+        for r in results.values():
+            name, k = r.method, 2
+            while name in named:
+                name, k = f"{r.method} ({k})", k + 1
+            named[name] = r
+        results = named
     _check_name(param)
-    first = next(iter(results.values()))
-    base = _base_params(crane) if crane is not None else dict(first.params or Params().to_dict())
+    settle = _check_settle(settle)
+    if crane is not None:
+        base = _base_params(crane)
+    else:
+        measured = [r.params for r in results.values()]
+        if any(m != measured[0] for m in measured[1:]):
+            raise ValueError(
+                "the plans were measured on different cranes: give crane= (the nominal one)"
+            )
+        base = dict(measured[0] or Params().to_dict())
     if values is None:
         values = np.linspace(0.8, 1.2, 41) * base[param]
     v = np.asarray(values, dtype=float).ravel()
@@ -420,20 +500,22 @@ def monte_carlo(
     numpy.random.default_rng(seed), so the result does not depend on the executor.
 
     executor: any concurrent.futures.Executor (for many machines, Dask distributed's
-    `Client.get_executor()`); default: processes on this machine, one per core. Chunks of
-    `chunk` cranes are one task each, every chunk one C++ call over threads. A task that
-    raises ends the study with that error (nothing partial is returned)."""
+    `Client.get_executor()`); default: processes on this machine, one per core, started
+    with 'spawn', so a script must call this under `if __name__ == "__main__":` (as for
+    any ProcessPoolExecutor). Chunks of `chunk` cranes are one task each, every chunk one
+    C++ call over threads. A task that raises ends the study with that error (the chunks
+    not started are cancelled; nothing partial is returned)."""
     from .transfer import TransferResult
 
+    plan = U
     t_grid, U, start, target = _plan_arrays(U, t_grid, start, target)
-    if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 1:
-        raise UncertaintyError(f"n must be an integer >= 1, got {n!r}")
-    if not isinstance(chunk, (int, np.integer)) or chunk < 1:
+    if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or not 1 <= n <= _MAX_SAMPLES:
+        raise UncertaintyError(f"n must be an integer in [1, {_MAX_SAMPLES:,}], got {n!r}")
+    if not isinstance(chunk, (int, np.integer)) or isinstance(chunk, bool) or chunk < 1:
         raise UncertaintyError(f"chunk must be an integer >= 1, got {chunk!r}")
-    if not (isinstance(settle, (int, float)) and math.isfinite(settle) and settle > 0):
-        raise UncertaintyError(f"settle must be finite and > 0 [s], got {settle!r}")
-    if crane is None and isinstance(U, TransferResult):
-        crane = U.params
+    settle = _check_settle(settle)
+    if crane is None and isinstance(plan, TransferResult):
+        crane = plan.params
     base = _base_params(crane if crane is not None else Params())
     rng = np.random.default_rng(seed)
     names, samples = _draw(distribution, n, rng)
@@ -447,8 +529,8 @@ def monte_carlo(
     sway = np.full(n, np.nan)
     err = np.full(n, np.nan)
     failures = []
+    futures = {}
     try:
-        futures = {}
         for lo in range(0, n, chunk):
             hi = min(n, lo + chunk)
             fut = ex.submit(
@@ -475,6 +557,10 @@ def monte_carlo(
             done += len(s)
             if progress:
                 _progress("monte carlo", done, n, time.perf_counter() - t0)
+    except BaseException:
+        for fut in futures:  # the chunks not started yet, on the caller's executor too
+            fut.cancel()
+        raise
     finally:
         if own:
             ex.shutdown(cancel_futures=True)
@@ -585,12 +671,14 @@ def robust_plan(
 
     mean: Gauss-Newton with bounds (SciPy's trust-region reflective least_squares) on all
     scenarios' residuals stacked: the cost is a sum of squares, and with the Jacobian of
-    every terminal state (one ensemble call) it converges in tens of iterations where
-    L-BFGS-B on the summed gradient took over a thousand (measured: 100 evaluations,
-    4.4 s, against 1,000 L-BFGS-B iterations, 92 s, for 21 scenarios at T = 5 s).
+    every terminal state (one ensemble call) it needs far fewer evaluations than L-BFGS-B
+    on the summed gradient (measured, rope 0.4-0.6 m x payload 0.5-1.5 kg, T = 5 s: 95
+    evaluations for 21 scenarios at N = 100, where L-BFGS-B had not converged after 1,000
+    iterations, 92 s, for 15 scenarios at N = 50). max_iter bounds its evaluations.
     worst: the mean solution, then the epigraph form min t s.t. J_s <= t for every s
-    (SLSQP with the exact constraint gradients 2 r_s' dr_s/dz), which lowers the largest
-    scenario cost where the mean leaves it (measured: 2.9 -> 1.6)."""
+    (SLSQP with the exact constraint gradients 2 r_s' dr_s/dz, at most 60 iterations more),
+    which lowers the largest scenario cost where the mean leaves it (measured: 2.9 ->
+    1.6). J and J_initial include the effort term, as optimize_transfer's J does."""
     from scipy.optimize import least_squares, minimize
     from threadpoolctl import threadpool_limits
 
@@ -600,12 +688,14 @@ def robust_plan(
     opts.atol = rtol * 1e-2
     opts.max_steps = 200_000
     prob = _EnsembleLSQ(scenarios.cranes, x0, t_grid, x_ref, scale, u_max, effort_weight, opts)
+    from .transfer import TransferInfeasibleError
+
     t_start = time.perf_counter()
+    # least_squares starts strictly inside the bounds: check the point it will use
+    z0 = np.clip(z0, -1.0 + 1e-9, 1.0 - 1e-9)
     first = prob.scenario_costs(z0)
     _, _, failed = prob.raw(z0)
     if failed:
-        from .transfer import TransferInfeasibleError
-
         raise TransferInfeasibleError(
             f"the initial controls fail on {len(failed)} of {len(scenarios)} scenarios "
             f"(first: {failed[0][0]}); start from other controls"
@@ -646,13 +736,27 @@ def robust_plan(
             message += f"; epigraph (SLSQP): {msg}"
             iterations += nit
     J = prob.scenario_costs(z)
+    _, _, failed = prob.raw(z)
+    if failed:  # never accepted by either solver; kept as a guard against a silent inf
+        raise TransferInfeasibleError(
+            f"the robust plan ended on controls that fail on {len(failed)} scenarios "
+            f"(first: {failed[0][0]})"
+        )
+    if prob.rejected:
+        message += f" ({prob.rejected} rejected trial points)"
+    w = prob.effort**2
+
+    def total(costs, zz):  # as optimize_transfer's J: terminal cost plus effort
+        head = np.mean(costs) if objective == "mean" else np.max(costs)
+        return float(head + np.sum(w * zz**2))
+
     return z, {
         "iterations": iterations,
         "function_evals": prob.evals,
         "rejected_trials": prob.rejected,
         "scenario_J": J,
-        "J": float(np.mean(J) if objective == "mean" else np.max(J)),
-        "J_initial": float(np.mean(first) if objective == "mean" else np.max(first)),
+        "J": total(J, z),
+        "J_initial": total(first, z0),
         "message": message,
         "wall_time": time.perf_counter() - t_start,
     }
@@ -777,13 +881,25 @@ class _Trials:
         )
 
 
-def _check_tolerances(sway_tol, error_tol, resolution, T_max):
-    for name, v in (
-        ("sway_tol", sway_tol),
-        ("error_tol", error_tol),
-        ("resolution", resolution),
-        ("T_max", T_max),
-    ):
+def _check_search(crane, start, target, u_max, per_second, settle, **positive):
+    """The arguments of a duration search, before any work: the move itself (bounds,
+    finite and distinct ends), the grid density and every positive quantity by name."""
+    from .transfer import TransferInfeasibleError, _bounds
+
+    _bounds(crane, u_max)
+    a, b = _check_target(start), _check_target(target)
+    if np.array_equal(a, b):
+        raise TransferInfeasibleError(f"start and target are the same point {tuple(a)}")
+    if not isinstance(per_second, (int, np.integer)) or isinstance(per_second, bool):
+        raise TypeError(f"per_second must be an integer, got {per_second!r}")
+    if not 1 <= per_second <= 1000:
+        raise ValueError(f"per_second must be in [1, 1000], got {per_second!r}")
+    _check_settle(settle)
+    _check_tolerances(**positive)
+
+
+def _check_tolerances(**values):
+    for name, v in values.items():
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise ValueError(f"{name} must be finite and > 0, got {v!r}")
 
@@ -818,7 +934,13 @@ def minimum_time_transfer(
     control intervals."""
     from .transfer import TransferInfeasibleError, optimize_transfer
 
-    _check_tolerances(sway_tol, error_tol, resolution, T_max)
+    _check_search(crane, start, target, u_max, per_second, settle, sway_tol=sway_tol,
+                  error_tol=error_tol, resolution=resolution, T_guess=T_guess,
+                  T_max=T_max)  # fmt: skip
+    if T_guess > T_max:
+        raise ValueError(f"T_guess = {T_guess:g} s is beyond T_max = {T_max:g} s")
+    if objective not in ("mean", "worst"):
+        raise ValueError(f"objective must be 'mean' or 'worst', got {objective!r}")
     points = _points(crane, uncertainty, samples)
     t0 = time.perf_counter()
     trials = _Trials(crane, points, settle, sway_tol, error_tol, per_second, progress)
@@ -851,6 +973,9 @@ def minimum_time_transfer(
         T_hi = T
         while True:
             T = 0.85 * T
+            if T < resolution:  # met down to the resolution: nothing shorter to find
+                T_lo = 0.0
+                break
             if not met(T):
                 T_lo = T
                 break
@@ -894,10 +1019,16 @@ def shortest_shaped_transfer(
     'zvd' or 'ei', tuned to the nominal rope) meets the tolerances over the evaluation set,
     as minimum_time_transfer's counterpart. A shaped move's sway need not fall steadily
     with T, so T is scanned on a `scan` [s] grid from T_min up and only the first crossing
-    is refined by bisection. Raises TransferInfeasibleError if nothing up to T_max meets."""
+    is refined by bisection. If T_min already meets, the answer is T_min and bracket[0] is
+    None (nothing shorter was tried). Raises TransferInfeasibleError if nothing up to T_max
+    meets."""
     from .transfer import TransferInfeasibleError, baseline_transfer
 
-    _check_tolerances(sway_tol, error_tol, resolution, T_max)
+    _check_search(crane, start, target, u_max, per_second, settle, sway_tol=sway_tol,
+                  error_tol=error_tol, resolution=resolution, T_min=T_min, T_max=T_max,
+                  scan=scan)  # fmt: skip
+    if T_min >= T_max:
+        raise ValueError(f"T_min = {T_min:g} s must be below T_max = {T_max:g} s")
     trials = _Trials(crane, _points(crane, uncertainty, samples), settle, sway_tol, error_tol,
                      per_second)  # fmt: skip
     t0 = time.perf_counter()

@@ -334,7 +334,7 @@ def optimize_transfer(
     tol: float = 1e-10,
     effort_weight: float = 1e-4,
     progress: bool = False,
-    rtol: float = 1e-8,
+    rtol: float | None = None,
     atol: float = 1e-10,
     method: str = "dop853",
     uncertainty: dict | None = None,
@@ -359,9 +359,10 @@ def optimize_transfer(
     mean, "worst" their maximum. The scenarios run in parallel in C++; the optimiser is
     Gauss-Newton with bounds (then SLSQP on the epigraph form for "worst"), which the
     stacked least-squares structure allows (see crane3d.robust.robust_plan); max_iter
-    bounds its evaluations, rtol the scenarios' DOP853 tolerance (1e-6 is plenty there, and
-    the default for a robust plan). The default start is the ZVD-shaped move, itself robust
-    to the rope length. A trial point at which any scenario fails (the load swung towards
+    bounds its Gauss-Newton evaluations, rtol the scenarios' DOP853 tolerance (default 1e-6
+    there, 1e-8 for the nominal plan); method, atol and tol apply to the nominal plan only.
+    The default start is the ZVD-shaped move, itself robust to the rope length. A trial
+    point at which any scenario fails (the load swung towards
     the horizontal, a solver giving up) is rejected like a step that raised the cost. The
     result is measured on `crane` (the nominal one), and carries the scenario set."""
     _check_settings(T, N, settle)
@@ -373,8 +374,9 @@ def optimize_transfer(
         from .robust import scenario_set
 
         scenarios = scenario_set(crane, uncertainty, samples)  # named errors before any work
-    elif samples is not None:
-        raise ValueError("samples applies to a robust plan only: give uncertainty too")
+    elif samples is not None or objective != "mean":
+        which = "samples" if samples is not None else "objective"
+        raise ValueError(f"{which} applies to a robust plan only: give uncertainty too")
     start, target = _check_request(crane, start, target, T, N, u_max)
     t_grid = np.linspace(0.0, T, N + 1)
     x0 = np.zeros(8)
@@ -407,7 +409,7 @@ def optimize_transfer(
             effort_weight,
             objective,
             max_iter,
-            1e-6 if rtol == 1e-8 else rtol,
+            1e-6 if rtol is None else rtol,
             progress,
         )
         return _measure(
@@ -436,7 +438,7 @@ def optimize_transfer(
                 z.reshape(N, 2) * u_max,
                 cost,
                 method=method,
-                rtol=rtol,
+                rtol=1e-8 if rtol is None else rtol,
                 atol=atol,
                 param_gradient=False,
                 max_steps=200_000,

@@ -216,6 +216,10 @@ CASES = [
     ("tr-T-min-typo", tr("--T", "mini"), 2, "not a number"),
     ("tr-sway-tol-zero", tr("--T", "min", "--sway-tol", "0"), 2, "--sway-tol must be > 0"),
     ("tr-error-tol-nan", tr("--T", "min", "--error-tol", "nan"), 2, "--error-tol must be"),
+    ("tr-robust-twice", tr("--robust", "m_load=1:2,m_load=1:3"), 2, "names 'm_load' twice"),
+    ("tr-T-min-N", ["transfer", "--T", "min", "--N", "40", "--quiet"], 2, "--N does not apply"),
+    ("tr-T-min-samples", ["transfer", "--T", "min", "--samples", "3"], 2, "with --robust only"),
+    ("tr-robust-cap", tr("--robust", "m_load=1:2,c_x=90:99", "--samples", "50"), 2, "more than"),
     # failures of the run itself: the input was fine
     ("run-leaves-domain", cfg("c.json", '{"T": 1, "U": [[1e6, 1e6]]}'), 1, "left the model's"),
     (

@@ -19,6 +19,11 @@ def _sway_deg(x):
     return np.degrees(np.arcsin(np.sqrt(np.sin(x[:, 2]) ** 2 + np.sin(x[:, 3]) ** 2)))
 
 
+def _effort(plan, weight=1e-4, u_max=30.0):
+    # optimize_transfer's effort term, effort_weight * int |u / u_max|^2 dt
+    return weight * np.sum(np.diff(plan.t_grid)[:, None] * (plan.U / u_max) ** 2)
+
+
 def _cranes(lengths):
     return [crane3d.Crane(crane3d.Params(rope_length=v)) for v in lengths]
 
@@ -230,7 +235,8 @@ def test_robust_plan_is_robust_where_the_nominal_one_is_not(plans):
     assert rr.worst_sway < 0.3 and rr.worst_error < 2e-3
     assert np.all(np.abs(robust.U) <= 30.0 + 1e-12)
     assert robust.method == "robust (mean)" and robust.scenarios is not None
-    assert robust.scenario_J.shape == (3,) and robust.J == pytest.approx(robust.scenario_J.mean())
+    assert robust.scenario_J.shape == (3,)
+    assert robust.J == pytest.approx(robust.scenario_J.mean() + _effort(robust))
     assert robust.J < robust.J_initial and robust.rejected_trials == 0
     # measured on the nominal crane, by the same route as every other plan
     assert robust.params == c.params.to_dict()
@@ -241,7 +247,7 @@ def test_worst_case_objective_lowers_the_largest_scenario_cost(plans):
     _, _, robust, worst = plans
     assert worst.method == "robust (worst)"
     assert worst.scenario_J.max() <= robust.scenario_J.max() + 1e-9
-    assert worst.J == pytest.approx(worst.scenario_J.max())
+    assert worst.J == pytest.approx(worst.scenario_J.max() + _effort(worst))
 
 
 def test_robust_plan_is_a_minimum_of_the_mean_cost(plans):
@@ -457,3 +463,86 @@ def test_dense_output_at_a_time_within_roundoff_of_a_breakpoint():
         r = crane3d.simulate(c, np.zeros(8), t, U, t_eval=te, method=method)
         assert np.allclose(r.x_eval[0], r.x[9], atol=1e-12)
         assert np.allclose(r.x_eval[2], r.x[40], atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "kw, err, match",
+    [
+        (dict(T_guess=0.0), ValueError, "T_guess must be finite and > 0"),
+        (dict(T_guess=float("nan")), ValueError, "T_guess"),
+        (dict(T_guess=30.0), ValueError, "beyond T_max"),
+        (dict(per_second=0), ValueError, "per_second"),
+        (dict(target=(0.0, 0.0)), crane3d.TransferInfeasibleError, "same point"),
+        (dict(target=(float("nan"), 0.0)), ValueError, "target must be a finite"),
+        (dict(u_max=-1.0), crane3d.TransferInfeasibleError, "u_max"),
+        (dict(settle=0.0), crane3d.UncertaintyError, "settle"),
+        (dict(objective="median"), ValueError, "objective"),
+    ],
+)
+def test_minimum_time_rejects_bad_requests_before_any_work(kw, err, match, monkeypatch):
+    import crane3d.transfer
+
+    def refuse(*a, **k):
+        raise AssertionError("planned before rejecting the request")
+
+    monkeypatch.setattr(crane3d.transfer, "optimize_transfer", refuse)
+    with pytest.raises(err, match=match):
+        crane3d.minimum_time_transfer(crane3d.Crane(), **kw)
+
+
+def test_shortest_shaped_bad_scan():
+    with pytest.raises(ValueError, match="scan"):
+        crane3d.shortest_shaped_transfer(crane3d.Crane(), "zv", scan=0.0)
+    with pytest.raises(ValueError, match="below T_max"):
+        crane3d.shortest_shaped_transfer(crane3d.Crane(), "zv", T_min=12.0, T_max=5.0)
+
+
+def test_failed_points_make_the_worst_case_infinite(zv):
+    # the short rope's run fails (its load swings up under the ZV move's forces at 5%
+    # of the length); the report must not hide it behind the others' figures
+    c = crane3d.Crane()
+    pts = crane3d.scenario_set(c, {"rope_length": (0.02, 0.5)}, samples=2)
+    rep = crane3d.evaluate_plan(zv, c, pts, settle=1.0)
+    if rep.failed:
+        assert rep.worst_sway == np.inf and rep.worst_error == np.inf
+        assert np.isfinite(rep.mean_sway) and not rep.meets(90.0, 1.0)
+    else:  # the run held: the report is the plain maximum
+        assert rep.worst_sway == pytest.approx(np.max(rep.residual_sway))
+    # and with every point failing: inf and NaN, without a warning on stderr
+    report = crane3d.RobustnessReport(("m",), np.zeros((2, 1)), np.full(2, np.nan),
+                                      np.full(2, np.nan), [0, 1])  # fmt: skip
+    assert report.worst_sway == np.inf and np.isnan(report.mean_sway)
+
+
+def test_rejected_trials_are_counted_and_the_plan_still_converges(monkeypatch):
+    # every third new trial point "fails" as a swing-up would: the optimiser must refuse
+    # those steps and still finish on a point where every scenario runs
+    from crane3d import robust
+
+    real = _core.ensemble_final_jacobian
+    calls = [0]
+
+    def flaky(cranes, x0, t, U, o):
+        calls[0] += 1
+        xf, jac, fails, steps = real(cranes, x0, t, U, o)
+        if calls[0] > 2 and calls[0] % 3 == 0:
+            fails = [("rope_horizontal: injected", "ERK_DOMAIN_FAIL", 1.0)] + fails[1:]
+        return xf, jac, fails, steps
+
+    monkeypatch.setattr(robust._core, "ensemble_final_jacobian", flaky)
+    r = crane3d.optimize_transfer(
+        crane3d.Crane(), T=5.0, N=30, settle=2.0, uncertainty=ROPE, samples=2, max_iter=60
+    )
+    assert r.rejected_trials > 0 and "rejected trial points" in r.message
+    assert np.all(np.isfinite(r.scenario_J)) and r.J < r.J_initial
+
+
+def test_sensitivity_curve_names_and_cranes(zv):
+    other = crane3d.baseline_transfer(crane3d.Crane(), T=5.5, N=55, shaper="zv", settle=3.0)
+    curve = crane3d.sensitivity_curve([zv, other], values=[0.5], settle=3.0)
+    assert set(curve.residual_sway) == {"ZV shaped", "ZV shaped (2)"}
+    heavy = crane3d.measure_transfer(crane3d.Crane(crane3d.Params(m_load=1.5)), zv, settle=3.0)
+    with pytest.raises(ValueError, match="different cranes"):
+        crane3d.sensitivity_curve([zv, heavy], values=[0.5])
+    both = crane3d.sensitivity_curve([zv, heavy], values=[0.5], crane=crane3d.Crane())
+    assert len(both.residual_sway) == 2
