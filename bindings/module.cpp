@@ -14,4 +14,5 @@ PYBIND11_MODULE(_core, m) {
   bind::exposeParams(m);
   bind::exposeModel(m);
   bind::exposeIntegration(m);
+  bind::exposeMpc(m);
 }

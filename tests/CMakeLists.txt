@@ -10,7 +10,8 @@ target_link_libraries(crane3d_tests PRIVATE crane3d::crane3d crane3d_warnings Ca
 catch_discover_tests(crane3d_tests)
 
 if(CRANE3D_WITH_CVODES)
-  add_executable(crane3d_cvodes_tests main.cpp test_cvodes.cpp test_erk.cpp test_measurements.cpp)
+  add_executable(crane3d_cvodes_tests main.cpp test_cvodes.cpp test_erk.cpp test_measurements.cpp
+    test_mpc.cpp)
   target_link_libraries(crane3d_cvodes_tests PRIVATE crane3d::cvodes crane3d_warnings Catch2::Catch2)
   catch_discover_tests(crane3d_cvodes_tests)
 endif()

@@ -152,4 +152,39 @@ class ParameterError : public std::invalid_argument {
   double value_;
 };
 
+// A controller or estimator setting that cannot work (a horizon < 1, dt <= 0, bounds with
+// u_min > u_max, a negative or non-finite weight): refused when the controller is built
+// or the setting changed. field() names the setting, value() is the offending entry.
+class ControllerSettingError : public std::invalid_argument {
+ public:
+  ControllerSettingError(const std::string& field, double value, const std::string& requirement)
+      : std::invalid_argument("controller setting '" + field + "' = " + detail::exactNumber(value) +
+                              " " + requirement),
+        field_(field),
+        value_(value) {}
+  const std::string& field() const noexcept { return field_; }
+  double value() const noexcept { return value_; }
+
+ private:
+  std::string field_;
+  double value_;
+};
+
+// A measurement handed to an estimator that cannot be one: a NaN or Inf entry, or a sensor
+// angle outside |beta| < pi/2. index() is the entry of y = (x_M, y_M, beta_x, beta_y).
+class InvalidMeasurementError : public std::invalid_argument {
+ public:
+  InvalidMeasurementError(int index, double value, const std::string& why)
+      : std::invalid_argument("measurement y[" + std::to_string(index) +
+                              "] = " + detail::exactNumber(value) + " " + why),
+        index_(index),
+        value_(value) {}
+  int index() const noexcept { return index_; }
+  double value() const noexcept { return value_; }
+
+ private:
+  int index_;
+  double value_;
+};
+
 }  // namespace crane3d

@@ -22,6 +22,7 @@ from ._core import (
     state_from_sensor,
 )
 from .errors import DomainError, IntegrationDomainError, ParameterError, SolverError
+from .errors import ControllerSettingError, InvalidMeasurementError
 from .gradcheck import GradientCheck, check_gradient
 from .identify import (
     IdentifiabilityError,
@@ -45,6 +46,7 @@ from .integrate import (
     solver_options,
     transfer_scenario,
 )
+from .mpc import MPC, MPCStats
 from .names import INPUT_NAMES, SENSOR_NAMES, STATE_NAMES
 from .scipy_interface import ivp_functions, piecewise_constant
 from .transfer import (
@@ -104,4 +106,8 @@ __all__ = [
     "compare_transfers",
     "optimize_transfer",
     "measure_transfer",
+    "MPC",
+    "MPCStats",
+    "ControllerSettingError",
+    "InvalidMeasurementError",
 ]

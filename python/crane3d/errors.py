@@ -36,3 +36,19 @@ class SolverError(RuntimeError):
 class IntegrationDomainError(SolverError, DomainError):
     """The state left the model's domain during integration: a SolverError with the
     DomainError's ``condition`` and ``values``, at ``time``."""
+
+
+class ControllerSettingError(ValueError):
+    """A controller or estimator setting that cannot work (horizon < 1, dt <= 0,
+    u_min > u_max, a non-finite or negative weight). Attributes: ``field``, ``value``."""
+
+    field: str
+    value: float
+
+
+class InvalidMeasurementError(ValueError):
+    """A measurement y = (x_M, y_M, beta_x, beta_y) given to a controller is unusable: NaN,
+    Inf, or an encoder angle outside |beta| < pi/2. Attributes: ``index``, ``value``."""
+
+    index: int
+    value: float

@@ -1,0 +1,236 @@
+"""Nonlinear model predictive control of the crane from its sensors.
+
+`MPC` is a controller(t, y) -> u for y = (x_M, y_M, beta_x, beta_y): an extended Kalman
+filter on the discrete step infers the velocities, and box-constrained DDP over the full
+model (include/crane3d/mpc.hpp, where the method and its choice are described) plans N
+intervals of dt ahead from the estimate. Everything runs in C++ with the GIL released.
+
+    >>> import crane3d
+    >>> mpc = crane3d.MPC(crane3d.Crane(), dt=0.05, horizon=25, target=(1.0, 0.5), u_max=30.0)
+    >>> u = mpc(0.0, [0.0, 0.0, 0.0, 0.0])             # (2,) forces [N]
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _core
+from ._core import Crane
+from .errors import ControllerSettingError
+
+__all__ = ["MPC", "MPCStats"]
+
+_DEG = np.pi / 180.0
+
+
+@dataclass(frozen=True)
+class MPCStats:
+    """One entry per control step: t [s] the call's time, iterations (DDP), cost (J of the
+    applied plan, NaN on a fallback) and cost_initial (of the warm start), solve_time [s]
+    (estimator and solve, measured in C++), converged, fallback (the shifted previous plan
+    was applied), failed_trials (rollouts that left the model's domain), estimator_resets
+    (the filter restarted from the measurement) and integrator_steps."""
+
+    t: np.ndarray
+    iterations: np.ndarray
+    cost: np.ndarray
+    cost_initial: np.ndarray
+    solve_time: np.ndarray
+    converged: np.ndarray
+    fallback: np.ndarray
+    failed_trials: np.ndarray
+    estimator_resets: np.ndarray
+    integrator_steps: np.ndarray
+
+
+def _vec(v, size: int, name: str, default=None) -> np.ndarray:
+    if v is None:
+        v = default
+    a = np.asarray(v, dtype=float)
+    if a.ndim == 0:
+        a = np.full(size, float(a))
+    if a.shape != (size,):
+        raise ControllerSettingError(f"{name} must be a scalar or have shape ({size},), got shape {a.shape}")
+    return a
+
+
+def _target_state(target) -> np.ndarray:
+    t = np.asarray(target, dtype=float)
+    if t.shape == (2,):
+        x = np.zeros(8)
+        x[:2] = t
+        return x
+    if t.shape == (8,):
+        return t.copy()
+    raise ControllerSettingError(
+        f"target must be a cart position (2,) or a state (8,), got shape {t.shape}"
+    )
+
+
+class MPC:
+    """Nonlinear MPC of `crane` (the controller's model) with sampling dt [s] over
+    `horizon` intervals, tracking `target` (a cart position (2,) or a state (8,)) or a
+    `reference`: an (M, 8) array of states at t = 0, dt, 2 dt, ... (the last row holds
+    afterwards), with `u_reference` (M, 2) the matching controls, or a TransferResult
+    (crane3d.optimize_transfer), resampled at dt on `crane`.
+
+    Cost per interval |x - r|_q^2 + |u - v|_r^2 with diagonal weights q (8,) and r (2,),
+    terminal |x_N - r_N|_Qf^2 with Qf = diag(q_terminal) or, by default, the discrete
+    Riccati cost-to-go at the target; a soft bound on the rope angle, weight
+    rope_angle_weight, beyond max_rope_angle_deg. Bounds u_min <= u <= u_max hold exactly
+    (u_min defaults to -u_max; u_max to 30 N, or 1 for actuator signals). The inner
+    step is `method` at rtol/atol. The filter's noise levels: process_std (8,) per
+    interval, measurement_std (4,) of y, initial_std (8,) at the first measurement.
+
+    Call it as controller(t, y) every dt, in order: it predicts with the control it
+    returned last. `stats` holds the statistics per call, `reset()` starts over.
+    Raises ControllerSettingError for a setting that cannot work and
+    InvalidMeasurementError for a NaN, Inf or out-of-range measurement."""
+
+    def __init__(
+        self,
+        crane: Crane,
+        dt: float = 0.05,
+        horizon: int = 25,
+        target=(0.0, 0.0),
+        u_max=None,
+        *,
+        u_min=None,
+        reference=None,
+        u_reference=None,
+        q=None,
+        r=None,
+        q_terminal=None,
+        max_rope_angle_deg: float = 10.0,
+        rope_angle_weight: float = 1e3,
+        max_iterations: int = 5,
+        tolerance: float = 1e-6,
+        method: str = "dop853",
+        rtol: float = 1e-6,
+        atol: float = 1e-9,
+        process_std=None,
+        measurement_std=None,
+        initial_std=None,
+    ):
+        if not isinstance(crane, Crane):
+            raise TypeError(f"crane must be a crane3d.Crane, got {type(crane).__name__}")
+        if not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool):
+            raise TypeError(f"horizon must be an integer >= 1, got {type(horizon).__name__}")
+        if not isinstance(max_iterations, (int, np.integer)) or isinstance(max_iterations, bool):
+            raise TypeError(f"max_iterations must be an integer >= 1, got {max_iterations!r}")
+        default_max = 1.0 if crane.params.actuator else 30.0
+        u_max = _vec(u_max, 2, "u_max", default_max)
+        u_min = -u_max if u_min is None else _vec(u_min, 2, "u_min")
+        self.crane = crane
+        self.dt = float(dt)
+        self.horizon = int(horizon)
+        self.u_min, self.u_max = u_min, u_max
+        self._core = _core.Mpc(
+            crane,
+            float(dt),
+            int(horizon),
+            _target_state(target),
+            u_min,
+            u_max,
+            _vec(q, 8, "q", [100, 100, 10, 10, 1, 1, 0.1, 0.1]),
+            _vec(r, 2, "r", 1e-4),
+            None if q_terminal is None else _vec(q_terminal, 8, "q_terminal"),
+            float(max_rope_angle_deg) * _DEG,
+            float(rope_angle_weight),
+            int(max_iterations),
+            float(tolerance),
+            str(method),
+            float(rtol),
+            float(atol),
+            _vec(process_std, 8, "process_std", [1e-4] * 4 + [2e-2, 2e-2, 5e-2, 5e-2]),
+            _vec(measurement_std, 4, "measurement_std", [5e-4, 5e-4, 0.1 * _DEG, 0.1 * _DEG]),
+            _vec(initial_std, 8, "initial_std", [1e-3, 1e-3, 2e-3, 2e-3, 0.1, 0.1, 0.2, 0.2]),
+        )
+        if reference is not None:
+            self.set_reference(reference, u_reference)
+
+    def __call__(self, t: float, y) -> np.ndarray:
+        y = np.asarray(y, dtype=float)
+        if y.shape != (4,):
+            raise ValueError(f"y must have shape (4,) (x_M, y_M, beta_x, beta_y), got {y.shape}")
+        return self._core(float(t), y)
+
+    def solve_from_state(self, t: float, x) -> np.ndarray:
+        """The solve alone from a known state x (8,), bypassing the filter."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != (8,):
+            raise ValueError(f"x must have shape (8,), got {x.shape}")
+        return self._core.solve_from_state(float(t), x)
+
+    def set_target(self, target) -> None:
+        self._core.set_target(_target_state(target))
+
+    def set_reference(self, reference, u_reference=None) -> None:
+        """See the class: an (M, 8) array (u_reference (M, 2) or None) or a TransferResult."""
+        from .integrate import simulate
+        from .transfer import TransferResult
+
+        if isinstance(reference, TransferResult):
+            plan = reference
+            T = float(plan.t_grid[-1])
+            te = np.arange(0.0, T + 0.5 * self.dt, self.dt)
+            te = te[te <= T]
+            run = simulate(self.crane, plan.run.x[0], plan.t_grid, plan.U, t_eval=te)
+            k = np.minimum(np.searchsorted(plan.t_grid, te, side="right") - 1, len(plan.U) - 1)
+            x_ref = np.vstack([run.x_eval, run.x[-1]])
+            x_ref[-1, :2] = plan.target
+            x_ref[-1, 2:] = 0.0
+            u_ref = np.vstack([plan.U[k], np.zeros((1, 2))])
+        else:
+            x_ref = np.asarray(reference, dtype=float)
+            if x_ref.ndim != 2 or x_ref.shape[1] != 8 or len(x_ref) < 1:
+                raise ControllerSettingError(
+                    f"reference must be an (M, 8) array of states, got shape {x_ref.shape}"
+                )
+            if u_reference is None:
+                u_ref = np.zeros((len(x_ref), 2))
+            else:
+                u_ref = np.asarray(u_reference, dtype=float)
+                if u_ref.shape != (len(x_ref), 2):
+                    raise ControllerSettingError(
+                        f"u_reference must have shape ({len(x_ref)}, 2), got {u_ref.shape}"
+                    )
+        self._core.set_reference(np.ascontiguousarray(x_ref), np.ascontiguousarray(u_ref))
+
+    def reset(self) -> None:
+        """Forget the plan, the estimate and the statistics."""
+        self._core.reset()
+
+    def cost(self, t: float, x0, U) -> float:
+        """The objective the solve minimises, for controls U (horizon, 2) from x0 at t."""
+        return self._core.cost(float(t), np.asarray(x0, dtype=float), np.asarray(U, dtype=float))
+
+    @property
+    def stats(self) -> MPCStats:
+        return MPCStats(**self._core.history())
+
+    @property
+    def plan(self) -> np.ndarray:
+        """The controls (horizon, 2) of the last solve."""
+        return self._core.plan
+
+    @property
+    def predicted(self) -> np.ndarray:
+        """The predicted states (horizon + 1, 8) of the last plan."""
+        return self._core.predicted
+
+    @property
+    def estimate(self) -> np.ndarray:
+        """The filter's state estimate (8,)."""
+        return self._core.estimate
+
+    @property
+    def covariance(self) -> np.ndarray:
+        return self._core.covariance
+
+    @property
+    def terminal_weight(self) -> np.ndarray:
+        """Qf (8, 8): diag(q_terminal), or the Riccati cost-to-go at the target."""
+        return self._core.terminal_weight
