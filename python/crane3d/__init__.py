@@ -21,6 +21,7 @@ from ._core import (
     set_num_threads,
     state_from_sensor,
 )
+from .closed_loop import ClosedLoopResult, ControllerError, simulate_closed_loop
 from .errors import DomainError, IntegrationDomainError, ParameterError, SolverError
 from .errors import ControllerSettingError, InvalidMeasurementError
 from .gradcheck import GradientCheck, check_gradient
@@ -110,4 +111,7 @@ __all__ = [
     "MPCStats",
     "ControllerSettingError",
     "InvalidMeasurementError",
+    "ClosedLoopResult",
+    "ControllerError",
+    "simulate_closed_loop",
 ]
