@@ -10,8 +10,11 @@
 // without the accuracy it was bought at.
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <cmath>
+#include <vector>
 
+#include "crane3d/mpc.hpp"
 #include "crane3d/scenarios.hpp"
 
 namespace {
@@ -186,6 +189,45 @@ BENCHMARK(BM_step)
     ->ArgNames({"method", "sens", "rtol"})
     ->ArgsProduct({{2, 3}, {0, 1, 2}, {6, 8}})
     ->Unit(benchmark::kMicrosecond);
+
+// The MPC of include/crane3d/mpc.hpp (N = 25, dt = 50 ms, defaults) in the closed loop of
+// the README example: the move (0, 0) -> (1.0, 0.5) m on a plant with a 20% longer rope and
+// a 50% heavier payload, 8 s, exact measurements (the noise changes the estimate, not the
+// work). One iteration is the whole loop; the plant's steps run with the timer paused.
+// Counters: the median and the worst of the per-step solve times (estimator + DDP, as
+// MpcStats::solve_time measures them) over all iterations, in ms.
+void BM_mpc_step(benchmark::State& st) {
+  const crane3d::CraneModel nominal;
+  crane3d::Params pp;
+  pp.rope_length *= 1.2;
+  pp.m_load *= 1.5;
+  const crane3d::CraneModel plant(pp);
+  crane3d::MpcOptions o;
+  o.step.method = methodArg(st);
+  crane3d::State target = crane3d::State::Zero();
+  target[0] = 1.0;
+  target[1] = 0.5;
+  crane3d::Mpc mpc(nominal, o, target);
+  crane3d::SolverOptions po;
+  po.rtol = 1e-8;
+  std::vector<double> times;
+  for (auto _ : st) {
+    mpc.reset();
+    crane3d::State x = crane3d::State::Zero();
+    for (int k = 0; k < 160; ++k) {
+      const crane3d::Control u = mpc(k * o.dt, crane3d::sensorOutput(x));
+      st.PauseTiming();
+      x = crane3d::step(plant, x, u, o.dt, po).x;
+      st.ResumeTiming();
+    }
+    for (const auto& s : mpc.history()) times.push_back(s.solve_time);
+  }
+  std::sort(times.begin(), times.end());
+  st.counters["median_ms"] = 1e3 * times[times.size() / 2];
+  st.counters["worst_ms"] = 1e3 * times.back();
+  st.counters["steps_per_loop"] = 160;
+}
+BENCHMARK(BM_mpc_step)->ArgNames({"method"})->Arg(2)->Arg(3)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

@@ -58,9 +58,10 @@ void exposeMpc(py::module_& m) {
       .def(py::init([](const Crane& c, double dt, int horizon, const Vec8& target,
                        const Vec2& u_min, const Vec2& u_max, const Vec8& q, const Vec2& r,
                        std::optional<Vec8> q_terminal, double max_rope_angle,
-                       double rope_angle_weight, int max_iterations, double tolerance,
-                       const std::string& method, double rtol, double atol, const Vec8& process_std,
-                       const Vec4& measurement_std, const Vec8& initial_std) {
+                       double rope_angle_weight, int max_iterations, int max_rollouts,
+                       double tolerance, const std::string& method, double rtol, double atol,
+                       const Vec8& process_std, const Vec4& measurement_std,
+                       const Vec8& initial_std) {
              MpcOptions o;
              o.dt = dt;
              o.horizon = horizon;
@@ -72,6 +73,7 @@ void exposeMpc(py::module_& m) {
              o.max_rope_angle = max_rope_angle;
              o.rope_angle_weight = rope_angle_weight;
              o.max_iterations = max_iterations;
+             o.max_rollouts = max_rollouts;
              o.tolerance = tolerance;
              o.step.method = methodFromName(method);
              o.step.rtol = rtol;
@@ -86,8 +88,9 @@ void exposeMpc(py::module_& m) {
            py::arg("crane"), py::arg("dt"), py::arg("horizon"), py::arg("target"), py::arg("u_min"),
            py::arg("u_max"), py::arg("q"), py::arg("r"), py::arg("q_terminal"),
            py::arg("max_rope_angle"), py::arg("rope_angle_weight"), py::arg("max_iterations"),
-           py::arg("tolerance"), py::arg("method"), py::arg("rtol"), py::arg("atol"),
-           py::arg("process_std"), py::arg("measurement_std"), py::arg("initial_std"))
+           py::arg("max_rollouts"), py::arg("tolerance"), py::arg("method"), py::arg("rtol"),
+           py::arg("atol"), py::arg("process_std"), py::arg("measurement_std"),
+           py::arg("initial_std"))
       .def(
           "__call__",
           [](PyMpc& s, double t, const Vec4& y) {

@@ -77,6 +77,7 @@ TEST_CASE("mpc: the DDP solution satisfies the box KKT conditions of an independ
   o.u_min << -12.0, -20.0;  // tight enough that the bound is active early on
   o.u_max << 12.0, 8.0;
   o.max_iterations = 200;
+  o.max_rollouts = 2000;
   o.tolerance = 1e-13;
   o.step.rtol = 1e-11;  // the optimum of the discretised problem, to compare with BDF's
   o.step.atol = 1e-13;

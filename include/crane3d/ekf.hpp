@@ -53,7 +53,7 @@ inline void validateMeasurement(const Measurement& y) {
 
 struct EkfOptions {
   // process noise per interval [state units]: the velocities carry the model mismatch
-  State process_std = (State() << 1e-4, 1e-4, 1e-4, 1e-4, 2e-2, 2e-2, 5e-2, 5e-2).finished();
+  State process_std = (State() << 1e-4, 1e-4, 1e-4, 1e-4, 5e-3, 5e-3, 1e-2, 1e-2).finished();
   // sensors: 0.5 mm encoders on the cart, 0.1 deg on the rope angle
   Measurement measurement_std =
       (Measurement() << 5e-4, 5e-4, 1.7453292519943296e-3, 1.7453292519943296e-3).finished();

@@ -56,16 +56,25 @@ struct MpcOptions {
   int horizon = 25;  // N intervals
   double dt = 0.05;  // [s] sampling and interval length
   // stage weights on x - r (diagonal): positions [1/m^2], angles [1/rad^2], rates
-  State q = (State() << 100, 100, 10, 10, 1, 1, 0.1, 0.1).finished();
-  Control r = Control::Constant(1e-4);  // on u - v [1/N^2]
+  // (tuned on the README example: the mismatched, noisy plant of examples/mpc_transfer.py)
+  State q = (State() << 2000, 2000, 1e4, 1e4, 1, 1, 50, 50).finished();
+  Control r = Control::Constant(1e-3);  // on u - v [1/N^2]
   // terminal weights (diagonal); empty (the default): the Riccati cost-to-go at the target
   Eigen::VectorXd q_terminal;
   Control u_min = Control::Constant(-30.0);
   Control u_max = Control::Constant(30.0);
   double max_rope_angle = 0.1745329251994330;  // [rad] soft bound a_max (10 deg)
   double rope_angle_weight = 1e3;              // w of pen(x); 0 turns the bound off
-  int max_iterations = 5;                      // DDP iterations per control step
-  double tolerance = 1e-6;                     // on the predicted decrease / (1 + J)
+  int max_iterations = 1;                      // DDP iterations per control step
+  // Rollouts of the full model per control step, all iterations and line searches
+  // together: the bound on the work of one step (a rollout is N steps with sensitivities,
+  // about 1 ms at N = 25, dt = 50 ms; see BM_mpc_step). Measured on the README example
+  // (3 noise seeds), one real-time iteration per step, one rollout, tracks as well as
+  // three iterations with line search (time to 1 cm 5.80 vs 5.75 s, residual sway
+  // 0.16-0.19 deg both) at a third of the work: the warm start is already nearly optimal.
+  // The second rollout is for the first step (no warm start) and a failed trial.
+  int max_rollouts = 2;
+  double tolerance = 1e-6;  // on the predicted decrease / (1 + J)
   // The inner step. 1e-6 is plenty for a plan that is replaced every dt; the stability
   // bound (SolverOptions::stability_bound) stays on, the gradients of DDP are the step
   // sensitivities and at rest they are what it bounds.
@@ -226,6 +235,8 @@ class Mpc {
       throw ControllerSettingError("horizon", o_.horizon, "must be >= 1 (intervals)");
     if (o_.max_iterations < 1)
       throw ControllerSettingError("max_iterations", o_.max_iterations, "must be >= 1");
+    if (o_.max_rollouts < 1)
+      throw ControllerSettingError("max_rollouts", o_.max_rollouts, "must be >= 1");
     if (!(std::isfinite(o_.tolerance) && o_.tolerance > 0))
       throw ControllerSettingError("tolerance", o_.tolerance, "must be finite and > 0");
     for (int i = 0; i < kNx; ++i)
@@ -444,45 +455,85 @@ class Mpc {
     return true;
   }
 
+  // One control step. With a previous plan the first iteration is a real-time
+  // iteration: the backward pass runs on the shifted previous trajectory and its
+  // sensitivities, and the forward pass from the new estimate (its feedback gains absorb
+  // the estimate's change) is the first rollout, so no rollout is spent on the warm start
+  // itself. Further iterations are plain DDP with a line search, within max_rollouts.
   Control control(double t, const State& x0, MpcStats& st) {
     const int N = o_.horizon;
     const long i0 = referenceIndex(t);
-    // warm start: the previous plan shifted by one interval
     RowMatrixX2 shifted = U_;
     if (have_plan_ && N > 1) {
       shifted.topRows(N - 1) = U_.bottomRows(N - 1);
       shifted.row(N - 1) = U_.row(N - 1);
+      X_.topRows(N) = X_.bottomRows(N).eval();
+      std::rotate(A_.begin(), A_.begin() + 1, A_.end());
+      std::rotate(B_.begin(), B_.begin() + 1, B_.end());
+      A_[N - 1] = A_[N - 2];
+      B_[N - 1] = B_[N - 2];
     }
     U_ = shifted;
     RowMatrixX2 U(N, kNu);
     RowMatrixX8 X(N + 1, kNx);
-    double J = 0;
-    bool ok = rollout(x0, i0, -1.0, U, X, A_, B_, J, st.integrator_steps);
-    if (!ok) {
-      ++st.failed_trials;
-      U_.setZero();
-      ok = rollout(x0, i0, -1.0, U, X, A_, B_, J, st.integrator_steps);
-      if (!ok) ++st.failed_trials;
-    }
-    if (!ok) return fallback(shifted, st);
-    X_ = X;
-    st.cost_initial = J;
     std::vector<Mat8> At(N);
     std::vector<Mat82> Bt(N);
+    double J = std::numeric_limits<double>::infinity();
+    int rollouts = 0;
     double mu = 1e-9;
-    for (int it = 0; it < o_.max_iterations; ++it) {
-      double dV1 = 0, dV2 = 0;
-      while (!backward(i0, mu, dV1, dV2)) {
-        mu = std::max(10 * mu, 1e-6);
-        if (mu > 1e10) break;
+    bool nominal_is_rollout = false;
+    auto plainRollout = [&]() {
+      ++rollouts;
+      if (rollout(x0, i0, -1.0, U, X, A_, B_, J, st.integrator_steps)) {
+        X_ = X;
+        return true;
       }
+      ++st.failed_trials;
+      return false;
+    };
+    if (have_plan_) {
+      double dV1 = 0, dV2 = 0;
+      bool ok = false;
+      if (backward(i0, mu, dV1, dV2)) {
+        for (double alpha = 1.0; alpha >= 0.25 && rollouts < o_.max_rollouts; alpha *= 0.5) {
+          ++rollouts;
+          double Jt = 0;
+          if (rollout(x0, i0, alpha, U, X, At, Bt, Jt, st.integrator_steps)) {
+            U_ = U;
+            X_ = X;
+            A_.swap(At);
+            B_.swap(Bt);
+            J = Jt;
+            ok = true;
+            break;
+          }
+          ++st.failed_trials;
+        }
+      }
+      if (ok) ++st.iterations;
+      nominal_is_rollout = ok || plainRollout();
+    } else {
+      nominal_is_rollout = plainRollout();
+    }
+    if (!nominal_is_rollout) {
+      U_.setZero();
+      if (!plainRollout()) return fallback(shifted, st);
+    }
+    st.cost_initial = J;
+    // the backward pass also tells whether the applied plan is converged, so it runs
+    // once more after the last iteration (it costs a fraction of a rollout)
+    for (;;) {
+      double dV1 = 0, dV2 = 0;
+      while (!backward(i0, mu, dV1, dV2) && mu <= 1e10) mu = std::max(10 * mu, 1e-6);
       if (mu > 1e10) break;
       if (-dV1 <= o_.tolerance * (1 + std::abs(J))) {
         st.converged = true;
         break;
       }
+      if (st.iterations >= o_.max_iterations || rollouts >= o_.max_rollouts) break;
       bool accepted = false;
-      for (double alpha = 1.0; alpha > 1e-3; alpha *= 0.5) {
+      for (double alpha = 1.0; alpha > 1e-3 && rollouts < o_.max_rollouts; alpha *= 0.5) {
+        ++rollouts;
         double Jt = 0;
         if (!rollout(x0, i0, alpha, U, X, At, Bt, Jt, st.integrator_steps)) {
           ++st.failed_trials;
@@ -500,13 +551,9 @@ class Mpc {
         }
       }
       ++st.iterations;
-      if (!accepted) {
-        // no decrease along the Newton direction: more regularisation, towards the gradient
-        mu = std::max(100 * mu, 1e-4);
-        if (mu > 1e10) break;
-      } else {
-        mu = std::max(mu / 10, 1e-9);
-      }
+      // no decrease along the Newton direction: more regularisation, towards the gradient
+      mu = accepted ? std::max(mu / 10, 1e-9) : std::max(100 * mu, 1e-4);
+      if (mu > 1e10) break;
     }
     st.cost = J;
     have_plan_ = true;

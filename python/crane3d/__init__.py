@@ -22,8 +22,14 @@ from ._core import (
     state_from_sensor,
 )
 from .closed_loop import ClosedLoopResult, ControllerError, simulate_closed_loop
-from .errors import DomainError, IntegrationDomainError, ParameterError, SolverError
-from .errors import ControllerSettingError, InvalidMeasurementError
+from .errors import (
+    ControllerSettingError,
+    DomainError,
+    IntegrationDomainError,
+    InvalidMeasurementError,
+    ParameterError,
+    SolverError,
+)
 from .gradcheck import GradientCheck, check_gradient
 from .identify import (
     IdentifiabilityError,

@@ -52,7 +52,9 @@ def _vec(v, size: int, name: str, default=None) -> np.ndarray:
     if a.ndim == 0:
         a = np.full(size, float(a))
     if a.shape != (size,):
-        raise ControllerSettingError(f"{name} must be a scalar or have shape ({size},), got shape {a.shape}")
+        raise ControllerSettingError(
+            f"{name} must be a scalar or have shape ({size},), got shape {a.shape}"
+        )
     return a
 
 
@@ -105,7 +107,8 @@ class MPC:
         q_terminal=None,
         max_rope_angle_deg: float = 10.0,
         rope_angle_weight: float = 1e3,
-        max_iterations: int = 5,
+        max_iterations: int = 1,
+        max_rollouts: int = 2,
         tolerance: float = 1e-6,
         method: str = "dop853",
         rtol: float = 1e-6,
@@ -118,8 +121,9 @@ class MPC:
             raise TypeError(f"crane must be a crane3d.Crane, got {type(crane).__name__}")
         if not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool):
             raise TypeError(f"horizon must be an integer >= 1, got {type(horizon).__name__}")
-        if not isinstance(max_iterations, (int, np.integer)) or isinstance(max_iterations, bool):
-            raise TypeError(f"max_iterations must be an integer >= 1, got {max_iterations!r}")
+        for name, v in (("max_iterations", max_iterations), ("max_rollouts", max_rollouts)):
+            if not isinstance(v, (int, np.integer)) or isinstance(v, bool):
+                raise TypeError(f"{name} must be an integer >= 1, got {v!r}")
         default_max = 1.0 if crane.params.actuator else 30.0
         u_max = _vec(u_max, 2, "u_max", default_max)
         u_min = -u_max if u_min is None else _vec(u_min, 2, "u_min")
@@ -134,17 +138,18 @@ class MPC:
             _target_state(target),
             u_min,
             u_max,
-            _vec(q, 8, "q", [100, 100, 10, 10, 1, 1, 0.1, 0.1]),
-            _vec(r, 2, "r", 1e-4),
+            _vec(q, 8, "q", [2000, 2000, 1e4, 1e4, 1, 1, 50, 50]),
+            _vec(r, 2, "r", 1e-3),
             None if q_terminal is None else _vec(q_terminal, 8, "q_terminal"),
             float(max_rope_angle_deg) * _DEG,
             float(rope_angle_weight),
             int(max_iterations),
+            int(max_rollouts),
             float(tolerance),
             str(method),
             float(rtol),
             float(atol),
-            _vec(process_std, 8, "process_std", [1e-4] * 4 + [2e-2, 2e-2, 5e-2, 5e-2]),
+            _vec(process_std, 8, "process_std", [1e-4] * 4 + [5e-3, 5e-3, 1e-2, 1e-2]),
             _vec(measurement_std, 4, "measurement_std", [5e-4, 5e-4, 0.1 * _DEG, 0.1 * _DEG]),
             _vec(initial_std, 8, "initial_std", [1e-3, 1e-3, 2e-3, 2e-3, 0.1, 0.1, 0.2, 0.2]),
         )
