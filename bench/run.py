@@ -103,7 +103,16 @@ def run_gbench(exe: Path, quick: bool, filt: str | None = None) -> dict:
             continue
         entry = {"time_ns": b["real_time"] * scale[b["time_unit"]]}
         for k, v in b.items():
-            if k in ("steps", "fwd_steps", "bwd_steps", "rhs_evals", "rel_err_J", "rel_err_grad"):
+            if k in (
+                "steps",
+                "fwd_steps",
+                "bwd_steps",
+                "rhs_evals",
+                "rel_err_J",
+                "rel_err_grad",
+                "median_ms",
+                "worst_ms",
+            ):
                 entry[k] = v
         res[b["run_name"]] = entry
     return res
@@ -212,6 +221,9 @@ def build_report(r: dict) -> tuple[str, list]:
         ("gradient / forward, DOP853, N = 10 … 10,000: spread", spread, 0.4, ""),
         ("one Python `rhs` call", py["rhs_single_s"] * 1e6, 1.0, "µs"),
     ]
+    mpc = cpp.get("BM_mpc_step/method:2")
+    if mpc:  # the README's MPC example, C++ only (bench_integration.cpp)
+        targets.append(("MPC control step, N = 25, dt = 50 ms: worst", mpc["worst_ms"], 5.0, "ms"))
     lines = [
         "| target (from the issues) | measured | bound | met |",
         "|---|---|---|---|",
