@@ -195,7 +195,9 @@ BENCHMARK(BM_step)
 // a 50% heavier payload, 8 s, exact measurements (the noise changes the estimate, not the
 // work). One iteration is the whole loop; the plant's steps run with the timer paused.
 // Counters: the median and the worst of the per-step solve times (estimator + DDP, as
-// MpcStats::solve_time measures them) over all iterations, in ms.
+// MpcStats::solve_time measures them) over all iterations, in ms, and the worst in the
+// thread's CPU time (worst_cpu_ms): on a shared machine the wall-clock worst is mostly
+// the time the OS gave to other processes.
 void BM_mpc_step(benchmark::State& st) {
   const crane3d::CraneModel nominal;
   crane3d::Params pp;
@@ -210,7 +212,7 @@ void BM_mpc_step(benchmark::State& st) {
   crane3d::Mpc mpc(nominal, o, target);
   crane3d::SolverOptions po;
   po.rtol = 1e-8;
-  std::vector<double> times;
+  std::vector<double> times, cpu;
   for (auto _ : st) {
     mpc.reset();
     crane3d::State x = crane3d::State::Zero();
@@ -220,11 +222,16 @@ void BM_mpc_step(benchmark::State& st) {
       x = crane3d::step(plant, x, u, o.dt, po).x;
       st.ResumeTiming();
     }
-    for (const auto& s : mpc.history()) times.push_back(s.solve_time);
+    for (const auto& s : mpc.history()) {
+      times.push_back(s.solve_time);
+      cpu.push_back(s.solve_cpu_time);
+    }
   }
   std::sort(times.begin(), times.end());
   st.counters["median_ms"] = 1e3 * times[times.size() / 2];
   st.counters["worst_ms"] = 1e3 * times.back();
+  std::sort(cpu.begin(), cpu.end());
+  st.counters["worst_cpu_ms"] = 1e3 * cpu.back();
   st.counters["steps_per_loop"] = 160;
 }
 BENCHMARK(BM_mpc_step)->ArgNames({"method"})->Arg(2)->Arg(3)->Unit(benchmark::kMillisecond);

@@ -112,6 +112,7 @@ def run_gbench(exe: Path, quick: bool, filt: str | None = None) -> dict:
                 "rel_err_grad",
                 "median_ms",
                 "worst_ms",
+                "worst_cpu_ms",
             ):
                 entry[k] = v
         res[b["run_name"]] = entry
@@ -224,6 +225,9 @@ def build_report(r: dict) -> tuple[str, list]:
     mpc = cpp.get("BM_mpc_step/method:2")
     if mpc:  # the README's MPC example, C++ only (bench_integration.cpp)
         targets.append(("MPC control step, N = 25, dt = 50 ms: worst", mpc["worst_ms"], 5.0, "ms"))
+        targets.append(
+            ("MPC control step: worst in CPU time (no preemption)", mpc["worst_cpu_ms"], 5.0, "ms")
+        )
     lines = [
         "| target (from the issues) | measured | bound | met |",
         "|---|---|---|---|",

@@ -129,7 +129,7 @@ void exposeMpc(py::module_& m) {
       .def("history", [](PyMpc& s) {
         const std::vector<MpcStats>& h = s.get().history();
         const auto n = static_cast<py::ssize_t>(h.size());
-        py::array_t<double> t(n), cost(n), cost0(n), time(n);
+        py::array_t<double> t(n), cost(n), cost0(n), time(n), cpu(n);
         py::array_t<long> it(n), trials(n), resets(n), steps(n);
         py::array_t<bool> conv(n), fb(n);
         for (py::ssize_t i = 0; i < n; ++i) {
@@ -138,6 +138,7 @@ void exposeMpc(py::module_& m) {
           cost.mutable_at(i) = st.cost;
           cost0.mutable_at(i) = st.cost_initial;
           time.mutable_at(i) = st.solve_time;
+          cpu.mutable_at(i) = st.solve_cpu_time;
           it.mutable_at(i) = st.iterations;
           trials.mutable_at(i) = st.failed_trials;
           resets.mutable_at(i) = st.estimator_resets;
@@ -151,6 +152,7 @@ void exposeMpc(py::module_& m) {
         d["cost"] = cost;
         d["cost_initial"] = cost0;
         d["solve_time"] = time;
+        d["solve_cpu_time"] = cpu;
         d["converged"] = conv;
         d["fallback"] = fb;
         d["failed_trials"] = trials;

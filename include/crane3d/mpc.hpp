@@ -45,6 +45,9 @@
 #include <limits>
 #include <string>
 #include <vector>
+#if defined(__unix__) || defined(__APPLE__)
+#include <time.h>
+#endif
 
 #include "crane3d/ekf.hpp"
 #include "crane3d/errors.hpp"
@@ -92,13 +95,28 @@ struct MpcStats {
   int iterations = 0;       // DDP iterations (backward + accepted forward pass)
   double cost = 0;          // J of the applied plan
   double cost_initial = 0;  // J of the warm start
-  double solve_time = 0;    // [s] the whole call: estimator and solve
+  double solve_time = 0;    // [s] the whole call: estimator and solve, wall clock
+  // [s] the same, CPU time of the calling thread: what the call costs without the time
+  // the OS gave to other processes (NaN where the platform has no thread clock)
+  double solve_cpu_time = std::numeric_limits<double>::quiet_NaN();
   bool converged = false;
   bool fallback = false;      // the control applied is the shifted previous plan's
   int failed_trials = 0;      // rollouts that left the model's domain (line search, warm start)
   long estimator_resets = 0;  // the EKF restarted from the measurement during this call
   long integrator_steps = 0;  // accepted steps of step(), all rollouts of this call
 };
+
+namespace detail {
+// CPU time of the calling thread [s], NaN where there is none.
+inline double threadCpuTime() {
+#if defined(CLOCK_THREAD_CPUTIME_ID)
+  timespec ts;
+  if (clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts) == 0)
+    return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+#endif
+  return std::numeric_limits<double>::quiet_NaN();
+}
+}  // namespace detail
 
 class Mpc {
  public:
@@ -163,6 +181,7 @@ class Mpc {
     if (!std::isfinite(t)) throw ControllerSettingError("t", t, "must be finite [s]");
     validateMeasurement(y);
     const auto t0 = std::chrono::steady_clock::now();
+    const double c0 = detail::threadCpuTime();
     MpcStats st;
     st.t = t;
     const long resets0 = ekf_.resets();
@@ -171,6 +190,7 @@ class Mpc {
     st.estimator_resets = ekf_.resets() - resets0;
     const Control u = control(t, ekf_.state(), st);
     st.solve_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    st.solve_cpu_time = detail::threadCpuTime() - c0;
     history_.push_back(st);
     return u;
   }
@@ -181,10 +201,12 @@ class Mpc {
     if (!std::isfinite(t)) throw ControllerSettingError("t", t, "must be finite [s]");
     requireFinite(x0, "x0");
     const auto t0 = std::chrono::steady_clock::now();
+    const double c0 = detail::threadCpuTime();
     MpcStats st;
     st.t = t;
     const Control u = control(t, x0, st);
     st.solve_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    st.solve_cpu_time = detail::threadCpuTime() - c0;
     history_.push_back(st);
     return u;
   }

@@ -29,15 +29,18 @@ _DEG = np.pi / 180.0
 class MPCStats:
     """One entry per control step: t [s] the call's time, iterations (DDP), cost (J of the
     applied plan, NaN on a fallback) and cost_initial (of the warm start), solve_time [s]
-    (estimator and solve, measured in C++), converged, fallback (the shifted previous plan
-    was applied), failed_trials (rollouts that left the model's domain), estimator_resets
-    (the filter restarted from the measurement) and integrator_steps."""
+    (estimator and solve, wall clock, measured in C++) and solve_cpu_time [s] (the same in
+    CPU time of the thread: without what the OS gave to other processes), converged,
+    fallback (the shifted previous plan was applied), failed_trials (rollouts that left
+    the model's domain), estimator_resets (the filter restarted from the measurement) and
+    integrator_steps."""
 
     t: np.ndarray
     iterations: np.ndarray
     cost: np.ndarray
     cost_initial: np.ndarray
     solve_time: np.ndarray
+    solve_cpu_time: np.ndarray
     converged: np.ndarray
     fallback: np.ndarray
     failed_trials: np.ndarray
