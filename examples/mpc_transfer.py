@@ -114,6 +114,7 @@ def main(argv=None) -> dict:
     runs = {}
     t, x, solve, st = run_mpc(nominal, plant, T)
     runs["MPC (N = 25, dt = 50 ms, EKF)"] = (t, x, solve)
+    worst_cpu = st.solve_cpu_time.max()
     t, x, solve = run_lqr(nominal, plant, T)
     runs["LQR (dt = 20 ms, true state)"] = (t, x, solve)
     if not a.quick:
@@ -122,7 +123,7 @@ def main(argv=None) -> dict:
 
     head = (
         f"| {'method':<30} | within 1 cm at [s] | residual sway [deg] | final error [mm] "
-        f"| solve, median / worst [ms] |"
+        f"| solve per step, median / worst [ms] |"
     )
     print(head)
     print("|" + "|".join("-" * (len(c)) for c in head.split("|")[1:-1]) + "|")
@@ -132,11 +133,16 @@ def main(argv=None) -> dict:
         out[name] = m
         if name.startswith("open"):
             timing = f"plan {solve[0]:.2f} s (offline)"
+        elif name.startswith("LQR"):
+            timing = "one matrix product"
         else:
-            timing = f"{1e3 * np.median(solve):.2f} / {1e3 * solve.max():.2f}"
+            timing = (
+                f"{1e3 * np.median(solve):.2f} / {1e3 * solve.max():.2f} "
+                f"({1e3 * worst_cpu:.2f} CPU)"
+            )
         print(
             f"| {name:<30} | {m['t_1cm']:>18.2f} | {m['residual_sway']:>19.3f} "
-            f"| {1e3 * m['final_error']:>16.2f} | {timing:>26} |"
+            f"| {1e3 * m['final_error']:>16.2f} | {timing:>35} |"
         )
     print(
         f"MPC: {st.iterations.mean():.2f} DDP iterations per step on average, "
