@@ -157,3 +157,21 @@ def test_example_runs_short():
     ).stdout  # fmt: skip
     assert "| MPC (N = 25" in out and "| LQR" in out
     assert "0 fallbacks" in out
+
+
+def test_tracking_a_planned_transfer_follows_the_plan():
+    """The reference of optimize_transfer, tracked on its own crane: the loop stays near the
+    plan's trajectory (resampled here independently, by BDF) and ends at rest on target."""
+    crane = crane3d.Crane()
+    plan = crane3d.optimize_transfer(crane, (0, 0), (0.6, 0.3), T=4.0, N=40, u_max=30.0)
+    mpc = crane3d.MPC(crane, 0.05, 25, target=(0.6, 0.3), reference=plan)
+    r = run_loop(crane, mpc, 6.0)
+    t = r.t[r.t <= 4.0]
+    ref = crane3d.simulate(crane, np.zeros(8), plan.t_grid, plan.U, t_eval=t, method="bdf")
+    dev = np.hypot(*(r.x[: len(t), :2] - ref.x_eval[:, :2]).T)
+    assert dev.max() < 0.02  # metres off the planned path
+    assert np.hypot(r.x[-1, 0] - 0.6, r.x[-1, 1] - 0.3) < 0.005
+    with pytest.raises(crane3d.ControllerSettingError):
+        mpc.set_reference(np.zeros((5, 7)))
+    with pytest.raises(crane3d.ControllerSettingError):
+        mpc.set_reference(np.zeros((5, 8)), np.zeros((4, 2)))
