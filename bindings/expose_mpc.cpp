@@ -119,15 +119,25 @@ void exposeMpc(py::module_& m) {
             return s.locked([&](Mpc& c) { return c.cost(t, x0, U); });
           },
           py::arg("t"), py::arg("x0"), py::arg("U"))
-      .def_property_readonly("plan", [](PyMpc& s) { return RowMatrixX2(s.get().plan()); })
-      .def_property_readonly("predicted", [](PyMpc& s) { return RowMatrixX8(s.get().predicted()); })
-      .def_property_readonly("estimate", [](PyMpc& s) { return Vec8(s.get().estimator().state()); })
-      .def_property_readonly("covariance",
-                             [](PyMpc& s) { return Mpc::Mat8(s.get().estimator().covariance()); })
-      .def_property_readonly("terminal_weight",
-                             [](PyMpc& s) { return Mpc::Mat8(s.get().terminalWeight()); })
+      // reads take the lock too: another thread may be in a solve (without the GIL)
+      .def_property_readonly(
+          "plan", [](PyMpc& s) { return s.locked([](Mpc& c) { return RowMatrixX2(c.plan()); }); })
+      .def_property_readonly(
+          "predicted",
+          [](PyMpc& s) { return s.locked([](Mpc& c) { return RowMatrixX8(c.predicted()); }); })
+      .def_property_readonly(
+          "estimate",
+          [](PyMpc& s) { return s.locked([](Mpc& c) { return Vec8(c.estimator().state()); }); })
+      .def_property_readonly(
+          "covariance",
+          [](PyMpc& s) {
+            return s.locked([](Mpc& c) { return Mpc::Mat8(c.estimator().covariance()); });
+          })
+      .def_property_readonly(
+          "terminal_weight",
+          [](PyMpc& s) { return s.locked([](Mpc& c) { return Mpc::Mat8(c.terminalWeight()); }); })
       .def("history", [](PyMpc& s) {
-        const std::vector<MpcStats>& h = s.get().history();
+        const std::vector<MpcStats> h = s.locked([](Mpc& c) { return c.history(); });
         const auto n = static_cast<py::ssize_t>(h.size());
         py::array_t<double> t(n), cost(n), cost0(n), time(n), cpu(n);
         py::array_t<long> it(n), trials(n), resets(n), steps(n);

@@ -21,18 +21,24 @@
 // variables to build or condense, no QP solver: Debian has no OSQP or qpOASES for C++),
 // every trial point is a feasible rollout of the full model (an SQP step is only as good
 // as its linearisation; with the Coulomb friction's steep slope at v = 0 that matters),
-// and the box bounds hold exactly at every iterate. The price, the sequential rollout,
-// is what the step sensitivities make cheap: bench/bench_integration.cpp BM_MpcSolve
-// measures a full control step.
+// and the box bounds hold exactly at every iterate. The price is the sequential rollout
+// (N steps with sensitivities, ~1 ms here). No SQP variant was built to race it: the
+// choice rests on the argument above and on DDP meeting the target as measured by
+// bench/bench_integration.cpp BM_mpc_step (the README example's loop: median 1.8 ms a
+// control step; worst 2.8 ms in CPU time, 10 ms wall clock on the loaded 2-core machine).
 //
-// Warm start: the previous solution shifted by one interval, its last control repeated.
-// Iterations stop when the predicted decrease is below tolerance * (1 + J), or after
-// max_iterations (converged = false; the best iterate so far is applied, it is feasible).
+// Real-time iteration: with a previous plan, the first iteration's backward pass runs on
+// that plan shifted by one interval (its last control repeated) and its sensitivities;
+// its forward pass from the new estimate is accepted as it is (the feedback gains absorb
+// the estimate's change). Further iterations, up to max_iterations and within
+// max_rollouts, are DDP with a line search; they stop when the predicted decrease is
+// below tolerance * (1 + J) (converged), and the best iterate, always a feasible rollout,
+// is applied.
 //
-// Fallbacks, counted in MpcStats: a warm-start rollout that leaves the model's domain is
-// retried from zero controls; if that fails too, or DDP cannot improve from a failed
-// trial, the first control of the shifted previous plan is applied (fallback = true).
-// A trial rollout that fails during the line search only shortens the step
+// Fallbacks, counted in MpcStats: when the forward passes of the shifted plan leave the
+// model's domain the shifted plan is rolled out as it is, then zero controls; if those
+// fail too, the first control of the shifted previous plan is applied (fallback = true,
+// cost NaN). A trial rollout that fails during the line search only shortens the step
 // (failed_trials). Bad input is an error: InvalidMeasurementError for a bad y,
 // ControllerSettingError for settings.
 #pragma once
