@@ -24,8 +24,9 @@
 // and the box bounds hold exactly at every iterate. The price is the sequential rollout
 // (N steps with sensitivities, ~1 ms here). No SQP variant was built to race it: the
 // choice rests on the argument above and on DDP meeting the target as measured by
-// bench/bench_integration.cpp BM_mpc_step (the README example's loop: median 1.8 ms a
-// control step; worst 2.8 ms in CPU time, 10 ms wall clock on the loaded 2-core machine).
+// bench/bench_integration.cpp BM_mpc_step (the README example's loop: median 1.7 ms a
+// control step and worst 3.2 ms on the 2-core machine at load 1; at load 4 the wall-clock
+// worst reached 10 ms, 2.8 ms of it CPU time).
 //
 // Real-time iteration: with a previous plan, the first iteration's backward pass runs on
 // that plan shifted by one interval (its last control repeated) and its sensitivities;
