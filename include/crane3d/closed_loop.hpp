@@ -24,13 +24,12 @@
 #include <string>
 #include <utility>
 
+#include "crane3d/ekf.hpp"  // sensorOutput: the measurement h(x) the filter inverts
 #include "crane3d/errors.hpp"
 #include "crane3d/integrate.hpp"
-#include "crane3d/sensors.hpp"
 
 namespace crane3d {
 
-using Measurement = Eigen::Matrix<double, 4, 1>;  // (x_M, y_M, beta_x, beta_y)
 using RowMatrixX4 = Eigen::Matrix<double, Eigen::Dynamic, 4, Eigen::RowMajor>;
 
 // What to do when the controller returns a non-finite or wrongly sized control.
@@ -102,10 +101,7 @@ inline void validateClosedLoop(const ClosedLoopOptions& o) {
 }
 
 inline Measurement measure(const State& x) {
-  Measurement y;
-  y.head<2>() = x.head<2>();
-  y.tail<2>() = sensorFromState(x[2], x[3]);
-  return y;
+  return sensorOutput(x);
 }
 }  // namespace detail
 

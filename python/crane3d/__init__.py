@@ -24,8 +24,10 @@ from ._core import (
 from .closed_loop import ClosedLoopResult, simulate_closed_loop
 from .errors import (
     ControllerError,
+    ControllerSettingError,
     DomainError,
     IntegrationDomainError,
+    InvalidMeasurementError,
     ParameterError,
     SolverError,
 )
@@ -52,6 +54,7 @@ from .integrate import (
     solver_options,
     transfer_scenario,
 )
+from .mpc import MPC, MPCStats
 from .names import INPUT_NAMES, SENSOR_NAMES, STATE_NAMES
 from .robust import (
     MinimumTimeResult,
@@ -139,6 +142,10 @@ __all__ = [
     "scenario_set",
     "sensitivity_curve",
     "shortest_shaped_transfer",
+    "MPC",
+    "MPCStats",
+    "ControllerSettingError",
+    "InvalidMeasurementError",
     "ClosedLoopResult",
     "ControllerError",
     "simulate_closed_loop",

@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['Crane', 'FrozenParams', 'Params', 'QuadraticCost', 'SolverOptions', 'cost_gradient', 'ensemble_cost', 'ensemble_final_jacobian', 'ensemble_simulate', 'evaluate_cost', 'get_num_threads', 'measurement_cost_gradient', 'measurement_residuals', 'sensor_from_state', 'sensor_jacobian', 'set_num_threads', 'simulate', 'state_from_sensor', 'transfer_scenario']
+__all__: list[str] = ['Crane', 'FrozenParams', 'Mpc', 'Params', 'QuadraticCost', 'SolverOptions', 'cost_gradient', 'ensemble_cost', 'ensemble_final_jacobian', 'ensemble_simulate', 'evaluate_cost', 'get_num_threads', 'measurement_cost_gradient', 'measurement_residuals', 'sensor_from_state', 'sensor_jacobian', 'set_num_threads', 'simulate', 'state_from_sensor', 'transfer_scenario']
 class Params:
     """
     Physical parameters of the crane (SI units). Params(**overrides) starts from the
@@ -549,6 +549,41 @@ class QuadraticCost:
     @property
     def x_ref(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"]:
         ...
+class Mpc:
+    """
+    Nonlinear MPC with an EKF (see crane3d.MPC for the documented API)
+    """
+    def __call__(self, t: typing.SupportsFloat | typing.SupportsIndex, y: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[2, 1]"]:
+        ...
+    def __init__(self, crane: Crane, dt: typing.SupportsFloat | typing.SupportsIndex, horizon: typing.SupportsInt | typing.SupportsIndex, target: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], u_min: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[2, 1]"], u_max: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[2, 1]"], q: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], r: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[2, 1]"], q_terminal: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"] | None, max_rope_angle: typing.SupportsFloat | typing.SupportsIndex, rope_angle_weight: typing.SupportsFloat | typing.SupportsIndex, max_iterations: typing.SupportsInt | typing.SupportsIndex, max_rollouts: typing.SupportsInt | typing.SupportsIndex, tolerance: typing.SupportsFloat | typing.SupportsIndex, method: str, rtol: typing.SupportsFloat | typing.SupportsIndex, atol: typing.SupportsFloat | typing.SupportsIndex, process_std: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], measurement_std: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 1]"], initial_std: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"]) -> None:
+        ...
+    def cost(self, t: typing.SupportsFloat | typing.SupportsIndex, x0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], U: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 2]"]) -> float:
+        ...
+    def history(self) -> dict:
+        ...
+    def reset(self) -> None:
+        ...
+    def set_reference(self, x_ref: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 8]"], u_ref: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 2]"]) -> None:
+        ...
+    def set_target(self, target: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"]) -> None:
+        ...
+    def solve_from_state(self, t: typing.SupportsFloat | typing.SupportsIndex, x: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[2, 1]"]:
+        ...
+    @property
+    def covariance(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 8]"]:
+        ...
+    @property
+    def estimate(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 1]"]:
+        ...
+    @property
+    def plan(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]"]:
+        ...
+    @property
+    def predicted(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"]:
+        ...
+    @property
+    def terminal_weight(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 8]"]:
+        ...
 def cost_gradient(crane: Crane, x0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], t_grid: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], U: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]", "flags.c_contiguous"], cost: QuadraticCost, options: SolverOptions) -> tuple[float, typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 1]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[16, 1]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"], dict, dict]:
     ...
 def ensemble_cost(cranes: collections.abc.Sequence, x0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], t_grid: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], U: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]", "flags.c_contiguous"], cost: QuadraticCost, options: SolverOptions, gradient: bool) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], numpy.typing.NDArray[numpy.float64], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"], list, int]:
@@ -557,7 +592,7 @@ def ensemble_cost(cranes: collections.abc.Sequence, x0: typing.Annotated[numpy.t
     """
 def ensemble_final_jacobian(cranes: collections.abc.Sequence, x0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], t_grid: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], U: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]", "flags.c_contiguous"], options: SolverOptions) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"], numpy.typing.NDArray[numpy.float64], list, int]:
     """
-    (x(t_N) (S, 8), dx(t_N)/dU (S, 8, 2 N) in U's row-major order, failures, steps): chained step() sensitivities per crane on threads (explicit methods)
+    (x(t_N) (S, 8), dx(t_N)/dU (S, 8, 2 N) in U's row-major order, failures, steps): chained step() sensitivities per crane on threads (the forward mode of the explicit methods; CVODES forward sensitivities with bdf and adams)
     """
 def ensemble_simulate(cranes: collections.abc.Sequence, x0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], t_grid: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], U: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]", "flags.c_contiguous"], t_eval: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], options: SolverOptions) -> tuple[numpy.typing.NDArray[numpy.float64], numpy.typing.NDArray[numpy.float64], list]:
     """
