@@ -691,8 +691,11 @@ def robust_plan(
     from .transfer import TransferInfeasibleError
 
     t_start = time.perf_counter()
-    # least_squares starts strictly inside the bounds: check the point it will use
-    z0 = np.clip(z0, -1.0 + 1e-9, 1.0 - 1e-9)
+    # least_squares starts strictly inside the bounds, moving a control at a bound in by
+    # 1e-10: check the point it will use. (Moved in by 1e-9 instead, the same request took
+    # 262 evaluations to J = 0.868 rather than 94 to J = 0.974: the trust region is that
+    # sensitive to its start; both meet 0.1 deg over the box, see docs/robust.md.)
+    z0 = np.clip(z0, -1.0 + 1e-10, 1.0 - 1e-10)
     first = prob.scenario_costs(z0)
     _, _, failed = prob.raw(z0)
     if failed:
