@@ -112,7 +112,7 @@ def _check_uncertainty(uncertainty) -> dict:
     return out
 
 
-def _cranes(base: dict, names, values) -> list:
+def _cranes(base: dict, names, values, where: str = "the uncertainty set holds") -> list:
     """One Crane per row of values; a row the model rejects is named with its values."""
     out = []
     for row in values:
@@ -121,7 +121,7 @@ def _cranes(base: dict, names, values) -> list:
             out.append(Crane(Params.from_dict({**base, **change})))
         except ParameterError as e:
             at = ", ".join(f"{k} = {v:g}" for k, v in change.items())
-            raise UncertaintyError(f"the uncertainty set holds an invalid crane ({at}): {e}") from e
+            raise UncertaintyError(f"{where} an invalid crane ({at}): {e}") from e
     return out
 
 
@@ -196,17 +196,12 @@ def evaluation_grid(crane, uncertainty: dict, samples=None) -> ScenarioSet:
 
 
 # ---- evaluating a plan over many cranes ------------------------------------------------------
-def _rope_angles_deg(params: dict, x: np.ndarray) -> np.ndarray:
-    """The rope's angle from the vertical along x (K, 8), as transfer.py measures it."""
-    from .transfer import _rope_angle_deg
-
-    return _rope_angle_deg(Crane(Params.from_dict(params)), x)
-
-
 def _run_set(base, names, values, start, t_grid, U, settle, method, threads=None):
     """Residual sway [deg], final error vector and failure message per row of values: the
     plan over [0, T], then free motion (u = 0) over the settling window, in one ensemble
     call. Module-level and on plain data, so that an executor can ship it to a process."""
+    from .transfer import _rope_angle_deg  # the sway as every TransferResult measures it
+
     if threads is not None:
         _core.set_num_threads(threads)
     values = np.asarray(values, dtype=float).reshape(len(values), -1)
@@ -238,7 +233,7 @@ def _run_set(base, names, values, start, t_grid, U, settle, method, threads=None
     sway = np.full(len(cranes), np.nan)
     for i, c in enumerate(cranes):
         if fails[i] is None:
-            sway[i] = _rope_angles_deg(c.params.to_dict(), xe[i]).max()
+            sway[i] = _rope_angle_deg(c, xe[i]).max()
     msgs = [None if f is None else f[0] for f in fails]
     return sway, x[:, N, :2], msgs
 
@@ -338,8 +333,7 @@ def evaluate_plan(plan, crane, points=None, settle: float = 5.0, method: str = "
     t_grid= and target=) on every crane of `points` (a ScenarioSet, e.g. an
     evaluation_grid of crane), or on `crane` alone when points is None."""
     if points is None:
-        base = _base_params(crane)
-        points = ScenarioSet((), np.zeros((1, 0)), [Crane(Params.from_dict(base))], base)
+        points = _points(crane, None, None)
     if not isinstance(points, ScenarioSet):
         raise TypeError(f"points must be a ScenarioSet, got {type(points).__name__}")
     settle = _check_settle(settle)
@@ -520,9 +514,7 @@ def monte_carlo(
     rng = np.random.default_rng(seed)
     names, samples = _draw(distribution, n, rng)
     # fail before any work on an invalid crane in the draw, naming it
-    bad = _first_invalid(base, names, samples)
-    if bad is not None:
-        raise bad
+    _cranes(base, names, samples, where="the distribution drew")
     own = executor is None
     ex = _default_executor() if own else executor
     t0 = time.perf_counter()
@@ -568,17 +560,6 @@ def monte_carlo(
         print(file=sys.stderr, flush=True)
     failures.sort()
     return MonteCarloResult(names, samples, sway, err, failures, time.perf_counter() - t0)
-
-
-def _first_invalid(base, names, samples):
-    for row in samples:
-        change = dict(zip(names, (float(v) for v in row)))
-        try:
-            Params.from_dict({**base, **change})
-        except ParameterError as e:
-            at = ", ".join(f"{k} = {v:g}" for k, v in change.items())
-            return UncertaintyError(f"the distribution drew an invalid crane ({at}): {e}")
-    return None
 
 
 def _progress(what: str, done: int, total: int, elapsed: float) -> None:

@@ -497,17 +497,20 @@ def test_shortest_shaped_bad_scan():
         crane3d.shortest_shaped_transfer(crane3d.Crane(), "zv", T_min=12.0, T_max=5.0)
 
 
-def test_failed_points_make_the_worst_case_infinite(zv):
-    # the short rope's run fails (its load swings up under the ZV move's forces at 5%
-    # of the length); the report must not hide it behind the others' figures
+def test_failed_points_make_the_worst_case_infinite():
+    # full force at the 0.1 m rope's resonance swings its load up to the horizontal (as in
+    # test_a_failing_crane_is_reported...); the 2 m rope runs: the report must not hide the
+    # failure behind the other crane's figures
+    t = np.linspace(0.0, 6.0, 121)
+    w = np.sqrt(9.81 / 0.1)
+    U = np.column_stack([30 * np.sign(np.sin(w * t[:-1])), np.zeros(120)])
     c = crane3d.Crane()
-    pts = crane3d.scenario_set(c, {"rope_length": (0.02, 0.5)}, samples=2)
-    rep = crane3d.evaluate_plan(zv, c, pts, settle=1.0)
-    if rep.failed:
-        assert rep.worst_sway == np.inf and rep.worst_error == np.inf
-        assert np.isfinite(rep.mean_sway) and not rep.meets(90.0, 1.0)
-    else:  # the run held: the report is the plain maximum
-        assert rep.worst_sway == pytest.approx(np.max(rep.residual_sway))
+    pts = crane3d.scenario_set(c, {"rope_length": (0.1, 2.0)}, samples=2)
+    rep = crane3d.evaluate_plan(U, c, pts, settle=1.0, t_grid=t, target=(1.0, 0.0))
+    assert rep.failed == [0]
+    assert rep.worst_sway == np.inf and rep.worst_error == np.inf
+    assert rep.mean_sway == pytest.approx(rep.residual_sway[1]) and np.isfinite(rep.mean_sway)
+    assert not rep.meets(90.0, 10.0)
     # and with every point failing: inf and NaN, without a warning on stderr
     report = crane3d.RobustnessReport(("m",), np.zeros((2, 1)), np.full(2, np.nan),
                                       np.full(2, np.nan), [0, 1])  # fmt: skip
