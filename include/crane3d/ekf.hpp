@@ -51,6 +51,17 @@ inline void validateMeasurement(const Measurement& y) {
       throw InvalidMeasurementError(i, y[i], "is outside the encoder range |beta| < pi/2");
 }
 
+// The discrete step of the controllers (the filter's predict, the MPC's rollouts): DOP853
+// at rtol 1e-6, plenty for a plan or an estimate that is replaced every dt; the stability
+// bound stays on (their gradients are the step sensitivities, which at rest it bounds).
+inline SolverOptions controllerStepOptions() {
+  SolverOptions o;
+  o.method = Method::dop853;
+  o.rtol = 1e-6;
+  o.atol = 1e-9;
+  return o;
+}
+
 struct EkfOptions {
   // process noise per interval [state units]: the velocities carry the model mismatch
   State process_std = (State() << 1e-4, 1e-4, 1e-4, 1e-4, 5e-3, 5e-3, 1e-2, 1e-2).finished();
@@ -59,13 +70,7 @@ struct EkfOptions {
       (Measurement() << 5e-4, 5e-4, 1.7453292519943296e-3, 1.7453292519943296e-3).finished();
   // at the first measurement: positions and angles from it, velocities 0 within this
   State initial_std = (State() << 1e-3, 1e-3, 2e-3, 2e-3, 0.1, 0.1, 0.2, 0.2).finished();
-  // the predict step; the MPC's own tolerance is plenty (see Mpc)
-  SolverOptions step;
-  EkfOptions() {
-    step.method = Method::dop853;
-    step.rtol = 1e-6;
-    step.atol = 1e-9;
-  }
+  SolverOptions step = controllerStepOptions();  // the predict step
 };
 
 class Ekf {

@@ -84,17 +84,9 @@ struct MpcOptions {
   // 0.16-0.19 deg both) at a third of the work: the warm start is already nearly optimal.
   // The second rollout is for the first step (no warm start) and a failed trial.
   int max_rollouts = 2;
-  double tolerance = 1e-6;  // on the predicted decrease / (1 + J)
-  // The inner step. 1e-6 is plenty for a plan that is replaced every dt; the stability
-  // bound (SolverOptions::stability_bound) stays on, the gradients of DDP are the step
-  // sensitivities and at rest they are what it bounds.
-  SolverOptions step;
+  double tolerance = 1e-6;                       // on the predicted decrease / (1 + J)
+  SolverOptions step = controllerStepOptions();  // the rollouts' step (ekf.hpp says why)
   EkfOptions estimator;
-  MpcOptions() {
-    step.method = Method::dop853;
-    step.rtol = 1e-6;
-    step.atol = 1e-9;
-  }
 };
 
 struct MpcStats {
