@@ -49,6 +49,31 @@ TEST_CASE("dF/dp equals automatic differentiation to 1e-10") {
   }
 }
 
+TEST_CASE("The structure the step sensitivities rely on: translation invariance, kinematic rows") {
+  // CraneModel::kTranslationStates and kKinematicRows, judged on F itself and on its
+  // automatic derivatives (not on calcDiff, whose structure they describe)
+  constexpr int P = CraneModel::kTranslationStates, Q = CraneModel::kKinematicRows;
+  for (const auto& set : parameterSets()) {
+    SECTION(set.name) {
+      const CraneModel model(set.p);
+      Sampler sampler(11, set.max_angle);
+      for (int k = 0; k < 200; ++k) {
+        const Sample s = sampler.draw(model);
+        const AdJacobians ad = adJacobians(set.p, s.x, s.u);
+        Vec8 moved = s.x;
+        moved.head<P>() += Eigen::Vector2d(3.7, -1.9);
+        REQUIRE(evalF(model, moved, s.u) == evalF(model, s.x, s.u));
+        REQUIRE(ad.df_dx.leftCols<P>().isZero(0.0));
+        REQUIRE(ad.df_dx.topRows<Q>() ==
+                (Eigen::Matrix<double, Q, 8>() << Eigen::Matrix<double, Q, Q>::Zero(),
+                 Eigen::Matrix<double, Q, Q>::Identity())
+                    .finished());
+        REQUIRE(ad.df_du.topRows<Q>().isZero(0.0));
+      }
+    }
+  }
+}
+
 TEST_CASE("Jacobians equal central differences (step 1e-6, tolerance 1e-6)") {
   for (const auto& set : parameterSets()) {
     SECTION(set.name) {

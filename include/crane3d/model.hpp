@@ -126,6 +126,13 @@ class CraneModelTpl {
     return CraneModelTpl<NewScalar>(p_.template cast<NewScalar>());
   }
 
+  // Structure of F that the forward sensitivities exploit (tests/test_derivatives.cpp
+  // checks it): F does not depend on the rail positions x[0], x[1] (moving the whole
+  // crane along the rails changes nothing), and rows 0..3 are the kinematics (32),
+  // dx_i/dt = x[4 + i], which u does not enter.
+  static constexpr int kTranslationStates = 2;
+  static constexpr int kKinematicRows = 4;
+
   // Effective moving masses of (18): C1 = m_C + m_F (+ inertia_x), C2 = m_C (+ inertia_y).
   const Scalar& C1() const noexcept { return C1_; }
   const Scalar& C2() const noexcept { return C2_; }

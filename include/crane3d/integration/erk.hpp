@@ -31,6 +31,7 @@
 #include <cmath>
 #include <limits>
 #include <string>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -192,10 +193,16 @@ class Integrator {
 
   // Forward-mode sensitivities of one recorded step, the tangent of the adjoint below:
   // dK_i = F_x(Y_i) dY_i + F_theta(Y_i), dY_i = Sx + h sum_{j<i} a_ij dK_j,
-  // Sx <- Sx + h sum_i b_i dK_i, for the columns theta = (x0 (8), u (2) [, p (kNp)]).
-  template <int C>
+  // Sx <- Sx + h sum_i b_i dK_i, for the columns theta = (x0 [columns 0 .. U0), u (2)
+  // [, p (kNp)]). The product uses the model's structure (CraneModel::kKinematicRows):
+  // the top rows of dK are dY's velocity rows and F_x's position columns are zero, so the
+  // 8 x 8 product shrinks to 4 x 6 (a third of the work), with the same result.
+  template <int C, int U0 = kNx>
   void tangentStep(const StepRecord& r, const Control& u, Eigen::Matrix<double, kNx, C>& Sx) {
     using Block = Eigen::Matrix<double, kNx, C>;
+    constexpr int Q = Model::kKinematicRows, P = Model::kTranslationStates;
+    static_assert(2 * Q == kNx, "the kinematic rows are dx/dt = v");
+    constexpr bool params = C == U0 + kNu + kNp;
     const double h = r.h;
     backwardStages(r.x, h, u, std::make_integer_sequence<int, S>());
     stats.rhs_evals += S;
@@ -207,9 +214,11 @@ class Integrator {
       for (int j = 0; j < i; ++j)
         if (Tab::a[i][j] != 0.0) dY += (h * Tab::a[i][j]) * dK[j];
       const Data& d = data_[i];
-      dK[i].noalias() = d.df_dx * dY;
-      dK[i].template middleCols<kNu>(kNx) += d.df_du;
-      if constexpr (C == kNx + kNu + kNp) {
+      dK[i].template topRows<Q>() = dY.template bottomRows<kNx - Q>();
+      dK[i].template bottomRows<kNx - Q>().noalias() =
+          d.df_dx.template block<kNx - Q, kNx - P>(Q, P) * dY.template bottomRows<kNx - P>();
+      dK[i].template block<kNx - Q, kNu>(Q, U0) += d.df_du.template bottomRows<kNx - Q>();
+      if constexpr (params) {
         model_.calcDiffParams(data_[i], Y_[i], u);
         dK[i].template rightCols<kNp>() += data_[i].df_dp;
       }
@@ -236,7 +245,12 @@ class Integrator {
       Block dY = Sx;
       for (int j = 0; j < i; ++j)
         if (Tab::a[i][j] != 0.0) dY += (h * Tab::a[i][j]) * dK[j];
-      dK[i].noalias() = data_[i].df_dx.lazyProduct(dY);
+      // the structured product of tangentStep
+      constexpr int Q = Model::kKinematicRows, P = Model::kTranslationStates;
+      dK[i].resize(kNx, cols);
+      dK[i].topRows(Q) = dY.bottomRows(kNx - Q);
+      dK[i].bottomRows(kNx - Q).noalias() =
+          data_[i].df_dx.template block<kNx - Q, kNx - P>(Q, P).lazyProduct(dY.bottomRows(kNx - P));
       if (np > 0) {
         model_.calcDiffParams(data_[i], Y_[i], u);
         for (int c = 0; c < np; ++c) dK[i].col(x0_cols + c) += data_[i].df_dp.col(params[c]);
@@ -697,19 +711,24 @@ StepResult step(const Model& model, const State& x0, const Control& u, double dt
   out.stats.restarts = 1;
   if (!sens) return out;
   Integrator<Tab, Model> tan(model, o, nullptr);
+  // F does not depend on the rail positions: their columns of dx+/dx stay unit vectors
+  // (exactly, in any Runge-Kutta scheme), so only the others are propagated
+  constexpr int P = Model::kTranslationStates, X = kNx - P;
   auto run = [&](auto& Sx) {
     Sx.setZero();
-    Sx.template leftCols<kNx>().setIdentity();
-    for (const StepRecord& r : tape) tan.tangentStep(r, u, Sx);
-    out.dx_dx = Sx.template leftCols<kNx>();
-    out.dx_du = Sx.template middleCols<kNu>(kNx);
+    Sx.template topLeftCorner<kNx, X>().template bottomRows<X>().setIdentity();
+    for (const StepRecord& r : tape)
+      tan.template tangentStep<std::decay_t<decltype(Sx)>::ColsAtCompileTime, X>(r, u, Sx);
+    out.dx_dx.template leftCols<P>().setIdentity();
+    out.dx_dx.template rightCols<X>() = Sx.template leftCols<X>();
+    out.dx_du = Sx.template middleCols<kNu>(X);
   };
   if (which == StepSensitivity::all) {
-    Eigen::Matrix<double, kNx, kNx + kNu + kNp> Sx;
+    Eigen::Matrix<double, kNx, X + kNu + kNp> Sx;
     run(Sx);
     out.dx_dp = Sx.template rightCols<kNp>();
   } else {
-    Eigen::Matrix<double, kNx, kNx + kNu> Sx;
+    Eigen::Matrix<double, kNx, X + kNu> Sx;
     run(Sx);
   }
   out.stats.jac_evals = tan.stats.jac_evals;
