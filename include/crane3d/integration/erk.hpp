@@ -64,6 +64,7 @@ class Integrator {
 
   Integrator(const Model& model, const SolverOptions& o, const Cost* cost)
       : model_(model), o_(o), cost_(cost), n_(cost ? kNx + 1 : kNx) {
+    for (int i = 0; i <= S; ++i) fd_[i] = &data_[i];
     if (o.atol_state) {
       atol_ = *o.atol_state;
     } else {
@@ -78,7 +79,7 @@ class Integrator {
   double initialStep(double t0, double t1, const State& x0, const Control& u, int k) {
     double f0q = 0;
     State f0;
-    if (!eval(t0, k, x0, u, f0, f0q)) domainFail(t0);
+    if (!eval(t0, k, x0, u, f0, f0q, d_)) domainFail(t0);
     double dnf = 0, dny = 0;
     for (int i = 0; i < kNx; ++i) {
       const double sk = atol_[i] + o_.rtol * std::abs(x0[i]);
@@ -90,7 +91,7 @@ class Integrator {
     State f1;
     double f1q = 0;
     const State x1 = x0 + h * f0;
-    if (!eval(t0 + h, k, x1, u, f1, f1q)) return h;
+    if (!eval(t0 + h, k, x1, u, f1, f1q, d_)) return h;
     double der2 = 0;
     for (int i = 0; i < kNx; ++i) {
       const double sk = atol_[i] + o_.rtol * std::abs(x0[i]);
@@ -113,7 +114,7 @@ class Integrator {
   void interval(int k, double t0, double t1, const Control& u, State& x, double& q, Checkpoint& cp,
                 std::vector<StepRecord>* tape, Dense&& dense, bool jump_follows = true) {
     double t = t0;
-    if (!eval(t, k, x, u, K_[0], G_[0])) domainFail(t);
+    if (!eval(t, k, x, u, K_[0], G_[0], *fd_[0])) domainFail(t);
     const double h_cap = std::min(hmax(t1 - t0), stableStep(x, u, hmax(t1 - t0)));
     double h = std::min(cp.h, h_cap);
     bool rejected = false;
@@ -171,6 +172,7 @@ class Integrator {
       dense(t_old, t, *this);
       K_[0] = K_[S];  // first same as last
       G_[0] = G_[S];
+      std::swap(fd_[0], fd_[S]);
       h = std::min(hnew, h_cap);
       if (last) break;
     }
@@ -191,46 +193,31 @@ class Integrator {
     }
   }
 
-  // Forward-mode sensitivities of one recorded step, the tangent of the adjoint below:
+  // Forward-mode sensitivities of the step just accepted, the tangent of the adjoint below:
   // dK_i = F_x(Y_i) dY_i + F_theta(Y_i), dY_i = Sx + h sum_{j<i} a_ij dK_j,
   // Sx <- Sx + h sum_i b_i dK_i, for the columns theta = (x0 [columns 0 .. U0), u (2)
-  // [, p (kNp)]). The product uses the model's structure (CraneModel::kKinematicRows):
-  // the top rows of dK are dY's velocity rows and F_x's position columns are zero, so the
-  // 8 x 8 product shrinks to 4 x 6 (a third of the work), with the same result.
+  // [, p (kNp)]), from the stages as the forward pass left them (call it from
+  // interval()'s dense callback: no recomputation). The product uses the model's
+  // structure (CraneModel::kKinematicRows): the top rows of dK are dY's velocity rows and
+  // F_x's position columns are zero, so the 8 x 8 product shrinks to 4 x 6.
   template <int C, int U0 = kNx>
-  void tangentStep(const StepRecord& r, const Control& u, Eigen::Matrix<double, kNx, C>& Sx) {
+  void tangentAccepted(const Control& u, Eigen::Matrix<double, kNx, C>& Sx) {
     using Block = Eigen::Matrix<double, kNx, C>;
-    constexpr int Q = Model::kKinematicRows, P = Model::kTranslationStates;
-    static_assert(2 * Q == kNx, "the kinematic rows are dx/dt = v");
-    constexpr bool params = C == U0 + kNu + kNp;
-    const double h = r.h;
-    backwardStages(r.x, h, u, std::make_integer_sequence<int, S>());
-    stats.rhs_evals += S;
+    Y_[0] = x_old_;
+    for (int i = 0; i < S; ++i) model_.calcDiff(*fd_[i], Y_[i], u);
     stats.jac_evals += S;
+    const double h = dense_h_;
     Block dK[S];
+    tangentStages<U0>(Sx, dK, h, u, std::make_integer_sequence<int, S>());
     Block acc = Block::Zero();
-    for (int i = 0; i < S; ++i) {
-      Block dY = Sx;
-      for (int j = 0; j < i; ++j)
-        if (Tab::a[i][j] != 0.0) dY += (h * Tab::a[i][j]) * dK[j];
-      const Data& d = data_[i];
-      dK[i].template topRows<Q>() = dY.template bottomRows<kNx - Q>();
-      dK[i].template bottomRows<kNx - Q>().noalias() =
-          d.df_dx.template block<kNx - Q, kNx - P>(Q, P) * dY.template bottomRows<kNx - P>();
-      dK[i].template block<kNx - Q, kNu>(Q, U0) += d.df_du.template bottomRows<kNx - Q>();
-      if constexpr (params) {
-        model_.calcDiffParams(data_[i], Y_[i], u);
-        dK[i].template rightCols<kNp>() += data_[i].df_dp;
-      }
-      if (Tab::a[S][i] != 0.0) acc += Tab::a[S][i] * dK[i];
-    }
+    combineBlocks<RowA<S>>(acc, dK, 1.0, std::make_integer_sequence<int, S>());
     Sx += h * acc;
-    ++stats.steps;
   }
 
-  // The same tangent for chosen columns only, Sx = [dx/dx0 (x0_cols = 0 or 8) | dx/dp_c for
-  // c in params[0..np)]: identification needs a few parameters' columns, and each column
-  // costs an 8 x 8 product per stage (Block has fixed maximum size: no heap).
+  // The tangent of a recorded step (stages recomputed) for chosen columns only, Sx = [dx/dx0
+  // (x0_cols = 0 or 8) | dx/dp_c for c in params[0..np)]: identification needs a few parameters'
+  // columns, and each column costs an 8 x 8 product per stage (Block has fixed maximum size: no
+  // heap).
   template <class Block>
   void tangentStepColumns(const StepRecord& r, const Control& u, Block& Sx, int x0_cols,
                           const int* params, int np) {
@@ -245,7 +232,7 @@ class Integrator {
       Block dY = Sx;
       for (int j = 0; j < i; ++j)
         if (Tab::a[i][j] != 0.0) dY += (h * Tab::a[i][j]) * dK[j];
-      // the structured product of tangentStep
+      // the structured product of tangentAccepted
       constexpr int Q = Model::kKinematicRows, P = Model::kTranslationStates;
       dK[i].resize(kNx, cols);
       dK[i].topRows(Q) = dY.bottomRows(kNx - Q);
@@ -317,6 +304,39 @@ class Integrator {
     return s;
   }
 
+  // acc += w sum_j a_j B_j over the nonzero coefficients of Row, unrolled like combine().
+  template <class Row, class Block, int... J>
+  static void combineBlocks(Block& acc, [[maybe_unused]] const Block* B, [[maybe_unused]] double w,
+                            std::integer_sequence<int, J...>) {
+    ((Row::template at<J>() != 0.0 ? (void)(acc += (w * Row::template at<J>()) * B[J]) : (void)0),
+     ...);
+  }
+
+  // Stage I of tangentAccepted: dY_I = Sx + h sum_{j<I} a_Ij dK_j and dK_I = F_x dY_I + F_theta
+  // with the structured product (see tangentAccepted).
+  template <int U0, int I, class Block>
+  void tangentStage(const Block& Sx, Block* dK, double h, const Control& u) {
+    constexpr int C = Block::ColsAtCompileTime;
+    constexpr int Q = Model::kKinematicRows, P = Model::kTranslationStates;
+    static_assert(2 * Q == kNx, "the kinematic rows are dx/dt = v");
+    Block dY = Sx;
+    combineBlocks<RowA<I>>(dY, dK, h, std::make_integer_sequence<int, I>());
+    Data& d = *fd_[I];
+    dK[I].template topRows<Q>() = dY.template bottomRows<kNx - Q>();
+    dK[I].template bottomRows<kNx - Q>().noalias() =
+        d.df_dx.template block<kNx - Q, kNx - P>(Q, P) * dY.template bottomRows<kNx - P>();
+    dK[I].template block<kNx - Q, kNu>(Q, U0) += d.df_du.template bottomRows<kNx - Q>();
+    if constexpr (C == U0 + kNu + kNp) {
+      model_.calcDiffParams(d, Y_[I], u);
+      dK[I].template rightCols<kNp>() += d.df_dp;
+    }
+  }
+  template <int U0, class Block, int... I>
+  void tangentStages(const Block& Sx, Block* dK, double h, const Control& u,
+                     std::integer_sequence<int, I...>) {
+    (tangentStage<U0, I>(Sx, dK, h, u), ...);
+  }
+
   // Y_I = x + h sum_{j<I} a_Ij K_j: one function for the forward pass and the adjoint,
   // so that both see bit-identical stage states.
   template <int I>
@@ -328,7 +348,7 @@ class Integrator {
   bool forwardStages(double t, double h, int k, const State& x, const Control& u,
                      std::integer_sequence<int, I...>) {
     return ((stageState<I + 1>(x, h),
-             eval(t + Tab::c[I + 1] * h, k, Y_[I + 1], u, K_[I + 1], G_[I + 1])) &&
+             eval(t + Tab::c[I + 1] * h, k, Y_[I + 1], u, K_[I + 1], G_[I + 1], *fd_[I + 1])) &&
             ...);
   }
 
@@ -340,21 +360,22 @@ class Integrator {
      ...);
   }
 
-  bool eval(double t, int k, const State& y, const Control& u, State& f, double& g) {
+  // F (and g) at stage state y into d, behind the domain checks.
+  bool eval(double t, int k, const State& y, const Control& u, State& f, double& g, Data& d) {
     ++stats.rhs_evals;
-    DomainStatus st = model_.tryCalc(d_, y, u);
+    DomainStatus st = model_.tryCalc(d, y, u);
     if (!st) {
       last_failure_ = st;
       return false;
     }
     // inside the horizontal margin: stop at once, since retrying with smaller steps is
     // what creeps towards the singular rope
-    st = detail::horizontalMargin(d_, o_.horizontal_margin);
+    st = detail::horizontalMargin(d, o_.horizontal_margin);
     if (!st) {
       last_failure_ = st;
       domainFail(t);
     }
-    f = d_.f;
+    f = d.f;
     if (cost_) {
       g = cost_->running(t, k, y, u, nullptr, nullptr);
       if (!std::isfinite(g)) {
@@ -432,7 +453,7 @@ class Integrator {
           if (Tab::a[i][j] != 0.0) s += Tab::a[i][j] * K_[j];
         double g = 0;
         const State y = x_old_ + h * s;
-        if (!eval(dense_t_ + Tab::c[i] * h, k, y, u, K_[i], g)) domainFail(dense_t_);
+        if (!eval(dense_t_ + Tab::c[i] * h, k, y, u, K_[i], g, d_)) domainFail(dense_t_);
       }
       for (int r = 0; r < 4; ++r) {
         State s = State::Zero();
@@ -444,7 +465,7 @@ class Integrator {
     dense_ready_ = true;
   }
 
-  // The largest step with h rho <= stability_bound kStiffLimit at x (d_ holds calc at
+  // The largest step with h rho <= stability_bound kStiffLimit at x (*fd_[0] holds calc at
   // (x, u)), rho bounded from above by Gelfand's formula rho <= ||A^16||^(1/16) (four
   // squarings of an 8 x 8 matrix; the plain norm overestimates the lab crane's rho at rest
   // by 2x). Only evaluated where the norm says the bound could bind. The limit is the
@@ -452,11 +473,12 @@ class Integrator {
   // pendulum's imaginary pair is two orders of magnitude smaller.
   double stableStep(const State& x, const Control& u, double h) {
     if (!(o_.stability_bound > 0)) return h;
-    model_.calcDiff(d_, x, u);
-    const double n1 = d_.df_dx.cwiseAbs().rowwise().sum().maxCoeff();
+    const Data& d = *fd_[0];
+    model_.calcDiff(*fd_[0], x, u);
+    const double n1 = d.df_dx.cwiseAbs().rowwise().sum().maxCoeff();
     const double limit = o_.stability_bound * Tab::kStiffLimit;
     if (!(h * n1 > limit) || !std::isfinite(n1)) return h;
-    Eigen::Matrix<double, kNx, kNx> P = d_.df_dx / n1;
+    Eigen::Matrix<double, kNx, kNx> P = d.df_dx / n1;
     for (int i = 0; i < 4; ++i) P = (P * P).eval();
     const double rho = n1 * std::pow(P.cwiseAbs().rowwise().sum().maxCoeff(), 1.0 / 16);
     return rho > 0 ? std::min(h, limit / rho) : h;
@@ -504,7 +526,12 @@ class Integrator {
   double G_[S + 1 + Tab::kDenseExtra] = {};
   State Y_[S + 1];
   State acc_[S];
-  Data data_[S];
+  // stage workspaces: backwardStages fills data_[0..S) in place; the forward pass writes
+  // stage i through fd_[i] (fd_[S]: F(x_new)), rotating fd_[0] and fd_[S] with the
+  // first-same-as-last stage, so that after a step fd_[0..S) hold its stages for
+  // tangentAccepted()
+  Data data_[S + 1];
+  Data* fd_[S + 1];
   State x_old_ = State::Zero();
   State r_[Tab::kDenseExtra == 0 ? 4 : 7];
   double dense_t_ = 0, dense_h_ = 0;
@@ -699,40 +726,39 @@ StepResult step(const Model& model, const State& x0, const Control& u, double dt
   in.step_budget = o.max_steps;
   Checkpoint cp;
   cp.h = o.h_init > 0 ? o.h_init : in.initialStep(0.0, dt, x0, u, 0);
-  // one buffer per thread: a controller calling step() in its loop allocates once
-  thread_local std::vector<StepRecord> tape;
-  tape.clear();
   StepResult out;
   out.x = x0;
   double q = 0;
-  const bool sens = which != StepSensitivity::none;
-  in.interval(0, 0.0, dt, u, out.x, q, cp, sens ? &tape : nullptr, NoDense{});
+  if (which == StepSensitivity::none) {
+    in.interval(0, 0.0, dt, u, out.x, q, cp, nullptr, NoDense{});
+  } else {
+    // The tangent of each accepted step from the stages the forward pass just computed.
+    // F does not depend on the rail positions: their columns of dx+/dx stay unit vectors
+    // (exactly, in any Runge-Kutta scheme), so only the others are propagated.
+    constexpr int P = Model::kTranslationStates, X = kNx - P;
+    auto run = [&](auto& Sx) {
+      constexpr int C = std::decay_t<decltype(Sx)>::ColsAtCompileTime;
+      Sx.setZero();
+      Sx.template topLeftCorner<kNx, X>().template bottomRows<X>().setIdentity();
+      auto tangent = [&](double, double, Integrator<Tab, Model>& I) {
+        I.template tangentAccepted<C, X>(u, Sx);
+      };
+      in.interval(0, 0.0, dt, u, out.x, q, cp, nullptr, tangent);
+      out.dx_dx.template leftCols<P>().setIdentity();
+      out.dx_dx.template rightCols<X>() = Sx.template leftCols<X>();
+      out.dx_du = Sx.template middleCols<kNu>(X);
+    };
+    if (which == StepSensitivity::all) {
+      Eigen::Matrix<double, kNx, X + kNu + kNp> Sx;
+      run(Sx);
+      out.dx_dp = Sx.template rightCols<kNp>();
+    } else {
+      Eigen::Matrix<double, kNx, X + kNu> Sx;
+      run(Sx);
+    }
+  }
   out.stats = in.stats;
   out.stats.restarts = 1;
-  if (!sens) return out;
-  Integrator<Tab, Model> tan(model, o, nullptr);
-  // F does not depend on the rail positions: their columns of dx+/dx stay unit vectors
-  // (exactly, in any Runge-Kutta scheme), so only the others are propagated
-  constexpr int P = Model::kTranslationStates, X = kNx - P;
-  auto run = [&](auto& Sx) {
-    Sx.setZero();
-    Sx.template topLeftCorner<kNx, X>().template bottomRows<X>().setIdentity();
-    for (const StepRecord& r : tape)
-      tan.template tangentStep<std::decay_t<decltype(Sx)>::ColsAtCompileTime, X>(r, u, Sx);
-    out.dx_dx.template leftCols<P>().setIdentity();
-    out.dx_dx.template rightCols<X>() = Sx.template leftCols<X>();
-    out.dx_du = Sx.template middleCols<kNu>(X);
-  };
-  if (which == StepSensitivity::all) {
-    Eigen::Matrix<double, kNx, X + kNu + kNp> Sx;
-    run(Sx);
-    out.dx_dp = Sx.template rightCols<kNp>();
-  } else {
-    Eigen::Matrix<double, kNx, X + kNu> Sx;
-    run(Sx);
-  }
-  out.stats.jac_evals = tan.stats.jac_evals;
-  out.stats.rhs_evals += tan.stats.rhs_evals;
   return out;
 }
 
