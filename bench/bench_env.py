@@ -108,12 +108,12 @@ def env_figures(rep: int, quick: bool) -> dict:
         _, _, term, trunc, _ = env.step(a)
         if term or trunc:
             env.reset()
-    crane, opts = env.task.crane, env.task.step_options
+    stepper = env.task.step
 
     def steps_only():
         t0 = time.perf_counter()
         for x, u in pairs:
-            crane.step(x, u, env.task.dt, **opts)
+            stepper(x, u)
         return (time.perf_counter() - t0) / steps
 
     res["env_crane_step_single_s"] = float(np.median([steps_only() for _ in range(rep)]))

@@ -29,6 +29,16 @@ class Crane {
   CraneModel model_;
 };
 
+// Crane.stepper: Crane.step with dt and the options fixed and checked once, called with
+// (x, u) only: a controller or an environment calling it every few microseconds pays
+// neither the keyword parsing nor the validation again.
+struct Stepper {
+  CraneModel model;
+  double dt;
+  SolverOptions options;
+  erk::StepSensitivity which;
+};
+
 // What Crane.params returns: the crane's parameters, read-only (assigning to a field of a
 // copy that the crane never sees again would silently do nothing).
 struct FrozenParams : Params {
@@ -116,6 +126,8 @@ class constructed_caster : public type_caster_base<T> {
 
 template <>
 class type_caster<bind::Crane> : public constructed_caster<bind::Crane> {};
+template <>
+class type_caster<bind::Stepper> : public constructed_caster<bind::Stepper> {};
 template <>
 class type_caster<crane3d::Params> : public constructed_caster<crane3d::Params> {};
 template <>

@@ -19,6 +19,75 @@ py::dict statsDict(const SolverStats& s) {
 using Grid = Eigen::Ref<const Eigen::VectorXd>;
 using Controls = Eigen::Ref<const RowMatrixX2>;
 
+// Crane.step's work once the options are known: one row (8,) or a batch (N, 8).
+py::object stepRows(const CraneModel& model, ArrayLike x, ArrayLike u, double dt,
+                    const SolverOptions& o, erk::StepSensitivity which) {
+  const Rows xr = rows(x, kNx, "x"), ur = rows(u, kNu, "u");
+  matchRows(xr, ur, "x", "u");
+  const bool single = xr.single, u_single = ur.single;
+  const py::ssize_t n = xr.n;
+  auto shape = [&](std::vector<py::ssize_t> tail) {
+    if (!single) tail.insert(tail.begin(), n);
+    return py::array_t<double>(tail);
+  };
+  py::array_t<double> xp = shape({kNx});
+  py::array_t<double> A, B, P;
+  if (which != erk::StepSensitivity::none) {
+    A = shape({kNx, kNx});
+    B = shape({kNx, kNu});
+  }
+  if (which == erk::StepSensitivity::all) P = shape({kNx, kNp});
+  const double* X = xr.data;
+  const double* Uu = ur.data;
+  double* out_x = xp.mutable_data();
+  const bool sens = which != erk::StepSensitivity::none;
+  double* out_a = sens ? A.mutable_data() : nullptr;
+  double* out_b = sens ? B.mutable_data() : nullptr;
+  double* out_p = which == erk::StepSensitivity::all ? P.mutable_data() : nullptr;
+  {
+    py::gil_scoped_release release;
+    // a step is microseconds of work: threads pay from a few dozen rows
+    batch::parallelFor(n, 32, [&](std::ptrdiff_t i) {
+      const State xi = Eigen::Map<const State>(X + kNx * i);
+      const Control ui = Eigen::Map<const Control>(Uu + (u_single ? 0 : kNu * i));
+      erk::StepResult r;
+      try {
+        r = crane3d::step(model, xi, ui, dt, o, which);
+      } catch (const IntegrationDomainError&) {
+        throw;
+      } catch (const DomainError& e) {
+        throw BatchDomainError{e.status(), single ? -1 : static_cast<long>(i)};
+      }
+      Eigen::Map<State>(out_x + kNx * i) = r.x;
+      using RM8 = Eigen::Matrix<double, kNx, kNx, Eigen::RowMajor>;
+      using RM2 = Eigen::Matrix<double, kNx, kNu, Eigen::RowMajor>;
+      using RMP = Eigen::Matrix<double, kNx, kNp, Eigen::RowMajor>;
+      if (out_a) Eigen::Map<RM8>(out_a + kNx * kNx * i) = r.dx_dx;
+      if (out_b) Eigen::Map<RM2>(out_b + kNx * kNu * i) = r.dx_du;
+      if (out_p) Eigen::Map<RMP>(out_p + kNx * kNp * i) = r.dx_dp;
+    });
+  }
+  if (which == erk::StepSensitivity::none) return std::move(xp);
+  if (which == erk::StepSensitivity::state_control) return py::make_tuple(xp, A, B);
+  return py::make_tuple(xp, A, B, P);
+}
+
+erk::StepSensitivity stepSensitivity(bool sensitivities, bool param_sensitivities) {
+  return param_sensitivities ? erk::StepSensitivity::all
+         : sensitivities     ? erk::StepSensitivity::state_control
+                             : erk::StepSensitivity::none;
+}
+
+SolverOptions stepOptions(const std::string& method, double rtol, double atol, long max_steps) {
+  SolverOptions o;
+  o.method = methodFromName(method);
+  o.rtol = rtol;
+  o.atol = atol;
+  o.max_steps = max_steps;
+  detail::validateOptions(o);
+  return o;
+}
+
 }  // namespace
 
 void exposeIntegration(py::module_& m) {
@@ -227,63 +296,8 @@ g = (x - r_k)^T Q (x - r_k) + u^T R u, phi = (x - r_f)^T Qf (x - r_f). x_ref: on
       [](const Crane& c, ArrayLike x, ArrayLike u, double dt, bool sensitivities,
          bool param_sensitivities, const std::string& method, double rtol, double atol,
          long max_steps) -> py::object {
-        SolverOptions o;
-        o.method = methodFromName(method);
-        o.rtol = rtol;
-        o.atol = atol;
-        o.max_steps = max_steps;
-        detail::validateOptions(o);
-        const auto which = param_sensitivities ? erk::StepSensitivity::all
-                           : sensitivities     ? erk::StepSensitivity::state_control
-                                               : erk::StepSensitivity::none;
-        const Rows xr = rows(x, kNx, "x"), ur = rows(u, kNu, "u");
-        matchRows(xr, ur, "x", "u");
-        const bool single = xr.single, u_single = ur.single;
-        const py::ssize_t n = xr.n;
-        auto shape = [&](std::vector<py::ssize_t> tail) {
-          if (!single) tail.insert(tail.begin(), n);
-          return py::array_t<double>(tail);
-        };
-        py::array_t<double> xp = shape({kNx});
-        py::array_t<double> A, B, P;
-        if (which != erk::StepSensitivity::none) {
-          A = shape({kNx, kNx});
-          B = shape({kNx, kNu});
-        }
-        if (which == erk::StepSensitivity::all) P = shape({kNx, kNp});
-        const double* X = xr.data;
-        const double* Uu = ur.data;
-        double* out_x = xp.mutable_data();
-        const bool sens = which != erk::StepSensitivity::none;
-        double* out_a = sens ? A.mutable_data() : nullptr;
-        double* out_b = sens ? B.mutable_data() : nullptr;
-        double* out_p = which == erk::StepSensitivity::all ? P.mutable_data() : nullptr;
-        {
-          py::gil_scoped_release release;
-          // a step is microseconds of work: threads pay from a few dozen rows
-          batch::parallelFor(n, 32, [&](std::ptrdiff_t i) {
-            const State xi = Eigen::Map<const State>(X + kNx * i);
-            const Control ui = Eigen::Map<const Control>(Uu + (u_single ? 0 : kNu * i));
-            erk::StepResult r;
-            try {
-              r = crane3d::step(c.model(), xi, ui, dt, o, which);
-            } catch (const IntegrationDomainError&) {
-              throw;
-            } catch (const DomainError& e) {
-              throw BatchDomainError{e.status(), single ? -1 : static_cast<long>(i)};
-            }
-            Eigen::Map<State>(out_x + kNx * i) = r.x;
-            using RM8 = Eigen::Matrix<double, kNx, kNx, Eigen::RowMajor>;
-            using RM2 = Eigen::Matrix<double, kNx, kNu, Eigen::RowMajor>;
-            using RMP = Eigen::Matrix<double, kNx, kNp, Eigen::RowMajor>;
-            if (out_a) Eigen::Map<RM8>(out_a + kNx * kNx * i) = r.dx_dx;
-            if (out_b) Eigen::Map<RM2>(out_b + kNx * kNu * i) = r.dx_du;
-            if (out_p) Eigen::Map<RMP>(out_p + kNx * kNp * i) = r.dx_dp;
-          });
-        }
-        if (which == erk::StepSensitivity::none) return std::move(xp);
-        if (which == erk::StepSensitivity::state_control) return py::make_tuple(xp, A, B);
-        return py::make_tuple(xp, A, B, P);
+        return stepRows(c.model(), x, u, dt, stepOptions(method, rtol, atol, max_steps),
+                        stepSensitivity(sensitivities, param_sensitivities));
       },
       py::arg("x"), py::arg("u"), py::arg("dt"), py::kw_only(), py::arg("sensitivities") = false,
       py::arg("param_sensitivities") = false, py::arg("method") = "dop853", py::arg("rtol") = 1e-8,
@@ -296,6 +310,49 @@ the GIL released). Returns x+, or with sensitivities=True the tuple (x+, dx+/dx,
 dx+/dp (columns Crane.param_names). The sensitivities are the forward mode of the
 explicit Runge-Kutta method (exact for the computed x+) or, with 'bdf' and 'adams',
 CVODES forward sensitivities under the same error control as x+ (to the tolerance).)doc");
+  py::class_<Stepper>(m, "Stepper",
+                      "Crane.step with dt and the options fixed: stepper(x, u) is "
+                      "crane.step(x, u, dt, **options), bit for bit. Made by Crane.stepper.")
+      .def(
+          "__call__",
+          [](const Stepper& s, ArrayLike x, ArrayLike u) {
+            return stepRows(s.model, x, u, s.dt, s.options, s.which);
+          },
+          py::arg("x"), py::arg("u"),
+          "x+ (or the tuple with the sensitivities) for x (8,) or (N, 8) and u (2,) or (N, 2)")
+      .def_property_readonly("dt", [](const Stepper& s) { return s.dt; })
+      .def_property_readonly("method",
+                             [](const Stepper& s) { return methodName(s.options.method); })
+      .def_property_readonly("rtol", [](const Stepper& s) { return s.options.rtol; })
+      .def_property_readonly("atol", [](const Stepper& s) { return s.options.atol; })
+      .def_property_readonly("sensitivities",
+                             [](const Stepper& s) { return s.which != erk::StepSensitivity::none; })
+      .def_property_readonly("param_sensitivities",
+                             [](const Stepper& s) { return s.which == erk::StepSensitivity::all; })
+      .def("__repr__", [](const Stepper& s) {
+        return "Stepper(dt=" + py::repr(py::float_(s.dt)).cast<std::string>() + ", method='" +
+               methodName(s.options.method) +
+               "', rtol=" + py::repr(py::float_(s.options.rtol)).cast<std::string>() +
+               ", atol=" + py::repr(py::float_(s.options.atol)).cast<std::string>() +
+               ", sensitivities=" + (s.which != erk::StepSensitivity::none ? "True" : "False") +
+               ", param_sensitivities=" +
+               (s.which == erk::StepSensitivity::all ? "True" : "False") + ")";
+      });
+  crane_cls.def(
+      "stepper",
+      [](const Crane& c, double dt, bool sensitivities, bool param_sensitivities,
+         const std::string& method, double rtol, double atol, long max_steps) {
+        if (!(std::isfinite(dt) && dt > 0))
+          throw std::invalid_argument("dt must be finite and > 0, got " + std::to_string(dt));
+        return Stepper{c.model(), dt, stepOptions(method, rtol, atol, max_steps),
+                       stepSensitivity(sensitivities, param_sensitivities)};
+      },
+      py::arg("dt"), py::kw_only(), py::arg("sensitivities") = false,
+      py::arg("param_sensitivities") = false, py::arg("method") = "dop853", py::arg("rtol") = 1e-8,
+      py::arg("atol") = 1e-10, py::arg("max_steps") = 100000,
+      "Crane.step(x, u, dt, **options) as a callable of (x, u) with dt and the options "
+      "checked once (the same errors as Crane.step, raised here): for loops that step "
+      "every few microseconds.");
   // Sampled measurements (crane3d.identify); the Python side checks shapes and names.
   auto measurements = [](const Eigen::VectorXd& tm, const RowMatrixXd& y,
                          const std::vector<std::string>& names, const Eigen::VectorXd& w) {

@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['Crane', 'FrozenParams', 'Mpc', 'Params', 'QuadraticCost', 'SolverOptions', 'cost_gradient', 'ensemble_cost', 'ensemble_final_jacobian', 'ensemble_simulate', 'evaluate_cost', 'get_num_threads', 'measurement_cost_gradient', 'measurement_residuals', 'sensor_from_state', 'sensor_jacobian', 'set_num_threads', 'simulate', 'state_from_sensor', 'transfer_scenario']
+__all__: list[str] = ['Crane', 'FrozenParams', 'Mpc', 'Params', 'QuadraticCost', 'SolverOptions', 'Stepper', 'cost_gradient', 'ensemble_cost', 'ensemble_final_jacobian', 'ensemble_simulate', 'evaluate_cost', 'get_num_threads', 'measurement_cost_gradient', 'measurement_residuals', 'sensor_from_state', 'sensor_jacobian', 'set_num_threads', 'simulate', 'state_from_sensor', 'transfer_scenario']
 class Params:
     """
     Physical parameters of the crane (SI units). Params(**overrides) starts from the
@@ -437,6 +437,10 @@ class Crane:
         explicit Runge-Kutta method (exact for the computed x+) or, with 'bdf' and 'adams',
         CVODES forward sensitivities under the same error control as x+ (to the tolerance).
         """
+    def stepper(self, dt: typing.SupportsFloat | typing.SupportsIndex, *, sensitivities: bool = False, param_sensitivities: bool = False, method: str = 'dop853', rtol: typing.SupportsFloat | typing.SupportsIndex = 1e-08, atol: typing.SupportsFloat | typing.SupportsIndex = 1e-10, max_steps: typing.SupportsInt | typing.SupportsIndex = 100000) -> Stepper:
+        """
+        Crane.step(x, u, dt, **options) as a callable of (x, u) with dt and the options checked once (the same errors as Crane.step, raised here): for loops that step every few microseconds.
+        """
     def with_params(self, **kwargs) -> Crane:
         """
         a new Crane with these parameters changed: crane.with_params(m_load=3.0)
@@ -548,6 +552,34 @@ class QuadraticCost:
         ...
     @property
     def x_ref(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"]:
+        ...
+class Stepper:
+    """
+    Crane.step with dt and the options fixed: stepper(x, u) is crane.step(x, u, dt, **options), bit for bit. Made by Crane.stepper.
+    """
+    def __call__(self, x: numpy.typing.ArrayLike, u: numpy.typing.ArrayLike) -> typing.Any:
+        """
+        x+ (or the tuple with the sensitivities) for x (8,) or (N, 8) and u (2,) or (N, 2)
+        """
+    def __repr__(self) -> str:
+        ...
+    @property
+    def atol(self) -> float:
+        ...
+    @property
+    def dt(self) -> float:
+        ...
+    @property
+    def method(self) -> str:
+        ...
+    @property
+    def param_sensitivities(self) -> bool:
+        ...
+    @property
+    def rtol(self) -> float:
+        ...
+    @property
+    def sensitivities(self) -> bool:
         ...
 class Mpc:
     """

@@ -138,6 +138,7 @@ def simulate_closed_loop(
     x = np.asarray(x0, dtype=np.float64)
     if x.shape != (8,):
         raise ValueError(f"x0 must have shape (8,), got {x.shape}")
+    step = plant.stepper(dt, method=method, rtol=rtol, atol=atol)  # options checked once
     plant.rhs(x, np.zeros(2))  # DomainError (from the model's own check) for a bad x0
     solver_options(method, rtol, atol)  # ValueError for a bad method, before any step
     for name, v in (("rtol", rtol), ("atol", atol)):
@@ -184,7 +185,7 @@ def simulate_closed_loop(
         u_last = u
         us[k] = u
         try:
-            xs[k + 1] = plant.step(xs[k], u, dt, method=method, rtol=rtol, atol=atol)
+            xs[k + 1] = step(xs[k], u)
         except (SolverError, DomainError) as e:
             e.step = k
             e.args = (f"closed-loop step {k} (t = {tk!r}, u = {u.tolist()}): {e}",)

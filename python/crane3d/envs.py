@@ -154,8 +154,9 @@ class _Task:
         self.tolerances = tol
         self.step_options = dict(method=method, rtol=rtol, atol=atol)
         self.rope = self.crane.params.rope_length
-        # fail here, not in the first step, on a bad method or tolerance
-        self.crane.step(np.zeros(8), np.zeros(2), self.dt, **self.step_options)
+        # dt and the options checked here, once (a bad method or tolerance fails now, not
+        # in the first step); the stepper takes (x, u) only
+        self.step = self.crane.stepper(self.dt, **self.step_options)
 
         # Bounds that hold by construction: the cart within a metre of the rails (an
         # episode ends on leaving them, and a sample moves it far less), the angles
@@ -371,6 +372,7 @@ class CraneTransferEnv(gym.Env):
         self.observation_space = self.task.observation_space
         self.action_space = self.task.action_space
         self._x = None
+        self._u = np.zeros(2)  # the force of a step, reused (a list converts slower)
         self._renderer = None
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -397,7 +399,9 @@ class CraneTransferEnv(gym.Env):
         a0, a1 = min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0)
         task = self.task
         u_max = task.u_max
-        self._x = task.crane.step(self._x, [u_max * a0, u_max * a1], task.dt, **task.step_options)
+        u = self._u
+        u[0], u[1] = u_max * a0, u_max * a1
+        self._x = task.step(self._x, u)
         self._steps += 1
         x = self._x.tolist()
         y, beta = task.measure1(self._x, self.np_random)
@@ -528,9 +532,7 @@ class CraneTransferVectorEnv(VectorEnv):
         y_prev = self._y.copy()
         # one C++ call for every sub-environment; those resetting are stepped too (their
         # result is discarded) so that the batch keeps its shape and needs no gather
-        x_new = self.task.crane.step(
-            self._x, self.task.u_max * a, self.task.dt, **self.task.step_options
-        )
+        x_new = self.task.step(self._x, self.task.u_max * a)
         self._x[live] = x_new[live]
         self._steps[live] += 1
         if done.any():

@@ -196,3 +196,36 @@ def test_step_batch_equals_rows_and_handles_errors():
         crane.step(X0, U0, 0.05, rtol=1e-12, atol=1e-14),
         atol=1e-9,
     )
+
+
+def test_stepper_is_step_with_the_options_fixed():
+    crane = crane3d.Crane()
+    rng = np.random.default_rng(5)
+    X = X0 + 0.05 * rng.standard_normal((40, 8))
+    U = U0 + rng.standard_normal((40, 2))
+    opts = {"method": "dopri5", "rtol": 1e-7, "atol": 1e-9}
+    plain = crane.stepper(0.03, **opts)
+    assert (plain.dt, plain.method, plain.rtol, plain.atol) == (0.03, "dopri5", 1e-7, 1e-9)
+    assert not plain.sensitivities and "dopri5" in repr(plain)
+    np.testing.assert_array_equal(plain(X0, U0), crane.step(X0, U0, 0.03, **opts))
+    np.testing.assert_array_equal(plain(X, U), crane.step(X, U, 0.03, **opts))
+    sens = crane.stepper(0.03, param_sensitivities=True, **opts)
+    assert sens.param_sensitivities
+    for got, ref in zip(sens(X, U0), crane.step(X, U0, 0.03, param_sensitivities=True, **opts)):
+        np.testing.assert_array_equal(got, ref)
+    # bad settings fail when the stepper is made, bad inputs when it is called
+    for kw, what in (({"method": "rk4"}, "method"), ({"rtol": 0.0}, "rtol")):
+        with pytest.raises(ValueError, match=what):
+            crane.stepper(0.03, **kw)
+    for dt in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="dt"):
+            crane.stepper(dt)
+    bad = X.copy()
+    bad[7, 3] = 2.0
+    with pytest.raises(crane3d.DomainError) as e:
+        plain(bad, U)
+    assert e.value.row == 7
+    with pytest.raises(ValueError, match="u has 3 rows"):
+        plain(X, np.zeros((3, 2)))
+    with pytest.raises(TypeError, match="not initialised"):
+        crane3d._core.Stepper.__new__(crane3d._core.Stepper)(X0, U0)
