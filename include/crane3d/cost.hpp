@@ -47,6 +47,8 @@ class QuadraticCost : public Cost {
       throw std::invalid_argument("QuadraticCost: Q, R and Qf must be finite");
     if (ref_.rows() < 1 || !ref_.allFinite())
       throw std::invalid_argument("QuadraticCost: x_ref must have at least one finite row");
+    const Matrix8 off = Q_ - Matrix8(Q_.diagonal().asDiagonal());
+    diagonal_ = off.isZero(0.0) && R_(0, 1) == 0.0;
   }
   QuadraticCost(const Matrix8& Q, const Matrix2& R, const Matrix8& Qf, const State& x_ref)
       : QuadraticCost(Q, R, Qf, RowMatrixX8(x_ref.transpose())) {}
@@ -67,10 +69,19 @@ class QuadraticCost : public Cost {
   double running(double, int k, const State& x, const Control& u, State* g_x,
                  Control* g_u) const override {
     const State e = x - ref_.row(ref_.rows() == 1 ? 0 : k).transpose();
-    // lazyProduct: an unrolled 8x8 product; Eigen's default sends it through GEMV, which
-    // cost a tenth of an explicit integration step (callgrind)
-    const State Qe = Q_.lazyProduct(e);
-    const Control Ru = R_.lazyProduct(u);
+    // The integrators call this at every stage. Diagonal weights (the usual case) need
+    // 8 products instead of 64: the full product was a tenth of an explicit method's work
+    // per F evaluation (callgrind). Same values, since the skipped terms are exact zeros.
+    // lazyProduct otherwise: an unrolled 8x8 product; Eigen's default goes through GEMV.
+    State Qe;
+    Control Ru;
+    if (diagonal_) {
+      Qe = Q_.diagonal().cwiseProduct(e);
+      Ru = R_.diagonal().cwiseProduct(u);
+    } else {
+      Qe = Q_.lazyProduct(e);
+      Ru = R_.lazyProduct(u);
+    }
     if (g_x) *g_x = 2.0 * Qe;
     if (g_u) *g_u = 2.0 * Ru;
     return e.dot(Qe) + u.dot(Ru);
@@ -89,6 +100,7 @@ class QuadraticCost : public Cost {
   Matrix2 R_;
   Matrix8 Qf_;
   RowMatrixX8 ref_;
+  bool diagonal_ = false;  // Q and R diagonal
 };
 
 }  // namespace crane3d

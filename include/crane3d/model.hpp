@@ -27,6 +27,7 @@
 
 #include <Eigen/Core>
 #include <cmath>
+#include <type_traits>
 
 #include "crane3d/errors.hpp"
 #include "crane3d/params.hpp"
@@ -346,9 +347,9 @@ class CraneModelTpl {
     const Scalar gX = lam[4] - lam[6] * i7, gY = lam[5] - lam[7] * i8;
     const Scalar gR = -d.S * (lam[6] * i7 * d.s3 + lam[7] * i8 * d.s4);
     const Scalar invQ = (d.sqrtN2 > zero) ? Scalar(Scalar(1) / d.sqrtN2) : zero;
-    const Scalar hR = gX * d.B1 / C1_ + gY * d.B2 / C2_ + gR;
-    const Scalar h1 = gX / C1_ + hR * C2_ * d.X * invQ;
-    const Scalar h2 = gY / C2_ + hR * C1_ * d.Y * invQ;
+    const Scalar hR = gX * d.B1 * iC1_ + gY * d.B2 * iC2_ + gR;
+    const Scalar h1 = gX * iC1_ + hR * C2_ * d.X * invQ;
+    const Scalar h2 = gY * iC2_ + hR * C1_ * d.Y * invQ;
     // e1 = dA1 + R dB1 - X dC1 and e2 likewise, column by column (see calcDiffParams)
     Eigen::Matrix<Scalar, kNp, 1> g = Eigen::Matrix<Scalar, kNp, 1>::Zero();
     const Scalar vx = x[4], vy = x[5];
@@ -386,8 +387,13 @@ class CraneModelTpl {
   void adjointRhs(const Data& d, const Eigen::MatrixBase<DL>& lam,
                   const Eigen::MatrixBase<DG>& dg_dx, const Eigen::MatrixBase<DO>& lam_dot) const {
     Eigen::MatrixBase<DO>& out = const_cast<Eigen::MatrixBase<DO>&>(lam_dot);
-    out.noalias() = -(d.df_dx.transpose() * lam);
-    out -= dg_dx;
+    // Rows 0-3 of dF/dx are [0 I] (32), so the transposed product is that of rows 4-7 (a
+    // 4 x 8 block, unrolled) plus lam_1..4 on the velocity entries: half the products of
+    // the full one, which Eigen sent through GEMV, a sixth of the explicit adjoint's work.
+    StateTpl<Scalar> v =
+        d.df_dx.template bottomRows<4>().transpose().lazyProduct(lam.template tail<4>());
+    v.template tail<4>() += lam.template head<4>();
+    out = -v - dg_dx;
   }
 
   // Density of the control gradient: (dF/du)^T lam + (dg/du)^T, integrated over an
@@ -395,7 +401,8 @@ class CraneModelTpl {
   template <class DL, class DG>
   Control controlGradientDensity(const Data& d, const Eigen::MatrixBase<DL>& lam,
                                  const Eigen::MatrixBase<DG>& dg_du) const {
-    return d.df_du.transpose() * lam + dg_du;
+    // rows 0-3 of dF/du are zero (32)
+    return d.df_du.template bottomRows<4>().transpose().lazyProduct(lam.template tail<4>()) + dg_du;
   }
 
   // ---------------------------------------------------------------------------------
@@ -417,6 +424,10 @@ class CraneModelTpl {
   DomainStatus checkFiniteAndAngles(const Eigen::MatrixBase<DX>& x,
                                     const Eigen::MatrixBase<DU>& u) const noexcept {
     DomainStatus st;
+    // the usual case in one branch; the loops below only name the offending entry
+    const double ax = valueOf(x[2]), ay = valueOf(x[3]);
+    const double half_pi = 1.5707963267948966;
+    if (allFinite(x) && allFinite(u) && std::abs(ax) < half_pi && std::abs(ay) < half_pi) return st;
     for (int i = 0; i < kNx; ++i) {
       const double v = valueOf(x[i]);
       if (!std::isfinite(v)) return fail(DomainCondition::non_finite_state, i, v);
@@ -425,8 +436,6 @@ class CraneModelTpl {
       const double v = valueOf(u[i]);
       if (!std::isfinite(v)) return fail(DomainCondition::non_finite_control, i, v);
     }
-    const double ax = valueOf(x[2]), ay = valueOf(x[3]);
-    const double half_pi = 1.5707963267948966;
     if (!(std::abs(ax) < half_pi && std::abs(ay) < half_pi))
       return fail(DomainCondition::angle_out_of_range, ax, ay);
     return st;
@@ -445,6 +454,7 @@ class CraneModelTpl {
       return fail(DomainCondition::non_finite_result, -1, std::isfinite(N2) ? D : N2);
     if (!(N2 >= 0.0)) return fail(DomainCondition::negative_discriminant, N2, 0);
     if (!(D < 0.0)) return fail(DomainCondition::degenerate_system, D, 0);
+    if (allFinite(d.f)) return DomainStatus{};
     for (int i = 0; i < kNx; ++i)
       if (!std::isfinite(valueOf(d.f[i]))) return fail(DomainCondition::non_finite_result, i, 0);
     return DomainStatus{};
@@ -527,6 +537,21 @@ class CraneModelTpl {
   }
 
  private:
+  // Whether every entry is finite, without a branch per entry: v * 0 is 0 for finite v
+  // and NaN otherwise, and a NaN term makes the sum NaN. These checks run at every F
+  // evaluation of the integrators, where one isfinite per entry cost a third as much as
+  // the rest of the evaluation's overhead.
+  template <class V>
+  static bool allFinite(const Eigen::MatrixBase<V>& v) noexcept {
+    if constexpr (std::is_same_v<typename V::Scalar, double>) {
+      return (v.array() * 0.0).sum() == 0.0;  // Eigen's reduction: vectorised, unrolled
+    } else {
+      double s = 0.0;
+      for (Eigen::Index i = 0; i < v.size(); ++i) s += valueOf(v[i]) * 0.0;
+      return s == 0.0;
+    }
+  }
+
   static DomainStatus fail(DomainCondition c, double a, double b) noexcept {
     DomainStatus st;
     st.condition = c;

@@ -150,7 +150,8 @@ class Integrator {
       ++stats.steps;
       domain_rejects = 0;
       const double fac11 = std::pow(err, Tab::kExponent);
-      double fac = fac11 / std::pow(cp.err_old, Tab::kBeta);
+      double fac = fac11;
+      if constexpr (Tab::kBeta != 0.0) fac /= std::pow(cp.err_old, Tab::kBeta);
       fac = std::max(1.0 / Tab::kFacMax, std::min(1.0 / Tab::kFacMin, fac / Tab::kSafety));
       double hnew = h / fac;
       // a step that the stability bound held below what accuracy allowed is a stiff one
@@ -290,11 +291,17 @@ class Integrator {
       return Tab::a[I][J];
     }
   };
+  // Component by component, so that each sum stays in registers: as a chain of Eigen
+  // `s += a K_j` the compiler kept one out-of-line call and a store of s per term, which
+  // made the stage states cost a sixth of a forward pass (callgrind). The order of the
+  // additions is the same as that chain's.
   template <class Row, int... J>
-  static State combine(const State* K, std::integer_sequence<int, J...>) {
-    State s = State::Zero();
-    ((Row::template at<J>() != 0.0 ? (void)(s += Row::template at<J>() * K[J]) : (void)0), ...);
-    return s;
+  static double combineAt(const State* K, int c, std::integer_sequence<int, J...>) {
+    (void)K;
+    (void)c;
+    double v = 0.0;
+    ((Row::template at<J>() != 0.0 ? (void)(v += Row::template at<J>() * K[J][c]) : (void)0), ...);
+    return v;
   }
   template <class Row, int... J>
   static double combineScalar(const double* G, std::integer_sequence<int, J...>) {
@@ -307,7 +314,8 @@ class Integrator {
   // so that both see bit-identical stage states.
   template <int I>
   void stageState(const State& x, double h) {
-    Y_[I] = x + h * combine<RowA<I>>(K_, std::make_integer_sequence<int, I>());
+    for (int c = 0; c < kNx; ++c)
+      Y_[I][c] = x[c] + h * combineAt<RowA<I>>(K_, c, std::make_integer_sequence<int, I>());
   }
 
   template <int... I>
@@ -377,15 +385,30 @@ class Integrator {
   // DOP853 blends its order-5 and order-3 estimates.
   double errorNorm(const State& x0, const State& x1, double q0, double q1, double h) const {
     constexpr auto all = std::make_integer_sequence<int, S + 1>();
-    const State sk = (atol_.array() + o_.rtol * x0.cwiseAbs().cwiseMax(x1.cwiseAbs()).array());
-    const double qs = o_.atol + o_.rtol * std::max(std::abs(q0), std::abs(q1));
-    const double e_q = cost_ ? combineScalar<RowE>(G_, all) / qs : 0.0;
-    const double s_main = combine<RowE>(K_, all).cwiseQuotient(sk).squaredNorm() + e_q * e_q;
+    // one pass over the components: both estimates share the scale sk
+    double s_main = 0, s3 = 0;
+    for (int c = 0; c < kNx; ++c) {
+      const double sk = atol_[c] + o_.rtol * std::max(std::abs(x0[c]), std::abs(x1[c]));
+      const double e5 = combineAt<RowE>(K_, c, all) / sk;
+      s_main += e5 * e5;
+      if constexpr (Tab::kDenseExtra != 0) {
+        const double e3 = combineAt<RowE3>(K_, c, all) / sk;
+        s3 += e3 * e3;
+      }
+    }
+    if (cost_) {
+      const double qs = o_.atol + o_.rtol * std::max(std::abs(q0), std::abs(q1));
+      const double e_q = combineScalar<RowE>(G_, all) / qs;
+      s_main += e_q * e_q;
+      if constexpr (Tab::kDenseExtra != 0) {
+        const double e3_q = combineScalar<RowE3>(G_, all) / qs;
+        s3 += e3_q * e3_q;
+      }
+    }
     if constexpr (Tab::kDenseExtra == 0) {
+      (void)s3;
       return std::abs(h) * std::sqrt(s_main / n_);
     } else {
-      const double e3_q = cost_ ? combineScalar<RowE3>(G_, all) / qs : 0.0;
-      const double s3 = combine<RowE3>(K_, all).cwiseQuotient(sk).squaredNorm() + e3_q * e3_q;
       double deno = s_main + 0.01 * s3;
       if (!(deno > 0)) deno = 1.0;
       return std::abs(h) * s_main / std::sqrt(deno * n_);
@@ -443,7 +466,9 @@ class Integrator {
     const double limit = o_.stability_bound * Tab::kStiffLimit;
     if (!(h * n1 > limit) || !std::isfinite(n1)) return h;
     Eigen::Matrix<double, kNx, kNx> P = d_.df_dx / n1;
-    for (int i = 0; i < 4; ++i) P = (P * P).eval();
+    // lazyProduct: unrolled; the default product went through Eigen's GEMM with its
+    // packing, 10^4 instructions per interval start
+    for (int i = 0; i < 4; ++i) P = P.lazyProduct(P).eval();
     const double rho = n1 * std::pow(P.cwiseAbs().rowwise().sum().maxCoeff(), 1.0 / 16);
     return rho > 0 ? std::min(h, limit / rho) : h;
   }
