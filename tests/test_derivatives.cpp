@@ -222,6 +222,83 @@ TEST_CASE("The parameter gradient density equals dF/dp^T lam") {
   }
 }
 
+TEST_CASE("The fused vector-Jacobian product is grad(lam^T F) in x, u and p") {
+  // lam^T F differentiated by forward-mode AD (x, u) and dF/dp^T lam (dF/dp is checked
+  // against AD above), at random states and at the 0/0 points: at rest (S = 0, R0 = 0)
+  // and with the rope vertical while the cart accelerates (S = 0, R0 > 0), where the
+  // product must take calcDiff's limits.
+  for (const auto& set : parameterSets()) {
+    SECTION(set.name) {
+      const CraneModel model(set.p);
+      CraneData d;
+      Sampler sampler(23, set.max_angle);
+      double worst_x = 0, worst_u = 0, worst_p = 0;
+      auto check = [&](const Vec8& x, const Vec2& u, const Vec8& lam, bool ad) {
+        model.calc(d, x, u);
+        Vec8 gx;
+        Vec2 gu;
+        Eigen::Matrix<double, crane3d::kNp, 1> gp;
+        model.vectorJacobianProduct(d, x, u, lam, gx, gu, &gp);
+        Eigen::Matrix<double, 10, 1> ref;
+        if (ad) {
+          const crane3d::CraneModelTpl<AD> ma(set.p.cast<AD>());
+          crane3d::CraneDataTpl<AD> da;
+          Eigen::Matrix<AD, 8, 1> xa;
+          Eigen::Matrix<AD, 2, 1> ua;
+          for (int i = 0; i < 8; ++i) xa[i] = AD(x[i], kNxu, i);
+          for (int i = 0; i < 2; ++i) ua[i] = AD(u[i], kNxu, 8 + i);
+          ma.calc(da, xa, ua);
+          AD H(0.0);
+          for (int i = 0; i < 8; ++i) H += lam[i] * da.f[i];
+          ref = H.derivatives();
+        } else {  // where AD meets 0/0: the limits calcDiff takes, checked above
+          model.calcDiff(d, x, u);
+          ref << d.df_dx.transpose() * lam, d.df_du.transpose() * lam;
+        }
+        model.calcDiffParams(d, x, u);
+        const Eigen::Matrix<double, crane3d::kNp, 1> ref_p = d.df_dp.transpose() * lam;
+        worst_x = std::max(worst_x, relErr(gx, ref.head<8>()));
+        worst_u = std::max(worst_u, relErr(gu, ref.tail<2>(), 1e-3));
+        worst_p = std::max(worst_p, relErr(gp, ref_p));
+      };
+      for (int k = 0; k < 300; ++k) {
+        const Sample s = sampler.draw(model);
+        Vec8 lam;
+        for (int i = 0; i < 8; ++i) lam[i] = sampler.uni(-2, 2);
+        check(s.x, s.u, lam, true);
+      }
+      Vec8 lam;
+      lam << 0.3, -1.2, 0.7, 2.0, -0.4, 1.1, -0.9, 0.5;
+      check(Vec8::Zero(), Vec2::Zero(), lam, false);
+      Vec8 x;
+      x << 0.1, -0.2, 0.0, 0.0, 0.3, -0.2, 0.5, -0.4;
+      check(x, Vec2(set.p.actuator ? 0.4 : 10.0, set.p.actuator ? -0.2 : -5.0), lam, false);
+      INFO("worst relative error: x " << worst_x << ", u " << worst_u << ", p " << worst_p);
+      CHECK(worst_x <= 1e-12);
+      CHECK(worst_u <= 1e-12);
+      CHECK(worst_p <= 1e-13);
+    }
+  }
+}
+
+TEST_CASE("calc from the transcendental values of a calc repeats it bit for bit") {
+  for (const auto& set : parameterSets()) {
+    SECTION(set.name) {
+      const CraneModel model(set.p);
+      CraneData d, e;
+      Sampler sampler(29, set.max_angle);
+      for (int k = 0; k < 200; ++k) {
+        const Sample s = sampler.draw(model);
+        model.calc(d, s.x, s.u);
+        model.calcFrom(e, CraneModel::transcendentals(d), s.x, s.u);
+        REQUIRE(e.f == d.f);
+        REQUIRE(e.R == d.R);
+        REQUIRE(e.G == d.G);
+      }
+    }
+  }
+}
+
 TEST_CASE("A float instantiation compiles and agrees loosely with double") {
   for (const auto& set : parameterSets()) {
     SECTION(set.name) {

@@ -92,6 +92,12 @@ struct CraneDataTpl {
   }
 };
 
+// See CraneModelTpl::calcFrom.
+template <typename Scalar>
+struct TranscendentalsTpl {
+  Scalar s3, c3, s4, c4, th_x, th_y;
+};
+
 template <typename Scalar>
 class CraneModelTpl {
  public:
@@ -139,9 +145,43 @@ class CraneModelTpl {
   void calc(Data& d, const Eigen::MatrixBase<DX>& x, const Eigen::MatrixBase<DU>& u) const {
     EIGEN_STATIC_ASSERT_VECTOR_SPECIFIC_SIZE(DX, kNx);
     EIGEN_STATIC_ASSERT_VECTOR_SPECIFIC_SIZE(DU, kNu);
-    using std::sqrt;
     detail::sinCos(Scalar(x[2]), d.s3, d.c3);
     detail::sinCos(Scalar(x[3]), d.s4, d.c4);
+    d.th_x = axisTanh(x[4]);
+    d.th_y = axisTanh(x[5]);
+    calcAlgebraic(d, x, u);
+  }
+
+  // The transcendental values of one calc (sin, cos of the rope angles, tanh of the
+  // friction), which are two thirds of its cost.
+  using Transcendentals = TranscendentalsTpl<Scalar>;
+  static Transcendentals transcendentals(const Data& d) noexcept {
+    return {d.s3, d.c3, d.s4, d.c4, d.th_x, d.th_y};
+  }
+
+  // calc() with the transcendental values a calc at the same x returned: the same F and
+  // intermediates bit for bit, for a discrete adjoint that evaluates the forward pass's
+  // stage states again.
+  template <class DX, class DU>
+  void calcFrom(Data& d, const Transcendentals& tr, const Eigen::MatrixBase<DX>& x,
+                const Eigen::MatrixBase<DU>& u) const {
+    d.s3 = tr.s3;
+    d.c3 = tr.c3;
+    d.s4 = tr.s4;
+    d.c4 = tr.c4;
+    d.th_x = tr.th_x;
+    d.th_y = tr.th_y;
+    calcAlgebraic(d, x, u);
+  }
+
+ private:
+  // The rest of calc, from the transcendental values in d.
+  template <class DX, class DU>
+  void calcAlgebraic(Data& d, const Eigen::MatrixBase<DX>& x,
+                     const Eigen::MatrixBase<DU>& u) const {
+    EIGEN_STATIC_ASSERT_VECTOR_SPECIFIC_SIZE(DX, kNx);
+    EIGEN_STATIC_ASSERT_VECTOR_SPECIFIC_SIZE(DU, kNu);
+    using std::sqrt;
     const Scalar ss = d.s3 * d.s3 + d.s4 * d.s4;
     d.S = sqrt(ss);              // (34), sin(alpha) by (5)
     d.T = sqrt(Scalar(1) - ss);  // (34), cos(alpha)
@@ -181,6 +221,7 @@ class CraneModelTpl {
     d.f[7] = (l * x[7] * x[7] * d.s4 - d.Y - d.s4 * d.G) / (l * d.c4);
   }
 
+ public:
   // dF/dx into d.df_dx and dF/du into d.df_du. Precondition: calc(d, x, u) ran last.
   //
   // This is (35)-(44) with dR0 obtained by differentiating P(R0) = 0 implicitly, which
@@ -341,42 +382,52 @@ class CraneModelTpl {
   Eigen::Matrix<Scalar, kNp, 1> paramGradientDensity(const Data& d, const Eigen::MatrixBase<DX>& x,
                                                      const Eigen::MatrixBase<DU>& u,
                                                      const Eigen::MatrixBase<DL>& lam) const {
+    const Reverse r = reverse(d, lam);
+    return paramGradientFrom(d, x, u, lam, r);
+  }
+
+  // lam^T dF/dx, lam^T dF/du and, if gp is given, lam^T dF/dp in one reverse sweep through
+  // calc's intermediates, for the explicit methods' discrete adjoint, which needs exactly
+  // these three products per stage. Forming dF/dx and dF/du (calcDiff) and multiplying
+  // cost about twice as much. Precondition: calc(d, x, u) ran last (calcDiff need not).
+  // It is calcDiff's J^T lam regrouped, with its limits at S = 0 and sqrt(N2) = 0:
+  // with h1, h2 the adjoints of A1, A2 (those of B1, B2 are h1 R, h2 R) and
+  //   Tbar = m g (h1 s3 + h2 s4) + g Gbar,   Sbar = R (m (h1 s3 + h2 s4) + Gbar),
+  // the x3 entry is c3 (h1 (m g T + m R S) + s3 (Sbar / S - Tbar / T)) plus F7's explicit
+  // x3 terms (the quotient's), the x5 entry lam_1 + h1 d(u_force + b)/dv, and so on.
+  template <class DX, class DU, class DL, class GX, class GU>
+  void vectorJacobianProduct(const Data& d, const Eigen::MatrixBase<DX>& x,
+                             const Eigen::MatrixBase<DU>& u, const Eigen::MatrixBase<DL>& lam,
+                             Eigen::MatrixBase<GX>& gx, Eigen::MatrixBase<GU>& gu,
+                             Eigen::Matrix<Scalar, kNp, 1>* gp) const {
     const Scalar zero(0);
+    const Scalar m = p_.m_load;
+    const Reverse r = reverse(d, lam);
+    Scalar dfx_dv, dfx_du, dfy_dv, dfy_du;
+    axisSlopes(p_.c_x, p_.fc_x, p_.gain_x, p_.emf_x, p_.rotor_fc_x, d.th_x, dfx_dv, dfx_du);
+    axisSlopes(p_.c_y, p_.fc_y, p_.gain_y, p_.emf_y, p_.rotor_fc_y, d.th_y, dfy_dv, dfy_du);
+    const Scalar invS = (d.S > zero) ? Scalar(Scalar(1) / d.S) : zero;
+    const Scalar invT = Scalar(1) / d.T;
+    const Scalar hs = r.h1 * d.s3 + r.h2 * d.s4;
+    const Scalar Tbar = mg_ * hs + p_.g * r.gG;
+    const Scalar Sbar = d.R * (m * hs + r.gG);
+    const Scalar w = Sbar * invS - Tbar * invT;
+    const Scalar AB = mg_ * d.T + m * d.R * d.S;  // d(A_i + R B_i)/ds_i through s_i alone
+    const Scalar tan3 = d.s3 / d.c3, tan4 = d.s4 / d.c4;
     const Scalar l = p_.rope_length;
-    const Scalar i7 = Scalar(1) / (l * d.c3), i8 = Scalar(1) / (l * d.c4);
-    const Scalar gX = lam[4] - lam[6] * i7, gY = lam[5] - lam[7] * i8;
-    const Scalar gR = -d.S * (lam[6] * i7 * d.s3 + lam[7] * i8 * d.s4);
-    const Scalar invQ = (d.sqrtN2 > zero) ? Scalar(Scalar(1) / d.sqrtN2) : zero;
-    const Scalar hR = gX * d.B1 * iC1_ + gY * d.B2 * iC2_ + gR;
-    const Scalar h1 = gX * iC1_ + hR * C2_ * d.X * invQ;
-    const Scalar h2 = gY * iC2_ + hR * C1_ * d.Y * invQ;
-    // e1 = dA1 + R dB1 - X dC1 and e2 likewise, column by column (see calcDiffParams)
-    Eigen::Matrix<Scalar, kNp, 1> g = Eigen::Matrix<Scalar, kNp, 1>::Zero();
-    const Scalar vx = x[4], vy = x[5];
-    g[kMCart] = -h1 * d.X - h2 * d.Y;
-    g[kMBridge] = -h1 * d.X;
-    g[kMLoad] =
-        h1 * (p_.g * d.s3 * d.T + d.R * d.s3 * d.S) + h2 * (p_.g * d.s4 * d.T + d.R * d.s4 * d.S);
-    if (p_.friction != FrictionKind::none) {
-      g[kCx] = -h1 * vx;
-      g[kCy] = -h2 * vy;
-    }
-    if (p_.friction == FrictionKind::coulomb_viscous) {
-      g[kFcx] = -h1 * d.th_x;
-      g[kFcy] = -h2 * d.th_y;
-    }
-    if (p_.actuator) {
-      g[kGainX] = h1 * u[0];
-      g[kGainY] = h2 * u[1];
-      g[kEmfX] = -h1 * vx;
-      g[kEmfY] = -h2 * vy;
-      g[kInertiaX] = -h1 * d.X;
-      g[kInertiaY] = -h2 * d.Y;
-      g[kRotorFcX] = -h1 * d.th_x;
-      g[kRotorFcY] = -h2 * d.th_y;
-    }
-    g[kRopeLength] = (lam[6] * (d.X + d.s3 * d.G) * i7 + lam[7] * (d.Y + d.s4 * d.G) * i8) / l;
-    return g;
+    gx[0] = zero;
+    gx[1] = zero;
+    gx[2] = d.c3 * (r.h1 * AB + d.s3 * w) +
+            lam[6] * ((l * x[6] * x[6] * d.c3 - d.c3 * d.G) * r.i7 + d.f[6] * tan3);
+    gx[3] = d.c4 * (r.h2 * AB + d.s4 * w) +
+            lam[7] * ((l * x[7] * x[7] * d.c4 - d.c4 * d.G) * r.i8 + d.f[7] * tan4);
+    gx[4] = lam[0] + r.h1 * dfx_dv;
+    gx[5] = lam[1] + r.h2 * dfy_dv;
+    gx[6] = lam[2] + lam[6] * Scalar(2) * x[6] * tan3;
+    gx[7] = lam[3] + lam[7] * Scalar(2) * x[7] * tan4;
+    gu[0] = r.h1 * dfx_du;
+    gu[1] = r.h2 * dfy_du;
+    if (gp) *gp = paramGradientFrom(d, x, u, lam, r);
   }
 
   // ---------------------------------------------------------------------------------
@@ -537,6 +588,64 @@ class CraneModelTpl {
   }
 
  private:
+  // The first part of every reverse sweep through calc: the adjoints of X, Y and G in
+  // lam^T F (gX, gY, gG), and through the root R0 of (23) those of A1 and A2 (h1, h2).
+  struct Reverse {
+    Scalar i7, i8, gG, h1, h2;
+  };
+  template <class DL>
+  Reverse reverse(const Data& d, const Eigen::MatrixBase<DL>& lam) const {
+    const Scalar zero(0);
+    const Scalar l = p_.rope_length;
+    Reverse r;
+    r.i7 = Scalar(1) / (l * d.c3);
+    r.i8 = Scalar(1) / (l * d.c4);
+    const Scalar gX = lam[4] - lam[6] * r.i7, gY = lam[5] - lam[7] * r.i8;
+    r.gG = -(lam[6] * r.i7 * d.s3 + lam[7] * r.i8 * d.s4);
+    const Scalar invQ = (d.sqrtN2 > zero) ? Scalar(Scalar(1) / d.sqrtN2) : zero;
+    const Scalar hR = gX * d.B1 * iC1_ + gY * d.B2 * iC2_ + d.S * r.gG;
+    r.h1 = gX * iC1_ + hR * C2_ * d.X * invQ;
+    r.h2 = gY * iC2_ + hR * C1_ * d.Y * invQ;
+    return r;
+  }
+
+  // lam^T dF/dp from the sweep's h1, h2 (see paramGradientDensity).
+  template <class DX, class DU, class DL>
+  Eigen::Matrix<Scalar, kNp, 1> paramGradientFrom(const Data& d, const Eigen::MatrixBase<DX>& x,
+                                                  const Eigen::MatrixBase<DU>& u,
+                                                  const Eigen::MatrixBase<DL>& lam,
+                                                  const Reverse& r) const {
+    const Scalar h1 = r.h1, h2 = r.h2;
+    // e1 = dA1 + R dB1 - X dC1 and e2 likewise, column by column (see calcDiffParams)
+    Eigen::Matrix<Scalar, kNp, 1> g = Eigen::Matrix<Scalar, kNp, 1>::Zero();
+    const Scalar vx = x[4], vy = x[5];
+    g[kMCart] = -h1 * d.X - h2 * d.Y;
+    g[kMBridge] = -h1 * d.X;
+    g[kMLoad] =
+        h1 * (p_.g * d.s3 * d.T + d.R * d.s3 * d.S) + h2 * (p_.g * d.s4 * d.T + d.R * d.s4 * d.S);
+    if (p_.friction != FrictionKind::none) {
+      g[kCx] = -h1 * vx;
+      g[kCy] = -h2 * vy;
+    }
+    if (p_.friction == FrictionKind::coulomb_viscous) {
+      g[kFcx] = -h1 * d.th_x;
+      g[kFcy] = -h2 * d.th_y;
+    }
+    if (p_.actuator) {
+      g[kGainX] = h1 * u[0];
+      g[kGainY] = h2 * u[1];
+      g[kEmfX] = -h1 * vx;
+      g[kEmfY] = -h2 * vy;
+      g[kInertiaX] = -h1 * d.X;
+      g[kInertiaY] = -h2 * d.Y;
+      g[kRotorFcX] = -h1 * d.th_x;
+      g[kRotorFcY] = -h2 * d.th_y;
+    }
+    const Scalar l = p_.rope_length;
+    g[kRopeLength] = (lam[6] * (d.X + d.s3 * d.G) * r.i7 + lam[7] * (d.Y + d.s4 * d.G) * r.i8) / l;
+    return g;
+  }
+
   // Whether every entry is finite, without a branch per entry: v * 0 is 0 for finite v
   // and NaN otherwise, and a NaN term makes the sum NaN. These checks run at every F
   // evaluation of the integrators, where one isfinite per entry cost a third as much as
@@ -559,14 +668,18 @@ class CraneModelTpl {
     return st;
   }
 
-  // Input force plus resistance along one axis, u + b(v) of eq. (1), with the actuator
-  // (params.hpp) when enabled. Leaves tanh(v / v_eps) for the derivatives.
-  Scalar axisForce(const Scalar& v, const Scalar& u, const Scalar& c, const Scalar& fc,
-                   const Scalar& gain, const Scalar& emf, const Scalar& rotor_fc,
-                   Scalar& th) const {
+  // tanh(v / v_eps) of one axis where the friction or the actuator uses it, else 0.
+  Scalar axisTanh(const Scalar& v) const {
     using std::tanh;
     const bool coulomb = p_.friction == FrictionKind::coulomb_viscous;
-    th = (coulomb || p_.actuator) ? Scalar(tanh(v * inv_v_eps_)) : Scalar(0);
+    return (coulomb || p_.actuator) ? Scalar(tanh(v * inv_v_eps_)) : Scalar(0);
+  }
+  // Input force plus resistance along one axis, u + b(v) of eq. (1), with the actuator
+  // (params.hpp) when enabled; th = axisTanh(v).
+  Scalar axisForce(const Scalar& v, const Scalar& u, const Scalar& c, const Scalar& fc,
+                   const Scalar& gain, const Scalar& emf, const Scalar& rotor_fc,
+                   const Scalar& th) const {
+    const bool coulomb = p_.friction == FrictionKind::coulomb_viscous;
     Scalar f = p_.actuator ? Scalar(gain * u - emf * v - rotor_fc * th) : u;
     if (p_.friction != FrictionKind::none) f -= c * v;
     if (coulomb) f -= fc * th;

@@ -17,8 +17,11 @@
 // and lambda_n = lambda_{n+1} + sum_i Ybar_i. The gradient is therefore the exact
 // derivative of the J the forward pass computed (to rounding), not an approximation of
 // the continuous adjoint. The stages are recomputed from a tape of (t_n, h_n, x_n),
-// 80 bytes a step; under SolverOptions::memory_limit the forward pass keeps only the
-// interval starts and the backward pass rebuilds the tape block by block.
+// 80 bytes a step, and the stages' transcendental values (48 bytes a stage), with which
+// the model repeats only F's algebra; the three products per stage come from one reverse
+// sweep (CraneModel::vectorJacobianProduct). Under SolverOptions::memory_limit the
+// forward pass keeps only the interval starts and the backward pass rebuilds the tape
+// block by block.
 //
 // Errors are the back-end-neutral ones of integration/types.hpp: a stage outside the
 // model's domain rejects the step (h / 4); when that cannot be avoided the pass ends
@@ -31,6 +34,7 @@
 #include <cmath>
 #include <limits>
 #include <string>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -55,11 +59,29 @@ struct Checkpoint {
   double err_old = 1e-4;
 };
 
+// What a model can hand the adjoint of one stage evaluation so that it need not repeat it
+// in full (CraneModel: its transcendental values, see calcFrom); nothing for other models.
+template <class M, class = void>
+struct StageValuesOf {
+  struct type {};
+  static constexpr bool value = false;
+};
+template <class M>
+struct StageValuesOf<M, std::void_t<typename M::Transcendentals>> {
+  using type = typename M::Transcendentals;
+  static constexpr bool value = true;
+};
+
 template <class Tab, class Model = CraneModel>
 class Integrator {
  public:
   static constexpr int S = Tab::kStages;
   using Data = typename Model::Data;
+  using StageValues = typename StageValuesOf<Model>::type;
+  static constexpr bool kStageValues = StageValuesOf<Model>::value;
+  // Bytes the gradient keeps per accepted step: the record and its stages' values.
+  static constexpr std::size_t kRecordBytes =
+      sizeof(StepRecord) + (kStageValues ? S * sizeof(StageValues) : 0);
 
   Integrator(const Model& model, const SolverOptions& o, const Cost* cost)
       : model_(model), o_(o), cost_(cost), n_(cost ? kNx + 1 : kNx) {
@@ -107,12 +129,16 @@ class Integrator {
   // h, this) is called after each one so that interpolate() can serve output times.
   // jump_follows: the control may jump at t1, so the next interval starts at
   // restart_factor times the carried step; a piece of an interval (split at a measurement
-  // time) carries it whole.
+  // time) carries it whole. stage_tape (optional) receives the S stage values of every
+  // accepted step, for adjointStep.
   template <class Dense>
   void interval(int k, double t0, double t1, const Control& u, State& x, double& q, Checkpoint& cp,
-                std::vector<StepRecord>* tape, Dense&& dense, bool jump_follows = true) {
+                std::vector<StepRecord>* tape, Dense&& dense, bool jump_follows = true,
+                std::vector<StageValues>* stage_tape = nullptr) {
     double t = t0;
+    keep_values_ = kStageValues && stage_tape;
     if (!eval(t, k, x, u, K_[0], G_[0])) domainFail(t);
+    keep(0);
     const double h_cap = std::min(hmax(t1 - t0), stableStep(x, u, hmax(t1 - t0)));
     double h = std::min(cp.h, h_cap);
     bool rejected = false;
@@ -160,6 +186,7 @@ class Integrator {
       if (rejected) hnew = std::min(hnew, h);
       rejected = false;
       if (tape) tape->push_back(StepRecord{t, h, x});
+      if (keep_values_) stage_tape->insert(stage_tape->end(), values_, values_ + S);
       const double t_old = t;
       x_old_ = x;
       x = Y_[S];
@@ -171,6 +198,7 @@ class Integrator {
       dense(t_old, t, *this);
       K_[0] = K_[S];  // first same as last
       G_[0] = G_[S];
+      values_[0] = values_[S];
       h = std::min(hnew, h_cap);
       if (last) break;
     }
@@ -250,33 +278,17 @@ class Integrator {
 
   // The discrete adjoint of one recorded step (see the header comment): lam is
   // lambda_{n+1} on entry and lambda_n on exit; dU and dp accumulate.
+  // values (optional): the step's S stage values from interval()'s stage_tape.
   void adjointStep(const StepRecord& r, int k, const Control& u, State& lam, Control& dU,
-                   Eigen::Matrix<double, kNp, 1>& dp, bool param_gradient) {
+                   Eigen::Matrix<double, kNp, 1>& dp, bool param_gradient,
+                   const StageValues* values = nullptr) {
     const double h = r.h;
-    backwardStages(r.x, h, u, std::make_integer_sequence<int, S>());
+    adjointStageStates(r.x, h, u, values, std::make_integer_sequence<int, S>());
     stats.rhs_evals += S;
     stats.jac_evals += S;
     State lam_sum = State::Zero();
-    for (int i = S - 1; i >= 0; --i) {
-      const double hb = h * Tab::a[S][i];
-      const State Kbar = hb * lam + h * acc_[i];
-      State gx = State::Zero();
-      Control gu = Control::Zero();
-      if (cost_ && hb != 0.0) {
-        cost_->running(r.t + Tab::c[i] * h, k, Y_[i], u, &gx, &gu);
-        gx *= hb;
-        gu *= hb;
-      }
-      // Ybar_i = F_x^T Kbar_i + h b_i g_x^T: adjointRhs is its negative
-      State Ybar;
-      model_.adjointRhs(data_[i], Kbar, gx, Ybar);
-      Ybar = -Ybar;
-      dU += model_.controlGradientDensity(data_[i], Kbar, gu);
-      if (param_gradient) dp += model_.paramGradientDensity(data_[i], Y_[i], u, Kbar);
-      for (int j = 0; j < i; ++j)
-        if (Tab::a[i][j] != 0.0) acc_[j] += Tab::a[i][j] * Ybar;
-      lam_sum += Ybar;
-    }
+    adjointStages(r.t, h, k, u, lam, dU, dp, param_gradient, lam_sum,
+                  std::make_integer_sequence<int, S>());
     lam += lam_sum;
     ++stats.steps;
   }
@@ -322,16 +334,93 @@ class Integrator {
   bool forwardStages(double t, double h, int k, const State& x, const Control& u,
                      std::integer_sequence<int, I...>) {
     return ((stageState<I + 1>(x, h),
-             eval(t + Tab::c[I + 1] * h, k, Y_[I + 1], u, K_[I + 1], G_[I + 1])) &&
+             eval(t + Tab::c[I + 1] * h, k, Y_[I + 1], u, K_[I + 1], G_[I + 1]) && keep(I + 1)) &&
             ...);
+  }
+  // the stage values of d_ (the last evaluation) into slot i, if interval() keeps them
+  bool keep(int i) {
+    if constexpr (kStageValues) {
+      if (keep_values_) values_[i] = Model::transcendentals(d_);
+    } else {
+      (void)i;
+    }
+    return true;
   }
 
   template <int... I>
   void backwardStages(const State& x, double h, const Control& u,
                       std::integer_sequence<int, I...>) {
     ((stageState<I>(x, h), model_.calc(data_[I], Y_[I], u), model_.calcDiff(data_[I], Y_[I], u),
-      K_[I] = data_[I].f, acc_[I].setZero()),
+      K_[I] = data_[I].f),
      ...);
+  }
+
+  // The stages of a recorded step again for the adjoint, whose products need calc's
+  // intermediates only; from the forward pass's stage values where it kept them, which
+  // skips the transcendental functions (the same numbers, so the same stage states).
+  template <int... I>
+  void adjointStageStates(const State& x, double h, const Control& u, const StageValues* values,
+                          std::integer_sequence<int, I...>) {
+    ((stageState<I>(x, h), stageAgain(data_[I], values ? &values[I] : nullptr, Y_[I], u),
+      K_[I] = data_[I].f),
+     ...);
+  }
+  void stageAgain(Data& d, const StageValues* v, const State& y, const Control& u) const {
+    if constexpr (kStageValues) {
+      if (v) {
+        model_.calcFrom(d, *v, y, u);
+        return;
+      }
+    }
+    model_.calc(d, y, u);
+  }
+
+  // Column I of the tableau below the diagonal: the stages j > I that Y_j takes K_I into.
+  template <int I>
+  struct ColA {
+    template <int J>
+    static constexpr double at() {
+      return J > I ? Tab::a[J][I] : 0.0;
+    }
+  };
+
+  // The stages of one step backward, S-1 down to 0, unrolled at compile time: each Kbar_I
+  // gathers h sum_{j>I} a_jI Ybar_j from the stages already done (in registers, zero
+  // coefficients dropped) instead of a runtime loop scattering into accumulators, and the
+  // stages with b_I = 0 skip the running cost's gradient.
+  template <int... I>
+  void adjointStages(double t, double h, int k, const Control& u, const State& lam, Control& dU,
+                     Eigen::Matrix<double, kNp, 1>& dp, bool param_gradient, State& lam_sum,
+                     std::integer_sequence<int, I...>) {
+    (adjointStage<S - 1 - I>(t, h, k, u, lam, dU, dp, param_gradient, lam_sum), ...);
+  }
+
+  template <int I>
+  void adjointStage(double t, double h, int k, const Control& u, const State& lam, Control& dU,
+                    Eigen::Matrix<double, kNp, 1>& dp, bool param_gradient, State& lam_sum) {
+    constexpr double b = Tab::a[S][I];
+    const double hb = h * b;
+    State Kbar;
+    for (int c = 0; c < kNx; ++c) {
+      const double pulled = h * combineAt<ColA<I>>(Ybar_, c, std::make_integer_sequence<int, S>());
+      Kbar[c] = b != 0.0 ? hb * lam[c] + pulled : pulled;
+    }
+    State gx = State::Zero();
+    Control gu = Control::Zero();
+    if (b != 0.0 && cost_) {
+      cost_->running(t + Tab::c[I] * h, k, Y_[I], u, &gx, &gu);
+      gx *= hb;
+      gu *= hb;
+    }
+    // Ybar_I = F_x^T Kbar_I + h b_I g_x^T, and the F_u^T, F_p^T products, in one sweep
+    State fx;
+    Control fu;
+    Eigen::Matrix<double, kNp, 1> fp;
+    model_.vectorJacobianProduct(data_[I], Y_[I], u, Kbar, fx, fu, param_gradient ? &fp : nullptr);
+    Ybar_[I] = fx + gx;
+    dU += fu + gu;
+    if (param_gradient) dp += fp;
+    lam_sum += Ybar_[I];
   }
 
   bool eval(double t, int k, const State& y, const Control& u, State& f, double& g) {
@@ -514,7 +603,9 @@ class Integrator {
   State K_[S + 1 + Tab::kDenseExtra];
   double G_[S + 1 + Tab::kDenseExtra] = {};
   State Y_[S + 1];
-  State acc_[S];
+  State Ybar_[S];  // the adjoint's stage costates, Ybar_i
+  StageValues values_[S + 1];
+  bool keep_values_ = false;
   Data data_[S];
   State x_old_ = State::Zero();
   State r_[Tab::kDenseExtra == 0 ? 4 : 7];
@@ -529,12 +620,16 @@ struct NoDense {
 
 // The forward pass over the grid (the one interval loop of simulate, evaluateCost and
 // costGradient). Fills x(t_k), optional dense output at t_eval, J if a cost is given,
-// the interval starts (checkpoints) and, while it fits in tape_budget bytes, the tape.
+// the interval starts (checkpoints) and, while it fits in tape_budget bytes, the tape
+// with its stage values; past that the tape alone while it fits (the backward pass then
+// evaluates the stages in full).
 template <class Tab, class Model>
 struct Pass {
-  Integrator<Tab, Model> in;
+  using In = Integrator<Tab, Model>;
+  In in;
   std::vector<Checkpoint> checkpoints;  // one per interval, if wanted
   std::vector<StepRecord> tape;
+  std::vector<typename In::StageValues> stage_tape;  // S per step of tape, or empty
   std::vector<long> steps_per_interval;
   bool tape_complete = true;
 
@@ -556,17 +651,27 @@ struct Pass {
     Eigen::Index e = 0;
     if (t_eval && x_eval)
       for (; e < t_eval->size() && (*t_eval)[e] <= t_grid[0]; ++e) x_eval->row(e) = x0.transpose();
-    const auto tape_cap = static_cast<std::size_t>(tape_budget / sizeof(StepRecord));
+    // in steps: the tape with its stage values, and the tape alone
+    const auto cap_values = static_cast<std::size_t>(tape_budget / In::kRecordBytes);
+    const auto cap_tape = static_cast<std::size_t>(tape_budget / sizeof(StepRecord));
+    bool values = In::kStageValues;
     if (record) {
       checkpoints.reserve(static_cast<std::size_t>(N));
       steps_per_interval.reserve(static_cast<std::size_t>(N));
-      tape.reserve(std::min(tape_cap, static_cast<std::size_t>(N) * 8));
+      const auto guess = static_cast<std::size_t>(N) * 8;
+      tape.reserve(std::min(cap_tape, guess));
+      if (values) stage_tape.reserve(std::min(cap_values, guess) * In::S);
     }
     for (int k = 0; k < N; ++k) {
       const Control u = U.row(k).transpose();
       if (record) {
         checkpoints.push_back(Checkpoint{xs, q, cp.h, cp.err_old});
-        if (tape_complete && tape.size() + 1000 > tape_cap) {
+        if (values && tape.size() + 1000 > cap_values) {
+          // the stage values would not fit: drop them, the tape alone may
+          values = false;
+          std::vector<typename In::StageValues>().swap(stage_tape);
+        }
+        if (tape_complete && tape.size() + 1000 > cap_tape) {
           // the rest would not fit: keep the interval starts only, rebuild later
           tape_complete = false;
           std::vector<StepRecord>().swap(tape);
@@ -580,8 +685,9 @@ struct Pass {
           x_eval->row(e) = I.interpolate(std::min(1.0, std::max(0.0, theta)), u, k).transpose();
         }
       };
-      in.interval(k, t_grid[k], t_grid[k + 1], u, xs, q, cp,
-                  record && tape_complete ? &tape : nullptr, dense);
+      const bool keep = record && tape_complete;
+      in.interval(k, t_grid[k], t_grid[k + 1], u, xs, q, cp, keep ? &tape : nullptr, dense, true,
+                  keep && values ? &stage_tape : nullptr);
       if (record) steps_per_interval.push_back(in.stats.steps - before);
       x.row(k + 1) = xs.transpose();
     }
@@ -611,26 +717,33 @@ CostGradient costGradient(const Model& model, const State& x0,
   out.J = q + cost.terminal(out.x.row(N).transpose(), &lam);
   out.dJ_dU.setZero(N, kNu);
 
-  Integrator<Tab, Model> back(model, o, &cost);
-  auto sweep = [&](const std::vector<StepRecord>& tape, int k_begin, int k_end) {
+  using In = Integrator<Tab, Model>;
+  using Values = std::vector<typename In::StageValues>;
+  In back(model, o, &cost);
+  auto sweep = [&](const std::vector<StepRecord>& tape, const Values& values, int k_begin,
+                   int k_end) {
     // intervals k_end-1 .. k_begin, whose steps are all of tape, in order
     std::size_t end = tape.size();
+    const bool have = In::kStageValues && values.size() == tape.size() * In::S;
     for (int k = k_end - 1; k >= k_begin; --k) {
       const Control u = U.row(k).transpose();
       Control dU = Control::Zero();
       const auto n = static_cast<std::size_t>(pass.steps_per_interval[static_cast<std::size_t>(k)]);
       for (std::size_t s = end; s-- > end - n;)
-        back.adjointStep(tape[s], k, u, lam, dU, out.dJ_dp, o.param_gradient);
+        back.adjointStep(tape[s], k, u, lam, dU, out.dJ_dp, o.param_gradient,
+                         have ? &values[s * In::S] : nullptr);
       end -= n;
       out.dJ_dU.row(k) = dU.transpose();
     }
   };
   if (pass.tape_complete) {
-    sweep(pass.tape, 0, N);
+    sweep(pass.tape, pass.stage_tape, 0, N);
   } else {
     // blocks of intervals whose tapes fit the budget, from the last one back
-    const auto cap = static_cast<long>((o.memory_limit - fixed_bytes) / sizeof(StepRecord));
+    // blocks with their stage values: the rebuild has the memory to itself
+    const auto cap = static_cast<long>((o.memory_limit - fixed_bytes) / In::kRecordBytes);
     std::vector<StepRecord> tape;
+    Values values;
     int k_end = N;
     while (k_end > 0) {
       int k_begin = k_end;
@@ -642,15 +755,17 @@ CostGradient costGradient(const Model& model, const State& x0,
       }
       tape.clear();
       tape.reserve(static_cast<std::size_t>(steps));
+      values.clear();
+      if (In::kStageValues) values.reserve(static_cast<std::size_t>(steps) * In::S);
       Integrator<Tab, Model> re(model, o, &cost);
       Checkpoint cp = pass.checkpoints[static_cast<std::size_t>(k_begin)];
       State xs = cp.x;
       double qs = cp.q;
       for (int k = k_begin; k < k_end; ++k)
-        re.interval(k, t_grid[k], t_grid[k + 1], U.row(k).transpose(), xs, qs, cp, &tape,
-                    NoDense{});
+        re.interval(k, t_grid[k], t_grid[k + 1], U.row(k).transpose(), xs, qs, cp, &tape, NoDense{},
+                    true, &values);
       out.forward.recomputed_steps += re.stats.steps;
-      sweep(tape, k_begin, k_end);
+      sweep(tape, values, k_begin, k_end);
       k_end = k_begin;
     }
   }
