@@ -45,6 +45,28 @@ inline void sinCos(const Scalar& a, Scalar& s, Scalar& c) {
   s = sin(a);
   c = cos(a);
 }
+// tanh of a double from expm1 in two ranges, as fdlibm's tanh does (and glibc's, which is
+// fdlibm's, so the values are the same there): without the library's wrapper around that
+// expm1 the friction's two tanh per F cost a third fewer instructions (callgrind).
+// Other scalar types (automatic differentiation) use their own tanh.
+template <typename Scalar>
+inline Scalar tanhOf(const Scalar& x) {
+  using std::tanh;
+  return tanh(x);
+}
+inline double tanhOf(const double& x) {
+  const double a = std::abs(x);
+  if (!(a < 22.0)) return std::isnan(x) ? x : std::copysign(1.0, x);  // |tanh| rounds to 1
+  if (a < 0x1p-55) return x * (1.0 + x);
+  double z;
+  if (a >= 1.0) {
+    z = 1.0 - 2.0 / (std::expm1(2.0 * a) + 2.0);
+  } else {
+    const double t = std::expm1(-2.0 * a);
+    z = -t / (t + 2.0);
+  }
+  return std::copysign(z, x);
+}
 #if defined(__GNUC__) && !defined(__APPLE__)
 inline void sinCos(const double& a, double& s, double& c) {
   __builtin_sincos(a, &s, &c);
@@ -670,9 +692,8 @@ class CraneModelTpl {
 
   // tanh(v / v_eps) of one axis where the friction or the actuator uses it, else 0.
   Scalar axisTanh(const Scalar& v) const {
-    using std::tanh;
     const bool coulomb = p_.friction == FrictionKind::coulomb_viscous;
-    return (coulomb || p_.actuator) ? Scalar(tanh(v * inv_v_eps_)) : Scalar(0);
+    return (coulomb || p_.actuator) ? Scalar(detail::tanhOf(Scalar(v * inv_v_eps_))) : Scalar(0);
   }
   // Input force plus resistance along one axis, u + b(v) of eq. (1), with the actuator
   // (params.hpp) when enabled; th = axisTanh(v).

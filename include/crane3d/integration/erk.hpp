@@ -166,7 +166,7 @@ class Integrator {
       const double err = errorNorm(x, Y_[S], q, qn, h);
       if (!(err <= 1.0)) {
         ++stats.err_test_fails;
-        const double fac11 = std::isfinite(err) ? std::pow(err, Tab::kExponent) : 1e10;
+        const double fac11 = std::isfinite(err) ? errPower(err) : 1e10;
         h /= std::min(1.0 / Tab::kFacMin, fac11 / Tab::kSafety);
         rejected = true;
         if (h < minStep(t)) stepFail(t, h);
@@ -175,7 +175,7 @@ class Integrator {
       // accepted
       ++stats.steps;
       domain_rejects = 0;
-      const double fac11 = std::pow(err, Tab::kExponent);
+      const double fac11 = errPower(err);
       double fac = fac11;
       if constexpr (Tab::kBeta != 0.0) fac /= std::pow(cp.err_old, Tab::kBeta);
       fac = std::max(1.0 / Tab::kFacMax, std::min(1.0 / Tab::kFacMin, fac / Tab::kSafety));
@@ -560,6 +560,15 @@ class Integrator {
     for (int i = 0; i < 4; ++i) P = P.lazyProduct(P).eval();
     const double rho = n1 * std::pow(P.cwiseAbs().rowwise().sum().maxCoeff(), 1.0 / 16);
     return rho > 0 ? std::min(h, limit / rho) : h;
+  }
+
+  // err^kExponent; DOP853's 1/8 as three square roots (a tenth of pow's instructions)
+  static double errPower(double err) {
+    if constexpr (Tab::kExponent == 0.125) {
+      return std::sqrt(std::sqrt(std::sqrt(err)));
+    } else {
+      return std::pow(err, Tab::kExponent);
+    }
   }
   double hmax(double span) const { return o_.h_max > 0 ? std::min(o_.h_max, span) : span; }
   static double minStep(double t) {
