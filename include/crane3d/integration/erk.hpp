@@ -186,7 +186,7 @@ class Integrator {
       if (rejected) hnew = std::min(hnew, h);
       rejected = false;
       if (tape) tape->push_back(StepRecord{t, h, x});
-      if (keep_values_) stage_tape->insert(stage_tape->end(), values_, values_ + S);
+      if (kStageValues && stage_tape) stage_tape->insert(stage_tape->end(), values_, values_ + S);
       const double t_old = t;
       x_old_ = x;
       x = Y_[S];
