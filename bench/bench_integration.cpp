@@ -10,6 +10,8 @@
 // without the accuracy it was bought at.
 #include <benchmark/benchmark.h>
 
+#include <time.h>
+
 #include <algorithm>
 #include <cmath>
 #include <vector>
@@ -164,6 +166,41 @@ BENCHMARK(BM_scaling)
     ->ArgsProduct({{0, 2}, {50}, {25}, {0, 1}})
     ->ArgsProduct({{0, 2}, {200}, {100}, {0, 1}})
     ->ArgsProduct({{0, 2}, {400}, {200}, {0, 1}})
+    ->Unit(benchmark::kMillisecond);
+
+// The gradient/forward ratio in N at a fixed horizon, J and J + gradient timed alternately
+// in each iteration in the thread's CPU time: the ratio of two benchmarks run minutes
+// apart (BM_scaling) moves with the machine's load, not with N. Counter: the median of the
+// per-iteration ratios. Args: method, N.
+double threadSeconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+void BM_gradient_ratio(benchmark::State& st) {
+  crane3d::Scenario sc = crane3d::transferScenario(static_cast<int>(st.range(1)), 5.0);
+  sc.options.method = methodArg(st);
+  const crane3d::CraneModel model(sc.params);
+  std::vector<double> ratios;
+  for (auto _ : st) {
+    const double t0 = threadSeconds();
+    const auto r = crane3d::evaluateCost(model, sc.x0, sc.t_grid, sc.U, sc.cost, sc.options);
+    const double t1 = threadSeconds();
+    const auto g = crane3d::costGradient(model, sc.x0, sc.t_grid, sc.U, sc.cost, sc.options);
+    const double t2 = threadSeconds();
+    benchmark::DoNotOptimize(r.J);
+    benchmark::DoNotOptimize(g.J);
+    if (t1 > t0) ratios.push_back((t2 - t1) / (t1 - t0));
+  }
+  if (!ratios.empty()) {
+    std::sort(ratios.begin(), ratios.end());
+    st.counters["grad_ratio"] = ratios[ratios.size() / 2];
+  }
+}
+BENCHMARK(BM_gradient_ratio)
+    ->ArgNames({"method", "N"})
+    ->ArgsProduct({{2}, {10, 100, 1000, 10000}})
     ->Unit(benchmark::kMillisecond);
 
 // One discrete step x+ = Phi(x, u, dt) at dt = 20 ms from a swinging state, with the

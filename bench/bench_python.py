@@ -30,7 +30,7 @@ def median_time(stmt, number: int, repeat: int) -> float:
     return float(np.median(timeit.repeat(stmt, number=number, repeat=repeat)) / number)
 
 
-def cpp_transfer_times(repeat: int) -> dict:
+def cpp_transfer_times(repeat: int, min_time: float | None = None) -> dict:
     """Medians of the C++ benchmark of the same scenario, if it is built."""
     exe = ROOT / "build" / "bench" / "crane3d_bench_integration"
     if not exe.exists():
@@ -42,7 +42,8 @@ def cpp_transfer_times(repeat: int) -> dict:
             f"--benchmark_repetitions={repeat}",
             "--benchmark_report_aggregates_only=true",
             "--benchmark_format=json",
-        ],
+        ]
+        + ([f"--benchmark_min_time={min_time}"] if min_time else []),
         capture_output=True,
         text=True,
         check=True,
@@ -87,25 +88,33 @@ def main(argv=None) -> dict:
     res["cost_gradient_transfer_s"] = median_time(
         lambda: crane3d.cost_gradient(sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost), 1, rep
     )
-    # the fast back end, the one the C++ comparison below is made on
-    res["J_transfer_dop853_s"] = median_time(
-        lambda: crane3d.evaluate_cost(sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost, method="dop853"),
-        5,
-        rep,
-    )
-    res["cost_gradient_transfer_dop853_s"] = median_time(
-        lambda: crane3d.cost_gradient(sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost, method="dop853"),
-        5,
-        rep,
-    )
-    cpp = cpp_transfer_times(rep)
-    if cpp:
-        res["cpp_J_transfer_s"] = cpp["J"]
-        res["cpp_J_and_gradient_transfer_s"] = cpp["J_and_gradient"]
-        res["python_over_cpp_J"] = res["J_transfer_dop853_s"] / cpp["J"]
-        res["python_over_cpp_gradient"] = (
-            res["cost_gradient_transfer_dop853_s"] / cpp["J_and_gradient"]
-        )
+
+    # The fast back end, the one the C++ comparison is made on. Python and C++ alternate,
+    # round by round, and the ratio is the median of the rounds' ratios: timed minutes
+    # apart on a shared machine, the two differed by up to 1.7x with no difference in the
+    # work (callgrind: the binding adds under 0.1% of the instructions of one J).
+    def py_J():
+        return crane3d.evaluate_cost(sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost, method="dop853")
+
+    def py_G():
+        return crane3d.cost_gradient(sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost, method="dop853")
+
+    rounds = 3 if args.quick else 5
+    pj, pg, cj, cg = [], [], [], []
+    for _ in range(rounds):
+        pj.append(median_time(py_J, 5, 3))
+        pg.append(median_time(py_G, 5, 3))
+        cpp = cpp_transfer_times(3, min_time=0.2)
+        if cpp:
+            cj.append(cpp["J"])
+            cg.append(cpp["J_and_gradient"])
+    res["J_transfer_dop853_s"] = float(np.median(pj))
+    res["cost_gradient_transfer_dop853_s"] = float(np.median(pg))
+    if cj:
+        res["cpp_J_transfer_s"] = float(np.median(cj))
+        res["cpp_J_and_gradient_transfer_s"] = float(np.median(cg))
+        res["python_over_cpp_J"] = float(np.median(np.array(pj) / np.array(cj)))
+        res["python_over_cpp_gradient"] = float(np.median(np.array(pg) / np.array(cg)))
     for k, v in res.items():
         print(f"{k:34s} {v:.4g}")
     if args.json:

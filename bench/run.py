@@ -116,6 +116,7 @@ def run_gbench(exe: Path, quick: bool, filt: str | None = None) -> dict:
                 "median_ms",
                 "worst_ms",
                 "worst_cpu_ms",
+                "grad_ratio",
             ):
                 entry[k] = v
         res[b["run_name"]] = entry
@@ -253,8 +254,16 @@ def build_report(r: dict) -> tuple[str, list]:
                     "grad_ns": g,
                 }
             )
-    byN = [s for s in scaling if s["method"] == "dop853" and s["T"] == 5.0]
-    ratios = [s["grad_ns"] / s["J_ns"] for s in byN]
+    # the ratios measured alternately in one benchmark (BM_gradient_ratio); those of the
+    # scaling rows compare runs minutes apart, whose load differs
+    ratios = [
+        v["grad_ratio"]
+        for name, v in cpp.items()
+        if name.startswith("BM_gradient_ratio/method:2/") and "grad_ratio" in v
+    ]
+    if not ratios:
+        byN = [s for s in scaling if s["method"] == "dop853" and s["T"] == 5.0]
+        ratios = [s["grad_ns"] / s["J_ns"] for s in byN]
     spread = (max(ratios) / min(ratios) - 1) if ratios else float("nan")
 
     targets = [
@@ -648,7 +657,12 @@ def main(argv=None) -> int:
     print("  C++ kernels ...", flush=True)
     res["cpp"] = run_gbench(build / "bench" / "crane3d_bench_model", args.quick)
     print("  C++ integration ...", flush=True)
-    filt = "transfer_J|scaling/method:./N:(10|100)/|BM_step/method:2" if args.quick else None
+    filt = (
+        "transfer_J|scaling/method:./N:(10|100)/|gradient_ratio/method:2/N:(10|100)$|"
+        "BM_step/method:2"
+        if args.quick
+        else None
+    )
     res["cpp"].update(run_gbench(build / "bench" / "crane3d_bench_integration", args.quick, filt))
     print("  Python ...", flush=True)
     # in a fresh interpreter, so nothing imported here (SciPy, CasADi) shares its cores

@@ -281,8 +281,8 @@ TEST_CASE("The tape under a memory limit: blocks rebuilt give the same gradient"
   CHECK(blocked.dJ_dU == full.dJ_dU);
   CHECK(blocked.dJ_dx0 == full.dJ_dx0);
   CHECK(blocked.dJ_dp == full.dJ_dp);
-  // a limit that holds the tape but not its stage values: the backward pass evaluates the
-  // stages in full where they were dropped, which gives the same numbers
+  // a limit that holds the tape but the stage values of its first steps only: the backward
+  // pass evaluates the other stages in full, which gives the same numbers
   using In = crane3d::erk::Integrator<crane3d::erk::Dop853Tableau, CraneModel>;
   o.memory_limit = fixed + 0.5 * static_cast<double>(full.forward.steps) * In::kRecordBytes;
   const crane3d::CostGradient tape_only =

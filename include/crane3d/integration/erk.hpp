@@ -629,16 +629,16 @@ struct NoDense {
 
 // The forward pass over the grid (the one interval loop of simulate, evaluateCost and
 // costGradient). Fills x(t_k), optional dense output at t_eval, J if a cost is given,
-// the interval starts (checkpoints) and, while it fits in tape_budget bytes, the tape
-// with its stage values; past that the tape alone while it fits (the backward pass then
-// evaluates the stages in full).
+// the interval starts (checkpoints) and, while it fits in tape_budget bytes, the tape.
+// The stage values of its first steps take at most a quarter of the budget: they save the
+// backward pass a third of its work, the tape is what it cannot do without.
 template <class Tab, class Model>
 struct Pass {
   using In = Integrator<Tab, Model>;
   In in;
   std::vector<Checkpoint> checkpoints;  // one per interval, if wanted
   std::vector<StepRecord> tape;
-  std::vector<typename In::StageValues> stage_tape;  // S per step of tape, or empty
+  std::vector<typename In::StageValues> stage_tape;  // S per step, for the first steps
   std::vector<long> steps_per_interval;
   bool tape_complete = true;
 
@@ -660,9 +660,14 @@ struct Pass {
     Eigen::Index e = 0;
     if (t_eval && x_eval)
       for (; e < t_eval->size() && (*t_eval)[e] <= t_grid[0]; ++e) x_eval->row(e) = x0.transpose();
-    // in steps: the tape with its stage values, and the tape alone
-    const auto cap_values = static_cast<std::size_t>(tape_budget / In::kRecordBytes);
-    const auto cap_tape = static_cast<std::size_t>(tape_budget / sizeof(StepRecord));
+    // in steps
+    const double values_budget = In::kStageValues ? 0.25 * tape_budget : 0.0;
+    const auto cap_values =
+        In::kStageValues
+            ? static_cast<std::size_t>(values_budget / (In::kRecordBytes - sizeof(StepRecord)))
+            : std::size_t{0};
+    const auto cap_tape =
+        static_cast<std::size_t>((tape_budget - values_budget) / sizeof(StepRecord));
     bool values = In::kStageValues;
     if (record) {
       checkpoints.reserve(static_cast<std::size_t>(N));
@@ -675,15 +680,13 @@ struct Pass {
       const Control u = U.row(k).transpose();
       if (record) {
         checkpoints.push_back(Checkpoint{xs, q, cp.h, cp.err_old});
-        if (values && tape.size() + 1000 > cap_values) {
-          // the stage values would not fit: drop them, the tape alone may
-          values = false;
-          std::vector<typename In::StageValues>().swap(stage_tape);
-        }
+        // the next interval's stage values might not fit: keep those so far
+        if (values && tape.size() + 1000 > cap_values) values = false;
         if (tape_complete && tape.size() + 1000 > cap_tape) {
           // the rest would not fit: keep the interval starts only, rebuild later
           tape_complete = false;
           std::vector<StepRecord>().swap(tape);
+          std::vector<typename In::StageValues>().swap(stage_tape);
         }
       }
       const long before = in.stats.steps;
@@ -733,14 +736,14 @@ CostGradient costGradient(const Model& model, const State& x0,
                    int k_end) {
     // intervals k_end-1 .. k_begin, whose steps are all of tape, in order
     std::size_t end = tape.size();
-    const bool have = In::kStageValues && values.size() == tape.size() * In::S;
+    const std::size_t have = In::kStageValues ? values.size() / In::S : 0;  // the first steps
     for (int k = k_end - 1; k >= k_begin; --k) {
       const Control u = U.row(k).transpose();
       Control dU = Control::Zero();
       const auto n = static_cast<std::size_t>(pass.steps_per_interval[static_cast<std::size_t>(k)]);
       for (std::size_t s = end; s-- > end - n;)
         back.adjointStep(tape[s], k, u, lam, dU, out.dJ_dp, o.param_gradient,
-                         have ? &values[s * In::S] : nullptr);
+                         s < have ? &values[s * In::S] : nullptr);
       end -= n;
       out.dJ_dU.row(k) = dU.transpose();
     }
@@ -749,7 +752,7 @@ CostGradient costGradient(const Model& model, const State& x0,
     sweep(pass.tape, pass.stage_tape, 0, N);
   } else {
     // blocks of intervals whose tapes fit the budget, from the last one back
-    // blocks with their stage values: the rebuild has the memory to itself
+    // blocks with their stage values: a block's tape is all the rebuild keeps
     const auto cap = static_cast<long>((o.memory_limit - fixed_bytes) / In::kRecordBytes);
     std::vector<StepRecord> tape;
     Values values;
