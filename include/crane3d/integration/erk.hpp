@@ -674,7 +674,11 @@ struct Pass {
       steps_per_interval.reserve(static_cast<std::size_t>(N));
       const auto guess = static_cast<std::size_t>(N) * 8;
       tape.reserve(std::min(cap_tape, guess));
-      if (values) stage_tape.reserve(std::min(cap_values, guess) * In::S);
+      // At most 8 MB up front, growing from there: reserved like the tape (N = 10,000: 46
+      // MB), the values came as fresh pages on every call (2,800 page faults a gradient)
+      // where the allocator hands back no chunk that large.
+      const std::size_t upfront = (8u << 20) / (In::kRecordBytes - sizeof(StepRecord) + 1);
+      if (values) stage_tape.reserve(std::min({cap_values, guess, upfront}) * In::S);
     }
     for (int k = 0; k < N; ++k) {
       const Control u = U.row(k).transpose();
