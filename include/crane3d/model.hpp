@@ -27,6 +27,7 @@
 
 #include <Eigen/Core>
 #include <cmath>
+#include <type_traits>
 
 #include "crane3d/errors.hpp"
 #include "crane3d/params.hpp"
@@ -43,6 +44,28 @@ inline void sinCos(const Scalar& a, Scalar& s, Scalar& c) {
   using std::sin;
   s = sin(a);
   c = cos(a);
+}
+// tanh of a double from expm1 in two ranges, as fdlibm's tanh does (and glibc's, which is
+// fdlibm's, so the values are the same there): without the library's wrapper around that
+// expm1 the friction's two tanh per F cost a third fewer instructions (callgrind).
+// Other scalar types (automatic differentiation) use their own tanh.
+template <typename Scalar>
+inline Scalar tanhOf(const Scalar& x) {
+  using std::tanh;
+  return tanh(x);
+}
+inline double tanhOf(const double& x) {
+  const double a = std::abs(x);
+  if (!(a < 22.0)) return std::isnan(x) ? x : std::copysign(1.0, x);  // |tanh| rounds to 1
+  if (a < 0x1p-55) return x * (1.0 + x);
+  double z;
+  if (a >= 1.0) {
+    z = 1.0 - 2.0 / (std::expm1(2.0 * a) + 2.0);
+  } else {
+    const double t = std::expm1(-2.0 * a);
+    z = -t / (t + 2.0);
+  }
+  return std::copysign(z, x);
 }
 #if defined(__GNUC__) && !defined(__APPLE__)
 inline void sinCos(const double& a, double& s, double& c) {
@@ -89,6 +112,12 @@ struct CraneDataTpl {
     df_du.setZero();
     df_dp.setZero();
   }
+};
+
+// See CraneModelTpl::calcFrom.
+template <typename Scalar>
+struct TranscendentalsTpl {
+  Scalar s3, c3, s4, c4, th_x, th_y;
 };
 
 template <typename Scalar>
@@ -145,9 +174,43 @@ class CraneModelTpl {
   void calc(Data& d, const Eigen::MatrixBase<DX>& x, const Eigen::MatrixBase<DU>& u) const {
     EIGEN_STATIC_ASSERT_VECTOR_SPECIFIC_SIZE(DX, kNx);
     EIGEN_STATIC_ASSERT_VECTOR_SPECIFIC_SIZE(DU, kNu);
-    using std::sqrt;
     detail::sinCos(Scalar(x[2]), d.s3, d.c3);
     detail::sinCos(Scalar(x[3]), d.s4, d.c4);
+    d.th_x = axisTanh(x[4]);
+    d.th_y = axisTanh(x[5]);
+    calcAlgebraic(d, x, u);
+  }
+
+  // The transcendental values of one calc (sin, cos of the rope angles, tanh of the
+  // friction), which are two thirds of its cost.
+  using Transcendentals = TranscendentalsTpl<Scalar>;
+  static Transcendentals transcendentals(const Data& d) noexcept {
+    return {d.s3, d.c3, d.s4, d.c4, d.th_x, d.th_y};
+  }
+
+  // calc() with the transcendental values a calc at the same x returned: the same F and
+  // intermediates bit for bit, for a discrete adjoint that evaluates the forward pass's
+  // stage states again.
+  template <class DX, class DU>
+  void calcFrom(Data& d, const Transcendentals& tr, const Eigen::MatrixBase<DX>& x,
+                const Eigen::MatrixBase<DU>& u) const {
+    d.s3 = tr.s3;
+    d.c3 = tr.c3;
+    d.s4 = tr.s4;
+    d.c4 = tr.c4;
+    d.th_x = tr.th_x;
+    d.th_y = tr.th_y;
+    calcAlgebraic(d, x, u);
+  }
+
+ private:
+  // The rest of calc, from the transcendental values in d.
+  template <class DX, class DU>
+  void calcAlgebraic(Data& d, const Eigen::MatrixBase<DX>& x,
+                     const Eigen::MatrixBase<DU>& u) const {
+    EIGEN_STATIC_ASSERT_VECTOR_SPECIFIC_SIZE(DX, kNx);
+    EIGEN_STATIC_ASSERT_VECTOR_SPECIFIC_SIZE(DU, kNu);
+    using std::sqrt;
     const Scalar ss = d.s3 * d.s3 + d.s4 * d.s4;
     d.S = sqrt(ss);              // (34), sin(alpha) by (5)
     d.T = sqrt(Scalar(1) - ss);  // (34), cos(alpha)
@@ -187,6 +250,7 @@ class CraneModelTpl {
     d.f[7] = (l * x[7] * x[7] * d.s4 - d.Y - d.s4 * d.G) / (l * d.c4);
   }
 
+ public:
   // dF/dx into d.df_dx and dF/du into d.df_du. Precondition: calc(d, x, u) ran last.
   //
   // This is (35)-(44) with dR0 obtained by differentiating P(R0) = 0 implicitly, which
@@ -347,42 +411,52 @@ class CraneModelTpl {
   Eigen::Matrix<Scalar, kNp, 1> paramGradientDensity(const Data& d, const Eigen::MatrixBase<DX>& x,
                                                      const Eigen::MatrixBase<DU>& u,
                                                      const Eigen::MatrixBase<DL>& lam) const {
+    const Reverse r = reverse(d, lam);
+    return paramGradientFrom(d, x, u, lam, r);
+  }
+
+  // lam^T dF/dx, lam^T dF/du and, if gp is given, lam^T dF/dp in one reverse sweep through
+  // calc's intermediates, for the explicit methods' discrete adjoint, which needs exactly
+  // these three products per stage. Forming dF/dx and dF/du (calcDiff) and multiplying
+  // cost about twice as much. Precondition: calc(d, x, u) ran last (calcDiff need not).
+  // It is calcDiff's J^T lam regrouped, with its limits at S = 0 and sqrt(N2) = 0:
+  // with h1, h2 the adjoints of A1, A2 (those of B1, B2 are h1 R, h2 R) and
+  //   Tbar = m g (h1 s3 + h2 s4) + g Gbar,   Sbar = R (m (h1 s3 + h2 s4) + Gbar),
+  // the x3 entry is c3 (h1 (m g T + m R S) + s3 (Sbar / S - Tbar / T)) plus F7's explicit
+  // x3 terms (the quotient's), the x5 entry lam_1 + h1 d(u_force + b)/dv, and so on.
+  template <class DX, class DU, class DL, class GX, class GU>
+  void vectorJacobianProduct(const Data& d, const Eigen::MatrixBase<DX>& x,
+                             const Eigen::MatrixBase<DU>& u, const Eigen::MatrixBase<DL>& lam,
+                             Eigen::MatrixBase<GX>& gx, Eigen::MatrixBase<GU>& gu,
+                             Eigen::Matrix<Scalar, kNp, 1>* gp) const {
     const Scalar zero(0);
+    const Scalar m = p_.m_load;
+    const Reverse r = reverse(d, lam);
+    Scalar dfx_dv, dfx_du, dfy_dv, dfy_du;
+    axisSlopes(p_.c_x, p_.fc_x, p_.gain_x, p_.emf_x, p_.rotor_fc_x, d.th_x, dfx_dv, dfx_du);
+    axisSlopes(p_.c_y, p_.fc_y, p_.gain_y, p_.emf_y, p_.rotor_fc_y, d.th_y, dfy_dv, dfy_du);
+    const Scalar invS = (d.S > zero) ? Scalar(Scalar(1) / d.S) : zero;
+    const Scalar invT = Scalar(1) / d.T;
+    const Scalar hs = r.h1 * d.s3 + r.h2 * d.s4;
+    const Scalar Tbar = mg_ * hs + p_.g * r.gG;
+    const Scalar Sbar = d.R * (m * hs + r.gG);
+    const Scalar w = Sbar * invS - Tbar * invT;
+    const Scalar AB = mg_ * d.T + m * d.R * d.S;  // d(A_i + R B_i)/ds_i through s_i alone
+    const Scalar tan3 = d.s3 / d.c3, tan4 = d.s4 / d.c4;
     const Scalar l = p_.rope_length;
-    const Scalar i7 = Scalar(1) / (l * d.c3), i8 = Scalar(1) / (l * d.c4);
-    const Scalar gX = lam[4] - lam[6] * i7, gY = lam[5] - lam[7] * i8;
-    const Scalar gR = -d.S * (lam[6] * i7 * d.s3 + lam[7] * i8 * d.s4);
-    const Scalar invQ = (d.sqrtN2 > zero) ? Scalar(Scalar(1) / d.sqrtN2) : zero;
-    const Scalar hR = gX * d.B1 / C1_ + gY * d.B2 / C2_ + gR;
-    const Scalar h1 = gX / C1_ + hR * C2_ * d.X * invQ;
-    const Scalar h2 = gY / C2_ + hR * C1_ * d.Y * invQ;
-    // e1 = dA1 + R dB1 - X dC1 and e2 likewise, column by column (see calcDiffParams)
-    Eigen::Matrix<Scalar, kNp, 1> g = Eigen::Matrix<Scalar, kNp, 1>::Zero();
-    const Scalar vx = x[4], vy = x[5];
-    g[kMCart] = -h1 * d.X - h2 * d.Y;
-    g[kMBridge] = -h1 * d.X;
-    g[kMLoad] =
-        h1 * (p_.g * d.s3 * d.T + d.R * d.s3 * d.S) + h2 * (p_.g * d.s4 * d.T + d.R * d.s4 * d.S);
-    if (p_.friction != FrictionKind::none) {
-      g[kCx] = -h1 * vx;
-      g[kCy] = -h2 * vy;
-    }
-    if (p_.friction == FrictionKind::coulomb_viscous) {
-      g[kFcx] = -h1 * d.th_x;
-      g[kFcy] = -h2 * d.th_y;
-    }
-    if (p_.actuator) {
-      g[kGainX] = h1 * u[0];
-      g[kGainY] = h2 * u[1];
-      g[kEmfX] = -h1 * vx;
-      g[kEmfY] = -h2 * vy;
-      g[kInertiaX] = -h1 * d.X;
-      g[kInertiaY] = -h2 * d.Y;
-      g[kRotorFcX] = -h1 * d.th_x;
-      g[kRotorFcY] = -h2 * d.th_y;
-    }
-    g[kRopeLength] = (lam[6] * (d.X + d.s3 * d.G) * i7 + lam[7] * (d.Y + d.s4 * d.G) * i8) / l;
-    return g;
+    gx[0] = zero;
+    gx[1] = zero;
+    gx[2] = d.c3 * (r.h1 * AB + d.s3 * w) +
+            lam[6] * ((l * x[6] * x[6] * d.c3 - d.c3 * d.G) * r.i7 + d.f[6] * tan3);
+    gx[3] = d.c4 * (r.h2 * AB + d.s4 * w) +
+            lam[7] * ((l * x[7] * x[7] * d.c4 - d.c4 * d.G) * r.i8 + d.f[7] * tan4);
+    gx[4] = lam[0] + r.h1 * dfx_dv;
+    gx[5] = lam[1] + r.h2 * dfy_dv;
+    gx[6] = lam[2] + lam[6] * Scalar(2) * x[6] * tan3;
+    gx[7] = lam[3] + lam[7] * Scalar(2) * x[7] * tan4;
+    gu[0] = r.h1 * dfx_du;
+    gu[1] = r.h2 * dfy_du;
+    if (gp) *gp = paramGradientFrom(d, x, u, lam, r);
   }
 
   // ---------------------------------------------------------------------------------
@@ -393,8 +467,13 @@ class CraneModelTpl {
   void adjointRhs(const Data& d, const Eigen::MatrixBase<DL>& lam,
                   const Eigen::MatrixBase<DG>& dg_dx, const Eigen::MatrixBase<DO>& lam_dot) const {
     Eigen::MatrixBase<DO>& out = const_cast<Eigen::MatrixBase<DO>&>(lam_dot);
-    out.noalias() = -(d.df_dx.transpose() * lam);
-    out -= dg_dx;
+    // Rows 0-3 of dF/dx are [0 I] (32), so the transposed product is that of rows 4-7 (a
+    // 4 x 8 block, unrolled) plus lam_1..4 on the velocity entries: half the products of
+    // the full one, which Eigen sent through GEMV, a sixth of the explicit adjoint's work.
+    StateTpl<Scalar> v =
+        d.df_dx.template bottomRows<4>().transpose().lazyProduct(lam.template tail<4>());
+    v.template tail<4>() += lam.template head<4>();
+    out = -v - dg_dx;
   }
 
   // Density of the control gradient: (dF/du)^T lam + (dg/du)^T, integrated over an
@@ -402,7 +481,8 @@ class CraneModelTpl {
   template <class DL, class DG>
   Control controlGradientDensity(const Data& d, const Eigen::MatrixBase<DL>& lam,
                                  const Eigen::MatrixBase<DG>& dg_du) const {
-    return d.df_du.transpose() * lam + dg_du;
+    // rows 0-3 of dF/du are zero (32)
+    return d.df_du.template bottomRows<4>().transpose().lazyProduct(lam.template tail<4>()) + dg_du;
   }
 
   // ---------------------------------------------------------------------------------
@@ -424,6 +504,10 @@ class CraneModelTpl {
   DomainStatus checkFiniteAndAngles(const Eigen::MatrixBase<DX>& x,
                                     const Eigen::MatrixBase<DU>& u) const noexcept {
     DomainStatus st;
+    // the usual case in one branch; the loops below only name the offending entry
+    const double ax = valueOf(x[2]), ay = valueOf(x[3]);
+    const double half_pi = 1.5707963267948966;
+    if (allFinite(x) && allFinite(u) && std::abs(ax) < half_pi && std::abs(ay) < half_pi) return st;
     for (int i = 0; i < kNx; ++i) {
       const double v = valueOf(x[i]);
       if (!std::isfinite(v)) return fail(DomainCondition::non_finite_state, i, v);
@@ -432,8 +516,6 @@ class CraneModelTpl {
       const double v = valueOf(u[i]);
       if (!std::isfinite(v)) return fail(DomainCondition::non_finite_control, i, v);
     }
-    const double ax = valueOf(x[2]), ay = valueOf(x[3]);
-    const double half_pi = 1.5707963267948966;
     if (!(std::abs(ax) < half_pi && std::abs(ay) < half_pi))
       return fail(DomainCondition::angle_out_of_range, ax, ay);
     return st;
@@ -452,6 +534,7 @@ class CraneModelTpl {
       return fail(DomainCondition::non_finite_result, -1, std::isfinite(N2) ? D : N2);
     if (!(N2 >= 0.0)) return fail(DomainCondition::negative_discriminant, N2, 0);
     if (!(D < 0.0)) return fail(DomainCondition::degenerate_system, D, 0);
+    if (allFinite(d.f)) return DomainStatus{};
     for (int i = 0; i < kNx; ++i)
       if (!std::isfinite(valueOf(d.f[i]))) return fail(DomainCondition::non_finite_result, i, 0);
     return DomainStatus{};
@@ -534,6 +617,79 @@ class CraneModelTpl {
   }
 
  private:
+  // The first part of every reverse sweep through calc: the adjoints of X, Y and G in
+  // lam^T F (gX, gY, gG), and through the root R0 of (23) those of A1 and A2 (h1, h2).
+  struct Reverse {
+    Scalar i7, i8, gG, h1, h2;
+  };
+  template <class DL>
+  Reverse reverse(const Data& d, const Eigen::MatrixBase<DL>& lam) const {
+    const Scalar zero(0);
+    const Scalar l = p_.rope_length;
+    Reverse r;
+    r.i7 = Scalar(1) / (l * d.c3);
+    r.i8 = Scalar(1) / (l * d.c4);
+    const Scalar gX = lam[4] - lam[6] * r.i7, gY = lam[5] - lam[7] * r.i8;
+    r.gG = -(lam[6] * r.i7 * d.s3 + lam[7] * r.i8 * d.s4);
+    const Scalar invQ = (d.sqrtN2 > zero) ? Scalar(Scalar(1) / d.sqrtN2) : zero;
+    const Scalar hR = gX * d.B1 * iC1_ + gY * d.B2 * iC2_ + d.S * r.gG;
+    r.h1 = gX * iC1_ + hR * C2_ * d.X * invQ;
+    r.h2 = gY * iC2_ + hR * C1_ * d.Y * invQ;
+    return r;
+  }
+
+  // lam^T dF/dp from the sweep's h1, h2 (see paramGradientDensity).
+  template <class DX, class DU, class DL>
+  Eigen::Matrix<Scalar, kNp, 1> paramGradientFrom(const Data& d, const Eigen::MatrixBase<DX>& x,
+                                                  const Eigen::MatrixBase<DU>& u,
+                                                  const Eigen::MatrixBase<DL>& lam,
+                                                  const Reverse& r) const {
+    const Scalar h1 = r.h1, h2 = r.h2;
+    // e1 = dA1 + R dB1 - X dC1 and e2 likewise, column by column (see calcDiffParams)
+    Eigen::Matrix<Scalar, kNp, 1> g = Eigen::Matrix<Scalar, kNp, 1>::Zero();
+    const Scalar vx = x[4], vy = x[5];
+    g[kMCart] = -h1 * d.X - h2 * d.Y;
+    g[kMBridge] = -h1 * d.X;
+    g[kMLoad] =
+        h1 * (p_.g * d.s3 * d.T + d.R * d.s3 * d.S) + h2 * (p_.g * d.s4 * d.T + d.R * d.s4 * d.S);
+    if (p_.friction != FrictionKind::none) {
+      g[kCx] = -h1 * vx;
+      g[kCy] = -h2 * vy;
+    }
+    if (p_.friction == FrictionKind::coulomb_viscous) {
+      g[kFcx] = -h1 * d.th_x;
+      g[kFcy] = -h2 * d.th_y;
+    }
+    if (p_.actuator) {
+      g[kGainX] = h1 * u[0];
+      g[kGainY] = h2 * u[1];
+      g[kEmfX] = -h1 * vx;
+      g[kEmfY] = -h2 * vy;
+      g[kInertiaX] = -h1 * d.X;
+      g[kInertiaY] = -h2 * d.Y;
+      g[kRotorFcX] = -h1 * d.th_x;
+      g[kRotorFcY] = -h2 * d.th_y;
+    }
+    const Scalar l = p_.rope_length;
+    g[kRopeLength] = (lam[6] * (d.X + d.s3 * d.G) * r.i7 + lam[7] * (d.Y + d.s4 * d.G) * r.i8) / l;
+    return g;
+  }
+
+  // Whether every entry is finite, without a branch per entry: v * 0 is 0 for finite v
+  // and NaN otherwise, and a NaN term makes the sum NaN. These checks run at every F
+  // evaluation of the integrators, where one isfinite per entry cost a third as much as
+  // the rest of the evaluation's overhead.
+  template <class V>
+  static bool allFinite(const Eigen::MatrixBase<V>& v) noexcept {
+    if constexpr (std::is_same_v<typename V::Scalar, double>) {
+      return (v.array() * 0.0).sum() == 0.0;  // Eigen's reduction: vectorised, unrolled
+    } else {
+      double s = 0.0;
+      for (Eigen::Index i = 0; i < v.size(); ++i) s += valueOf(v[i]) * 0.0;
+      return s == 0.0;
+    }
+  }
+
   static DomainStatus fail(DomainCondition c, double a, double b) noexcept {
     DomainStatus st;
     st.condition = c;
@@ -541,14 +697,17 @@ class CraneModelTpl {
     return st;
   }
 
+  // tanh(v / v_eps) of one axis where the friction or the actuator uses it, else 0.
+  Scalar axisTanh(const Scalar& v) const {
+    const bool coulomb = p_.friction == FrictionKind::coulomb_viscous;
+    return (coulomb || p_.actuator) ? Scalar(detail::tanhOf(Scalar(v * inv_v_eps_))) : Scalar(0);
+  }
   // Input force plus resistance along one axis, u + b(v) of eq. (1), with the actuator
-  // (params.hpp) when enabled. Leaves tanh(v / v_eps) for the derivatives.
+  // (params.hpp) when enabled; th = axisTanh(v).
   Scalar axisForce(const Scalar& v, const Scalar& u, const Scalar& c, const Scalar& fc,
                    const Scalar& gain, const Scalar& emf, const Scalar& rotor_fc,
-                   Scalar& th) const {
-    using std::tanh;
+                   const Scalar& th) const {
     const bool coulomb = p_.friction == FrictionKind::coulomb_viscous;
-    th = (coulomb || p_.actuator) ? Scalar(tanh(v * inv_v_eps_)) : Scalar(0);
     Scalar f = p_.actuator ? Scalar(gain * u - emf * v - rotor_fc * th) : u;
     if (p_.friction != FrictionKind::none) f -= c * v;
     if (coulomb) f -= fc * th;
