@@ -189,6 +189,12 @@ def closed_loop_rows(k: dict, env: dict | None) -> list:
             f"| `step` + ∂x⁺/∂x, ∂x⁺/∂u, dt = 20 ms, C++ (DOP853, rtol 1e-8) | {v:.3g} µs "
             f"| ≤ 10 µs | {'yes' if v <= 10 else '**no**'} |"
         )
+    if STEP_KEY.replace("rtol:8", "rtol:6") in k:
+        v = k[STEP_KEY.replace("rtol:8", "rtol:6")] / 1e3
+        rows.append(
+            f"| the same at rtol 1e-6 (the environment's tolerance) | {v:.3g} µs "
+            f"| ≤ 10 µs | {'yes' if v <= 10 else '**no**'} |"
+        )
     if not env:
         return rows
 
