@@ -92,7 +92,7 @@ def main(argv=None) -> dict:
     # The fast back end, the one the C++ comparison is made on. Python and C++ alternate,
     # round by round, and the ratio is the median of the rounds' ratios: timed minutes
     # apart on a shared machine, the two differed by up to 1.7x with no difference in the
-    # work (callgrind: the binding adds under 0.1% of the instructions of one J).
+    # work (callgrind: the binding adds under 1% to the instructions of one J).
     def py_J():
         return crane3d.evaluate_cost(sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost, method="dop853")
 
