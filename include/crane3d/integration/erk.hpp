@@ -548,13 +548,25 @@ class Integrator {
   // by 2x). Only evaluated where the norm says the bound could bind. The limit is the
   // stability boundary on the negative real axis, where the friction modes lie; the
   // pendulum's imaginary pair is two orders of magnitude smaller.
+  //
+  // Where F does not depend on the first two states (the crane's cart positions: their
+  // columns of dF/dx are zero), those are eigenvalues 0 and rho is that of the 6 x 6 block
+  // of the others, whose squarings cost 40% of the 8 x 8 ones.
   double stableStep(const State& x, const Control& u, double h) {
     if (!(o_.stability_bound > 0)) return h;
     model_.calcDiff(d_, x, u);
-    const double n1 = d_.df_dx.cwiseAbs().rowwise().sum().maxCoeff();
+    const auto& A = d_.df_dx;
+    if (A.template leftCols<2>().isZero(0.0))
+      return stableStep(A.template bottomRightCorner<6, 6>(), h);
+    return stableStep(A, h);
+  }
+  template <class M>
+  double stableStep(const M& A, double h) const {
+    using Square = Eigen::Matrix<double, M::RowsAtCompileTime, M::ColsAtCompileTime>;
+    const double n1 = A.cwiseAbs().rowwise().sum().maxCoeff();
     const double limit = o_.stability_bound * Tab::kStiffLimit;
     if (!(h * n1 > limit) || !std::isfinite(n1)) return h;
-    Eigen::Matrix<double, kNx, kNx> P = d_.df_dx / n1;
+    Square P = A / n1;
     // lazyProduct: unrolled; the default product went through Eigen's GEMM with its
     // packing, 10^4 instructions per interval start
     for (int i = 0; i < 4; ++i) P = P.lazyProduct(P).eval();
