@@ -544,10 +544,10 @@ class Integrator {
 
   // The largest step with h rho <= stability_bound kStiffLimit at x (d_ holds calc at
   // (x, u)), rho bounded from above by Gelfand's formula rho <= ||A^16||^(1/16) (four
-  // squarings of an 8 x 8 matrix; the plain norm overestimates the lab crane's rho at rest
-  // by 2x). Only evaluated where the norm says the bound could bind. The limit is the
-  // stability boundary on the negative real axis, where the friction modes lie; the
-  // pendulum's imaginary pair is two orders of magnitude smaller.
+  // squarings; the plain norm overestimates the lab crane's rho at rest by 2x). Only evaluated
+  // where the norm says the bound could bind. The limit is the stability boundary on the negative
+  // real axis, where the friction modes lie; the pendulum's imaginary pair is two orders of
+  // magnitude smaller.
   //
   // Where F does not depend on the first two states (the crane's cart positions: their
   // columns of dF/dx are zero), those are eigenvalues 0 and rho is that of the 6 x 6 block
