@@ -4,4 +4,7 @@ target_link_libraries(crane3d_bench_model PRIVATE crane3d::crane3d crane3d_warni
 if(CRANE3D_WITH_CVODES)
   add_executable(crane3d_bench_integration bench_integration.cpp)
   target_link_libraries(crane3d_bench_integration PRIVATE crane3d::cvodes crane3d_warnings benchmark::benchmark)
+  # fixed work for callgrind's instruction counts (see the file)
+  add_executable(crane3d_count_transfer count_transfer.cpp)
+  target_link_libraries(crane3d_count_transfer PRIVATE crane3d::cvodes crane3d_warnings)
 endif()
