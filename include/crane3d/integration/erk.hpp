@@ -318,7 +318,7 @@ class Integrator {
   template <class Row, int... J>
   static double combineScalar(const double* G, std::integer_sequence<int, J...>) {
     double s = 0;
-    ((s += Row::template at<J>() * G[J]), ...);
+    ((Row::template at<J>() != 0.0 ? (void)(s += Row::template at<J>() * G[J]) : (void)0), ...);
     return s;
   }
 
@@ -333,9 +333,18 @@ class Integrator {
   template <int... I>
   bool forwardStages(double t, double h, int k, const State& x, const Control& u,
                      std::integer_sequence<int, I...>) {
-    return ((stageState<I + 1>(x, h),
-             eval(t + Tab::c[I + 1] * h, k, Y_[I + 1], u, K_[I + 1], G_[I + 1]) && keep(I + 1)) &&
+    return ((stageState<I + 1>(x, h), eval(t + Tab::c[I + 1] * h, k, Y_[I + 1], u, K_[I + 1],
+                                           G_[I + 1], costUsed<I + 1>()) &&
+                                          keep(I + 1)) &&
             ...);
+  }
+  // Whether the quadrature uses stage I's running cost: in the step (b_I), an error
+  // estimate, or as the next step's first stage (I = S). DOP853's stages 1-4 (DOPRI5's 1)
+  // need F only.
+  template <int I>
+  static constexpr bool costUsed() {
+    return I == S || Tab::a[S][I] != 0.0 || RowE::template at<I>() != 0.0 ||
+           RowE3::template at<I>() != 0.0;
   }
   // the stage values of d_ (the last evaluation) into slot i, if interval() keeps them
   bool keep(int i) {
@@ -423,7 +432,8 @@ class Integrator {
     lam_sum += Ybar_[I];
   }
 
-  bool eval(double t, int k, const State& y, const Control& u, State& f, double& g) {
+  bool eval(double t, int k, const State& y, const Control& u, State& f, double& g,
+            bool with_cost = true) {
     ++stats.rhs_evals;
     DomainStatus st = model_.tryCalc(d_, y, u);
     if (!st) {
@@ -438,7 +448,7 @@ class Integrator {
       domainFail(t);
     }
     f = d_.f;
-    if (cost_) {
+    if (cost_ && with_cost) {
       g = cost_->running(t, k, y, u, nullptr, nullptr);
       if (!std::isfinite(g)) {
         last_failure_.condition = DomainCondition::non_finite_result;
