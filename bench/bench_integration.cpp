@@ -9,7 +9,6 @@
 // of J, relative norm error of the full gradient), so that speed is never quoted
 // without the accuracy it was bought at.
 #include <benchmark/benchmark.h>
-
 #include <time.h>
 
 #include <algorithm>

@@ -318,7 +318,7 @@ class Integrator {
   template <class Row, int... J>
   static double combineScalar(const double* G, std::integer_sequence<int, J...>) {
     double s = 0;
-    ((s += Row::template at<J>() * G[J]), ...);
+    ((Row::template at<J>() != 0.0 ? (void)(s += Row::template at<J>() * G[J]) : (void)0), ...);
     return s;
   }
 
@@ -366,12 +366,20 @@ class Integrator {
   template <int... I>
   bool forwardStages(double t, double h, int k, const State& x, const Control& u,
                      std::integer_sequence<int, I...>) {
-    return ((stageState<I + 1>(x, h),
-             eval(t + Tab::c[I + 1] * h, k, Y_[I + 1], u, K_[I + 1], G_[I + 1], *fd_[I + 1]) &&
-                 keep(I + 1)) &&
+    return ((stageState<I + 1>(x, h), eval(t + Tab::c[I + 1] * h, k, Y_[I + 1], u, K_[I + 1],
+                                           G_[I + 1], *fd_[I + 1], costUsed<I + 1>()) &&
+                                          keep(I + 1)) &&
             ...);
   }
-  // the stage values of d_ (the last evaluation) into slot i, if interval() keeps them
+  // Whether the quadrature uses stage I's running cost: in the step (b_I), an error
+  // estimate, or as the next step's first stage (I = S). DOP853's stages 1-4 (DOPRI5's 1)
+  // need F only.
+  template <int I>
+  static constexpr bool costUsed() {
+    return I == S || Tab::a[S][I] != 0.0 || RowE::template at<I>() != 0.0 ||
+           RowE3::template at<I>() != 0.0;
+  }
+  // the stage values of stage i's evaluation into slot i, if interval() keeps them
   bool keep(int i) {
     if constexpr (kStageValues) {
       if (keep_values_) values_[i] = Model::transcendentals(*fd_[i]);
@@ -457,8 +465,9 @@ class Integrator {
     lam_sum += Ybar_[I];
   }
 
-  // F (and g) at stage state y into d, behind the domain checks.
-  bool eval(double t, int k, const State& y, const Control& u, State& f, double& g, Data& d) {
+  // F (and g, where with_cost) at stage state y into d, behind the domain checks.
+  bool eval(double t, int k, const State& y, const Control& u, State& f, double& g, Data& d,
+            bool with_cost = true) {
     ++stats.rhs_evals;
     DomainStatus st = model_.tryCalc(d, y, u);
     if (!st) {
@@ -473,7 +482,7 @@ class Integrator {
       domainFail(t);
     }
     f = d.f;
-    if (cost_) {
+    if (cost_ && with_cost) {
       g = cost_->running(t, k, y, u, nullptr, nullptr);
       if (!std::isfinite(g)) {
         last_failure_.condition = DomainCondition::non_finite_result;
@@ -579,18 +588,29 @@ class Integrator {
 
   // The largest step with h rho <= stability_bound kStiffLimit at x (*fd_[0] holds calc at
   // (x, u)), rho bounded from above by Gelfand's formula rho <= ||A^16||^(1/16) (four
-  // squarings of an 8 x 8 matrix; the plain norm overestimates the lab crane's rho at rest
-  // by 2x). Only evaluated where the norm says the bound could bind. The limit is the
-  // stability boundary on the negative real axis, where the friction modes lie; the
-  // pendulum's imaginary pair is two orders of magnitude smaller.
+  // squarings; the plain norm overestimates the lab crane's rho at rest by 2x). Only evaluated
+  // where the norm says the bound could bind. The limit is the stability boundary on the negative
+  // real axis, where the friction modes lie; the pendulum's imaginary pair is two orders of
+  // magnitude smaller.
+  //
+  // Where F does not depend on the first two states (the crane's cart positions: their
+  // columns of dF/dx are zero), those are eigenvalues 0 and rho is that of the 6 x 6 block
+  // of the others, whose squarings cost 40% of the 8 x 8 ones.
   double stableStep(const State& x, const Control& u, double h) {
     if (!(o_.stability_bound > 0)) return h;
-    const Data& d = *fd_[0];
     model_.calcDiff(*fd_[0], x, u);
-    const double n1 = d.df_dx.cwiseAbs().rowwise().sum().maxCoeff();
+    const auto& A = fd_[0]->df_dx;
+    if (A.template leftCols<2>().isZero(0.0))
+      return stableStep(A.template bottomRightCorner<6, 6>(), h);
+    return stableStep(A, h);
+  }
+  template <class M>
+  double stableStep(const M& A, double h) const {
+    using Square = Eigen::Matrix<double, M::RowsAtCompileTime, M::ColsAtCompileTime>;
+    const double n1 = A.cwiseAbs().rowwise().sum().maxCoeff();
     const double limit = o_.stability_bound * Tab::kStiffLimit;
     if (!(h * n1 > limit) || !std::isfinite(n1)) return h;
-    Eigen::Matrix<double, kNx, kNx> P = d.df_dx / n1;
+    Square P = A / n1;
     // lazyProduct: unrolled; the default product went through Eigen's GEMM with its
     // packing, 10^4 instructions per interval start
     for (int i = 0; i < 4; ++i) P = P.lazyProduct(P).eval();
