@@ -673,9 +673,7 @@ def robust_plan(
 
     t_start = time.perf_counter()
     # least_squares starts strictly inside the bounds, moving a control at a bound in by
-    # 1e-10: check the point it will use. (Moved in by 1e-9 instead, the same request took
-    # 262 evaluations to J = 0.868 rather than 94 to J = 0.974: the trust region is that
-    # sensitive to its start; both meet 0.1 deg over the box, see docs/robust.md.)
+    # 1e-10: check the point it will use.
     z0 = np.clip(z0, -1.0 + 1e-10, 1.0 - 1e-10)
     first = prob.scenario_costs(z0)
     _, _, failed = prob.raw(z0)
@@ -707,7 +705,13 @@ def robust_plan(
             jac=prob.jacobian,
             bounds=(-1.0, 1.0),
             method="trf",
-            ftol=1e-10,
+            # stop when an iteration lowers the cost by less than 3e-5 of it: past that
+            # the valley is long and flat, and where a tight xtol happened to stop it moved
+            # with rounding-level changes of the sensitivities (94 or 400 evaluations).
+            # Measured on the box of docs/robust.md: ftol 1e-3 stopped after 37
+            # evaluations at 0.116 deg worst sway, 1e-4 after 68 at 0.0956 deg, 3e-5
+            # after 105 (3.5 s) at 0.0913 deg; 400 evaluations reach 0.0879 deg in 14 s
+            ftol=3e-5,
             xtol=1e-10,
             gtol=1e-10,
             max_nfev=max_iter,
