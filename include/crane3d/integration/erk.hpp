@@ -242,10 +242,10 @@ class Integrator {
     Sx += h * acc;
   }
 
-  // The tangent of a recorded step (stages recomputed) for chosen columns only, Sx = [dx/dx0
-  // (x0_cols = 0 or 8) | dx/dp_c for c in params[0..np)]: identification needs a few parameters'
-  // columns, and each column costs an 8 x 8 product per stage (Block has fixed maximum size: no
-  // heap).
+  // The tangent of a recorded step (stages recomputed) for chosen columns only, Sx =
+  // [dx/dx0 (x0_cols = 0 or 8) | dx/dp_c for c in params[0..np)]: identification needs a
+  // few parameters' columns, and each column costs a 4 x 6 product per stage (Block has
+  // fixed maximum size: no heap).
   template <class Block>
   void tangentStepColumns(const StepRecord& r, const Control& u, Block& Sx, int x0_cols,
                           const int* params, int np) {
@@ -322,7 +322,7 @@ class Integrator {
     return s;
   }
 
-  // acc += w sum_j a_j B_j over the nonzero coefficients of Row, unrolled like combine().
+  // acc += w sum_j a_j B_j over the nonzero coefficients of Row, unrolled like combineAt().
   template <class Row, class Block, int... J>
   static void combineBlocks(Block& acc, [[maybe_unused]] const Block* B, [[maybe_unused]] double w,
                             std::integer_sequence<int, J...>) {
