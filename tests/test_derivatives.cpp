@@ -13,17 +13,20 @@ TEST_CASE("dF/dx and dF/du equal automatic differentiation to 1e-10") {
       const CraneModel model(set.p);
       CraneData d;
       Sampler sampler(3, set.max_angle);
-      double worst_x = 0, worst_u = 0;
+      double worst_f = 0, worst_x = 0, worst_u = 0;
       for (int k = 0; k < 1000; ++k) {
         const Sample s = sampler.draw(model);
         model.calc(d, s.x, s.u);
         model.calcDiff(d, s.x, s.u);
         const AdJacobians ad = adJacobians(set.p, s.x, s.u);
-        REQUIRE(relErr(d.f, ad.f) <= 1e-15);
+        worst_f = std::max(worst_f, relErr(d.f, ad.f));
         worst_x = std::max(worst_x, relErr(d.df_dx, ad.df_dx));
         worst_u = std::max(worst_u, relErr(d.df_du, ad.df_du, 1e-3));
       }
-      INFO("worst relative error: df_dx " << worst_x << ", df_du " << worst_u);
+      INFO("worst relative error: f " << worst_f << ", df_dx " << worst_x << ", df_du " << worst_u);
+      // F itself to rounding: the double path takes the model's sin and cos, the AD path
+      // the library's, and each is within an ulp
+      CHECK(worst_f <= 1e-13);
       CHECK(worst_x <= 1e-10);
       CHECK(worst_u <= 1e-10);
     }
@@ -322,6 +325,45 @@ TEST_CASE("calc from the transcendental values of a calc repeats it bit for bit"
       }
     }
   }
+}
+
+// The model's own sin, cos (a polynomial for |a| <= pi/4) and tanh (from expm1) of a
+// double, against the 80-bit long double library functions, an independent route: within
+// sin and cos within 1 ulp, through the polynomial's boundary, tanh within 2 in both ranges.
+TEST_CASE("The model's sin, cos and tanh of a double are within 1 and 2 ulp of long double ones") {
+  const auto ulps = [](double v, long double ref) {
+    const double r = static_cast<double>(ref);
+    const double ulp = std::nextafter(std::abs(r), HUGE_VAL) - std::abs(r);
+    return static_cast<double>(std::abs(static_cast<long double>(v) - ref) / ulp);
+  };
+  std::mt19937_64 gen(41);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  double worst_s = 0, worst_c = 0, worst_t = 0;
+  for (int k = 0; k < 200000; ++k) {
+    // angles up to 1.2 rad (past pi/4), a fifth of them small; tanh over +-25 (past 22)
+    double a = 1.2 * unit(gen);
+    if (k % 5 == 0) a *= 1e-4;
+    if (k % 1000 == 0) a = std::nextafter(0.7853981633974483, k % 2000 ? 1.0 : 0.0);
+    double s, c;
+    crane3d::detail::sinCos(a, s, c);
+    worst_s = std::max(worst_s, ulps(s, std::sin(static_cast<long double>(a))));
+    worst_c = std::max(worst_c, ulps(c, std::cos(static_cast<long double>(a))));
+    const double v = 25.0 * unit(gen) * (k % 3 == 0 ? 0.04 : 1.0);
+    worst_t =
+        std::max(worst_t, ulps(crane3d::detail::tanhOf(v), std::tanh(static_cast<long double>(v))));
+  }
+  INFO("worst ulp: sin " << worst_s << ", cos " << worst_c << ", tanh " << worst_t);
+  CHECK(worst_s <= 1.0);
+  CHECK(worst_c <= 1.0);
+  CHECK(worst_t <= 2.0);  // fdlibm's bound for its tanh, and glibc's, whose values these are
+  double s, c;
+  crane3d::detail::sinCos(0.0, s, c);
+  CHECK((s == 0.0 && c == 1.0));
+  double s2, c2;  // odd and even to the last bit, as the angles' symmetry needs
+  crane3d::detail::sinCos(0.5, s, c);
+  crane3d::detail::sinCos(-0.5, s2, c2);
+  CHECK((s2 == -s && c2 == c));
+  CHECK(std::isnan(crane3d::detail::tanhOf(std::nan(""))));
 }
 
 TEST_CASE("A float instantiation compiles and agrees loosely with double") {

@@ -45,9 +45,9 @@ inline void sinCos(const Scalar& a, Scalar& s, Scalar& c) {
   s = sin(a);
   c = cos(a);
 }
-// tanh of a double from expm1 in two ranges, as fdlibm's tanh does (and glibc's, which is
-// fdlibm's, so the values are the same there): without the library's wrapper around that
-// expm1 the friction's two tanh per F cost a third fewer instructions (callgrind).
+// tanh of a double in fdlibm's two ranges (glibc's tanh is fdlibm's): without the
+// library's wrapper the friction's two tanh per F cost a third fewer instructions
+// (callgrind).
 // Other scalar types (automatic differentiation) use their own tanh.
 template <typename Scalar>
 inline Scalar tanhOf(const Scalar& x) {
@@ -60,17 +60,50 @@ inline double tanhOf(const double& x) {
   if (a < 0x1p-55) return x * (1.0 + x);
   double z;
   if (a >= 1.0) {
-    z = 1.0 - 2.0 / (std::expm1(2.0 * a) + 2.0);
+    // exp where fdlibm takes expm1: for a >= 1 nothing cancels (2 / (e^2a + 1) <= 0.24),
+    // the error stays within fdlibm's 2 ulp (tested), and the shorter call ends a chain
+    // that F inside a Runge-Kutta step waits for (7% of a DOP853 cost, measured)
+    z = 1.0 - 2.0 / (std::exp(2.0 * a) + 1.0);
   } else {
     const double t = std::expm1(-2.0 * a);
     z = -t / (t + 2.0);
   }
   return std::copysign(z, x);
 }
-#if defined(__GNUC__) && !defined(__APPLE__)
-inline void sinCos(const double& a, double& s, double& c) {
-  __builtin_sincos(a, &s, &c);
+// For |a| <= pi/4, where the rope angles of a working crane are, sin and cos of a double
+// are their Taylor polynomials to degree 17 and 16 (truncation below 1e-19), evaluated in
+// Estrin's scheme, and cos with 1 - a^2/2 compensated as fdlibm's kernel does. Against
+// long double sinl/cosl on 20M random angles the error is below 0.83 ulp (glibc's own bound
+// is 1 ulp) and 98% of the values equal glibc's bit for bit; it takes about 30 instructions
+// where glibc's sincos, with its range reduction and dispatch, takes about 98, and the two
+// calls were a quarter of F's instructions (callgrind). Larger angles go to the library.
+inline void sinCosSmall(double a, double& s, double& c) {
+  const double z = a * a, z2 = z * z, z4 = z2 * z2;
+  constexpr double s3 = -1.0 / 6, s5 = 1.0 / 120, s7 = -1.0 / 5040, s9 = 1.0 / 362880,
+                   s11 = -1.0 / 39916800, s13 = 1.0 / 6227020800.0, s15 = -1.0 / 1307674368000.0,
+                   s17 = 1.0 / 355687428096000.0;
+  constexpr double c4 = 1.0 / 24, c6 = -1.0 / 720, c8 = 1.0 / 40320, c10 = -1.0 / 3628800,
+                   c12 = 1.0 / 479001600, c14 = -1.0 / 87178291200.0, c16 = 1.0 / 20922789888000.0;
+  const double ps =
+      (s3 + z * s5) + z2 * (s7 + z * s9) + z4 * ((s11 + z * s13) + z2 * (s15 + z * s17));
+  s = a + (a * z) * ps;
+  const double pc = (c4 + z * c6) + z2 * (c8 + z * c10) + z4 * (c12 + z * c14 + z2 * c16);
+  const double hz = 0.5 * z, w = 1.0 - hz;
+  c = w + (((1.0 - w) - hz) + z2 * pc);
 }
+inline void sinCos(const double& a, double& s, double& c) {
+  if (std::abs(a) <= 0.7853981633974483) {
+    sinCosSmall(a, s, c);
+    return;
+  }
+#if defined(__GNUC__) && !defined(__APPLE__)
+  __builtin_sincos(a, &s, &c);
+#else
+  s = std::sin(a);
+  c = std::cos(a);
+#endif
+}
+#if defined(__GNUC__) && !defined(__APPLE__)
 inline void sinCos(const float& a, float& s, float& c) {
   __builtin_sincosf(a, &s, &c);
 }
@@ -96,6 +129,7 @@ struct CraneDataTpl {
   // Intermediates, named as in the seed.
   Scalar s3, c3, s4, c4, tan3, tan4;  // sin, cos (calc), tan (calcDiff) of the rope angles
   Scalar S, T;                        // (34)
+  Scalar i7, i8;                      // 1 / (l c3), 1 / (l c4): the divisors of (33)
   Scalar A1, A2, B1, B2;              // (34)
   Scalar N1, N2, sqrtN2, D, K;        // (48), K: constant term of (23) times C1^2 C2^2
   Scalar R, X, Y;                     // (28), (29)
@@ -212,6 +246,10 @@ class CraneModelTpl {
     EIGEN_STATIC_ASSERT_VECTOR_SPECIFIC_SIZE(DU, kNu);
     using std::sqrt;
     const Scalar ss = d.s3 * d.s3 + d.s4 * d.s4;
+    // The divisors of (33) first: their divisions then run beside the root's chain instead
+    // of ending F's longest one (F inside a Runge-Kutta step is latency-bound).
+    d.i7 = Scalar(1) / (p_.rope_length * d.c3);
+    d.i8 = Scalar(1) / (p_.rope_length * d.c4);
     d.S = sqrt(ss);              // (34), sin(alpha) by (5)
     d.T = sqrt(Scalar(1) - ss);  // (34), cos(alpha)
     const Scalar fx =
@@ -245,9 +283,9 @@ class CraneModelTpl {
     d.f[3] = x[7];
     d.f[4] = d.X;
     d.f[5] = d.Y;
-    // (33), written as (16)/(17): one division per row
-    d.f[6] = (l * x[6] * x[6] * d.s3 - d.X - d.s3 * d.G) / (l * d.c3);
-    d.f[7] = (l * x[7] * x[7] * d.s4 - d.Y - d.s4 * d.G) / (l * d.c4);
+    // (33), written as (16)/(17)
+    d.f[6] = (l * x[6] * x[6] * d.s3 - d.X - d.s3 * d.G) * d.i7;
+    d.f[7] = (l * x[7] * x[7] * d.s4 - d.Y - d.s4 * d.G) * d.i8;
   }
 
  public:
@@ -320,7 +358,7 @@ class CraneModelTpl {
     J(5, 4) = Y_5;
     J(5, 5) = Y_6;
     // (35): row 7 = -(X_j + s3 G_j) / (l c3) for j != 3, plus the explicit x3 and x7 terms
-    const Scalar i7 = Scalar(1) / (l * d.c3), i8 = Scalar(1) / (l * d.c4);
+    const Scalar i7 = d.i7, i8 = d.i8;
     const Scalar w7 = x[6] * x[6], w8 = x[7] * x[7];
     // d/dx3 of (l x7^2 s3 - X - s3 G) / (l c3); the quotient's second part is f7 tan3.
     J(6, 2) = (l * w7 * d.c3 - X_3 - d.c3 * d.G - d.s3 * G_3) * i7 + d.f[6] * d.tan3;
@@ -392,7 +430,7 @@ class CraneModelTpl {
     const Row dY = (e2 + d.B2 * dR) / C2_;
     const Row dG = d.S * dR;
     const Scalar l = p_.rope_length;
-    const Scalar i7 = Scalar(1) / (l * d.c3), i8 = Scalar(1) / (l * d.c4);
+    const Scalar i7 = d.i7, i8 = d.i8;
     d.df_dp.row(4) = dX;
     d.df_dp.row(5) = dY;
     d.df_dp.row(6) = -(dX + d.s3 * dG) * i7;
@@ -493,7 +531,10 @@ class CraneModelTpl {
                            const Eigen::MatrixBase<DU>& u) const noexcept {
     DomainStatus st = checkFiniteAndAngles(x, u);
     if (!st) return st;
-    const double sx = std::sin(valueOf(x[2])), sy = std::sin(valueOf(x[3]));
+    // the sines calc takes, so that this check and checkResult's agree to the last bit
+    double sx, sy, cx, cy;
+    detail::sinCos(valueOf(x[2]), sx, cx);
+    detail::sinCos(valueOf(x[3]), sy, cy);
     const double ss = sx * sx + sy * sy;
     if (!(ss < 1.0)) return fail(DomainCondition::rope_horizontal, ss, 0.0);
     return st;
@@ -625,10 +666,9 @@ class CraneModelTpl {
   template <class DL>
   Reverse reverse(const Data& d, const Eigen::MatrixBase<DL>& lam) const {
     const Scalar zero(0);
-    const Scalar l = p_.rope_length;
     Reverse r;
-    r.i7 = Scalar(1) / (l * d.c3);
-    r.i8 = Scalar(1) / (l * d.c4);
+    r.i7 = d.i7;
+    r.i8 = d.i8;
     const Scalar gX = lam[4] - lam[6] * r.i7, gY = lam[5] - lam[7] * r.i8;
     r.gG = -(lam[6] * r.i7 * d.s3 + lam[7] * r.i8 * d.s4);
     const Scalar invQ = (d.sqrtN2 > zero) ? Scalar(Scalar(1) / d.sqrtN2) : zero;

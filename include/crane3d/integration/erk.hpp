@@ -230,18 +230,20 @@ class Integrator {
   // F_x's position columns are zero, so the 8 x 8 product shrinks to 4 x 6.
   template <int C, int U0 = kNx>
   void tangentAccepted(const Control& u, Eigen::Matrix<double, kNx, C>& Sx) {
-    using Block = Eigen::Matrix<double, kNx, C>;
     Y_[0] = x_old_;
-    for (int i = 0; i < S; ++i) model_.calcDiff(*fd_[i], Y_[i], u);
+    for (int i = 0; i < S; ++i) {
+      model_.calcDiff(*fd_[i], Y_[i], u);
+      if constexpr (C == U0 + kNu + kNp) model_.calcDiffParams(*fd_[i], Y_[i], u);
+    }
     stats.jac_evals += S;
-    const double h = dense_h_;
-    Block dK[S];
-    tangentStages<U0>(Sx, dK, h, u, std::make_integer_sequence<int, S>());
-    Block acc = Block::Zero();
-    combineBlocks<RowA<S>>(acc, dK, 1.0, std::make_integer_sequence<int, S>());
-    Sx += h * acc;
+    // Column by column: one column's stage tangents (S vectors) stay in L1 and each stage
+    // sum in registers, where S blocks of 8 x C spilled every partial sum (the block form
+    // spent 1,900 instructions a stage, mostly moving partial sums; callgrind).
+    for (int c = 0; c < C; ++c) {
+      const int forcing = c < U0 ? -1 : c - U0;  // column of [F_u F_p] that drives it, if any
+      tangentColumn(Sx.col(c), forcing, std::make_integer_sequence<int, S>());
+    }
   }
-
   // The tangent of a recorded step (stages recomputed) for chosen columns only, Sx =
   // [dx/dx0 (x0_cols = 0 or 8) | dx/dp_c for c in params[0..np)]: identification needs a
   // few parameters' columns, and each column costs a 4 x 6 product per stage (Block has
@@ -322,37 +324,33 @@ class Integrator {
     return s;
   }
 
-  // acc += w sum_j a_j B_j over the nonzero coefficients of Row, unrolled like combineAt().
-  template <class Row, class Block, int... J>
-  static void combineBlocks(Block& acc, [[maybe_unused]] const Block* B, [[maybe_unused]] double w,
-                            std::integer_sequence<int, J...>) {
-    ((Row::template at<J>() != 0.0 ? (void)(acc += (w * Row::template at<J>()) * B[J]) : (void)0),
-     ...);
+  // One column of tangentAccepted: the stages in order, then the column's update. dY's
+  // position rows are never formed, since F does not read them.
+  template <class Col, int... I>
+  void tangentColumn(Col&& sx, int forcing, std::integer_sequence<int, I...>) {
+    State dK[S];
+    (tangentStage<I>(sx, dK, forcing), ...);
+    const double h = dense_h_;
+    for (int r = 0; r < kNx; ++r)
+      sx[r] += h * combineAt<RowA<S>>(dK, r, std::make_integer_sequence<int, S>());
   }
-
-  // Stage I of tangentAccepted: dY_I = Sx + h sum_{j<I} a_Ij dK_j and dK_I = F_x dY_I + F_theta
-  // with the structured product (see tangentAccepted).
-  template <int U0, int I, class Block>
-  void tangentStage(const Block& Sx, Block* dK, double h, const Control& u) {
-    constexpr int C = Block::ColsAtCompileTime;
+  template <int I, class Col>
+  void tangentStage(const Col& sx, State* dK, int forcing) {
     constexpr int Q = Model::kKinematicRows, P = Model::kTranslationStates;
     static_assert(2 * Q == kNx, "the kinematic rows are dx/dt = v");
-    Block dY = Sx;
-    combineBlocks<RowA<I>>(dY, dK, h, std::make_integer_sequence<int, I>());
-    Data& d = *fd_[I];
-    dK[I].template topRows<Q>() = dY.template bottomRows<kNx - Q>();
-    dK[I].template bottomRows<kNx - Q>().noalias() =
-        d.df_dx.template block<kNx - Q, kNx - P>(Q, P) * dY.template bottomRows<kNx - P>();
-    dK[I].template block<kNx - Q, kNu>(Q, U0) += d.df_du.template bottomRows<kNx - Q>();
-    if constexpr (C == U0 + kNu + kNp) {
-      model_.calcDiffParams(d, Y_[I], u);
-      dK[I].template rightCols<kNp>() += d.df_dp;
+    const double h = dense_h_;
+    Eigen::Matrix<double, kNx - P, 1> dy;  // rows P .. kNx of dY_I
+    for (int r = P; r < kNx; ++r)
+      dy[r - P] = sx[r] + h * combineAt<RowA<I>>(dK, r, std::make_integer_sequence<int, I>());
+    const Data& d = *fd_[I];
+    dK[I].template head<Q>() = dy.template tail<kNx - Q>();
+    dK[I].template tail<kNx - Q>().noalias() =
+        d.df_dx.template block<kNx - Q, kNx - P>(Q, P).lazyProduct(dy);
+    if (forcing >= kNu) {
+      dK[I].template tail<kNx - Q>() += d.df_dp.col(forcing - kNu).template tail<kNx - Q>();
+    } else if (forcing >= 0) {
+      dK[I].template tail<kNx - Q>() += d.df_du.col(forcing).template tail<kNx - Q>();
     }
-  }
-  template <int U0, class Block, int... I>
-  void tangentStages(const Block& Sx, Block* dK, double h, const Control& u,
-                     std::integer_sequence<int, I...>) {
-    (tangentStage<U0, I>(Sx, dK, h, u), ...);
   }
 
   // Y_I = x + h sum_{j<I} a_Ij K_j: one function for the forward pass and the adjoint,
