@@ -8,10 +8,12 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <mutex>
 #include <string>
 
 #include "crane3d/batch.hpp"
 #include "crane3d/crane3d.hpp"
+#include "crane3d/integrate.hpp"
 #include "crane3d/scenarios.hpp"
 
 namespace bind {
@@ -32,11 +34,12 @@ class Crane {
 // Crane.stepper: Crane.step with dt and the options fixed and checked once, called with
 // (x, u) only: a controller or an environment calling it every few microseconds pays
 // neither the keyword parsing nor the validation again.
+// It keeps a crane3d::Stepper, whose integrator its calls on one thread reuse; a call that
+// finds it busy (another Python thread, the GIL released) steps with a copy instead.
 struct Stepper {
-  CraneModel model;
-  double dt;
-  SolverOptions options;
-  erk::StepSensitivity which;
+  explicit Stepper(crane3d::Stepper s) : own(std::move(s)) {}
+  crane3d::Stepper own;
+  std::mutex busy;  // held while a call uses `own`
 };
 
 // What Crane.params returns: the crane's parameters, read-only (assigning to a field of a

@@ -2,6 +2,8 @@
 // solver options, the quadratic cost, simulate, evaluate_cost, cost_gradient, step,
 // transfer_scenario, and the sampled-measurement least squares
 // (include/crane3d/measurements.hpp) behind crane3d.identify.
+#include <memory>
+
 #include "common.hpp"
 #include "crane3d/ensemble.hpp"
 #include "crane3d/measurements.hpp"  // needs SUNDIALS, as integrate.hpp does
@@ -19,9 +21,12 @@ py::dict statsDict(const SolverStats& s) {
 using Grid = Eigen::Ref<const Eigen::VectorXd>;
 using Controls = Eigen::Ref<const RowMatrixX2>;
 
-// Crane.step's work once the options are known: one row (8,) or a batch (N, 8).
-py::object stepRows(const CraneModel& model, ArrayLike x, ArrayLike u, double dt,
-                    const SolverOptions& o, erk::StepSensitivity which) {
+// Crane.step's work once the options are known: one row (8,) or a batch (N, 8). The rows
+// of the calling thread step with `own` (if given), each other thread's with a copy of
+// `proto`, so that a thread builds one integrator, not one a row.
+py::object stepRows(const crane3d::Stepper& proto, crane3d::Stepper* own, ArrayLike x,
+                    ArrayLike u) {
+  const erk::StepSensitivity which = proto.which();
   const Rows xr = rows(x, kNx, "x"), ur = rows(u, kNu, "u");
   matchRows(xr, ur, "x", "u");
   const bool single = xr.single, u_single = ur.single;
@@ -47,12 +52,24 @@ py::object stepRows(const CraneModel& model, ArrayLike x, ArrayLike u, double dt
   {
     py::gil_scoped_release release;
     // a step is microseconds of work: threads pay from a few dozen rows
-    batch::parallelFor(n, 32, [&](std::ptrdiff_t i) {
+    struct Slot {
+      std::unique_ptr<crane3d::Stepper> copy;
+      crane3d::Stepper* use;
+    };
+    auto make = [&](int j) {
+      Slot s{nullptr, own};
+      if (j > 0 || !own) {
+        s.copy = std::make_unique<crane3d::Stepper>(proto);
+        s.use = s.copy.get();
+      }
+      return s;
+    };
+    batch::parallelForWith(n, 32, make, [&](Slot& slot, std::ptrdiff_t i) {
       const State xi = Eigen::Map<const State>(X + kNx * i);
       const Control ui = Eigen::Map<const Control>(Uu + (u_single ? 0 : kNu * i));
       erk::StepResult r;
       try {
-        r = crane3d::step(model, xi, ui, dt, o, which);
+        r = (*slot.use)(xi, ui);
       } catch (const IntegrationDomainError&) {
         throw;
       } catch (const DomainError& e) {
@@ -296,8 +313,9 @@ g = (x - r_k)^T Q (x - r_k) + u^T R u, phi = (x - r_f)^T Qf (x - r_f). x_ref: on
       [](const Crane& c, ArrayLike x, ArrayLike u, double dt, bool sensitivities,
          bool param_sensitivities, const std::string& method, double rtol, double atol,
          long max_steps) -> py::object {
-        return stepRows(c.model(), x, u, dt, stepOptions(method, rtol, atol, max_steps),
-                        stepSensitivity(sensitivities, param_sensitivities));
+        crane3d::Stepper s(c.model(), dt, stepOptions(method, rtol, atol, max_steps),
+                           stepSensitivity(sensitivities, param_sensitivities));
+        return stepRows(s, &s, x, u);
       },
       py::arg("x"), py::arg("u"), py::arg("dt"), py::kw_only(), py::arg("sensitivities") = false,
       py::arg("param_sensitivities") = false, py::arg("method") = "dop853", py::arg("rtol") = 1e-8,
@@ -315,37 +333,40 @@ CVODES forward sensitivities under the same error control as x+ (to the toleranc
                       "crane.step(x, u, dt, **options), bit for bit. Made by Crane.stepper.")
       .def(
           "__call__",
-          [](const Stepper& s, ArrayLike x, ArrayLike u) {
-            return stepRows(s.model, x, u, s.dt, s.options, s.which);
+          [](Stepper& s, ArrayLike x, ArrayLike u) {
+            std::unique_lock<std::mutex> lock(s.busy, std::try_to_lock);
+            return stepRows(s.own, lock.owns_lock() ? &s.own : nullptr, x, u);
           },
           py::arg("x"), py::arg("u"),
           "x+ (or the tuple with the sensitivities) for x (8,) or (N, 8) and u (2,) or (N, 2)")
-      .def_property_readonly("dt", [](const Stepper& s) { return s.dt; })
+      .def_property_readonly("dt", [](const Stepper& s) { return s.own.dt(); })
       .def_property_readonly("method",
-                             [](const Stepper& s) { return methodName(s.options.method); })
-      .def_property_readonly("rtol", [](const Stepper& s) { return s.options.rtol; })
-      .def_property_readonly("atol", [](const Stepper& s) { return s.options.atol; })
-      .def_property_readonly("sensitivities",
-                             [](const Stepper& s) { return s.which != erk::StepSensitivity::none; })
-      .def_property_readonly("param_sensitivities",
-                             [](const Stepper& s) { return s.which == erk::StepSensitivity::all; })
+                             [](const Stepper& s) { return methodName(s.own.options().method); })
+      .def_property_readonly("rtol", [](const Stepper& s) { return s.own.options().rtol; })
+      .def_property_readonly("atol", [](const Stepper& s) { return s.own.options().atol; })
+      .def_property_readonly(
+          "sensitivities",
+          [](const Stepper& s) { return s.own.which() != erk::StepSensitivity::none; })
+      .def_property_readonly(
+          "param_sensitivities",
+          [](const Stepper& s) { return s.own.which() == erk::StepSensitivity::all; })
       .def("__repr__", [](const Stepper& s) {
-        return "Stepper(dt=" + py::repr(py::float_(s.dt)).cast<std::string>() + ", method='" +
-               methodName(s.options.method) +
-               "', rtol=" + py::repr(py::float_(s.options.rtol)).cast<std::string>() +
-               ", atol=" + py::repr(py::float_(s.options.atol)).cast<std::string>() +
-               ", sensitivities=" + (s.which != erk::StepSensitivity::none ? "True" : "False") +
-               ", param_sensitivities=" +
-               (s.which == erk::StepSensitivity::all ? "True" : "False") + ")";
+        const SolverOptions& o = s.own.options();
+        const erk::StepSensitivity w = s.own.which();
+        return "Stepper(dt=" + py::repr(py::float_(s.own.dt())).cast<std::string>() + ", method='" +
+               methodName(o.method) +
+               "', rtol=" + py::repr(py::float_(o.rtol)).cast<std::string>() +
+               ", atol=" + py::repr(py::float_(o.atol)).cast<std::string>() +
+               ", sensitivities=" + (w != erk::StepSensitivity::none ? "True" : "False") +
+               ", param_sensitivities=" + (w == erk::StepSensitivity::all ? "True" : "False") + ")";
       });
   crane_cls.def(
       "stepper",
       [](const Crane& c, double dt, bool sensitivities, bool param_sensitivities,
          const std::string& method, double rtol, double atol, long max_steps) {
-        if (!(std::isfinite(dt) && dt > 0))
-          throw std::invalid_argument("dt must be finite and > 0, got " + std::to_string(dt));
-        return Stepper{c.model(), dt, stepOptions(method, rtol, atol, max_steps),
-                       stepSensitivity(sensitivities, param_sensitivities)};
+        return std::make_unique<Stepper>(
+            crane3d::Stepper(c.model(), dt, stepOptions(method, rtol, atol, max_steps),
+                             stepSensitivity(sensitivities, param_sensitivities)));
       },
       py::arg("dt"), py::kw_only(), py::arg("sensitivities") = false,
       py::arg("param_sensitivities") = false, py::arg("method") = "dop853", py::arg("rtol") = 1e-8,

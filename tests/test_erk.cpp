@@ -474,6 +474,51 @@ TEST_CASE("step: x+ and its sensitivities against central differences", "[erk]")
   CHECK_THROWS_AS(crane3d::step(model, bad, u, dt, bdf), crane3d::DomainError);
 }
 
+TEST_CASE("A Stepper reused along a trajectory repeats step() bit for bit", "[erk]") {
+  // step() builds a fresh workspace per call, the Stepper one for all calls: what the
+  // integrator leaves behind (rotated stage workspaces, the last stages, the statistics)
+  // must not reach the next call, through an error either
+  const CraneModel model;
+  const double dt = 0.02;
+  for (auto m : {crane3d::Method::dop853, crane3d::Method::dopri5, crane3d::Method::bdf}) {
+    INFO(crane3d::methodName(m));
+    SolverOptions o;
+    o.method = m;
+    o.rtol = 1e-7;
+    o.atol = 1e-9;
+    for (auto which : {crane3d::erk::StepSensitivity::none,
+                       crane3d::erk::StepSensitivity::state_control,
+                       crane3d::erk::StepSensitivity::all}) {
+      crane3d::Stepper stepper(model, dt, o, which);
+      Vec8 x = Vec8::Zero();
+      Vec8 bad = x;
+      bad[2] = 2.0;  // beyond pi/2
+      for (int k = 0; k < 40; ++k) {
+        const Vec2 u(25.0 * std::sin(0.3 * k), -18.0 * std::cos(0.2 * k));
+        if (k == 17) CHECK_THROWS_AS(stepper(bad, u), crane3d::DomainError);
+        const crane3d::erk::StepResult a = stepper(x, u);
+        const crane3d::erk::StepResult b = crane3d::step(model, x, u, dt, o, which);
+        REQUIRE(a.x == b.x);
+        REQUIRE(a.dx_dx == b.dx_dx);
+        REQUIRE(a.dx_du == b.dx_du);
+        REQUIRE(a.dx_dp == b.dx_dp);
+        REQUIRE(a.stats.steps == b.stats.steps);
+        REQUIRE(a.stats.rhs_evals == b.stats.rhs_evals);
+        x = a.x;
+      }
+      // a copy steps on its own workspace, and a moved Stepper keeps working
+      crane3d::Stepper copy = stepper;
+      crane3d::Stepper moved = std::move(stepper);
+      const Vec2 u(3.0, 1.0);
+      CHECK(copy(x, u).x == moved(x, u).x);
+    }
+  }
+  SolverOptions bad_tol;
+  bad_tol.rtol = -1.0;
+  CHECK_THROWS_WITH(crane3d::Stepper(model, 0.0), Catch::Contains("dt"));
+  CHECK_THROWS_WITH(crane3d::Stepper(model, dt, bad_tol), Catch::Contains("rtol"));
+}
+
 TEST_CASE("Outputs that overflow are errors on every back end, never results", "[erk]") {
   // a cart 1e200 m out is a valid state (positions do not enter F), but its terminal cost
   // (1e200)^2 is not a number a caller can use

@@ -112,28 +112,35 @@ Failure forRows(std::ptrdiff_t n, Body&& body) {
   return Failure{};
 }
 
+// parallelFor with a workspace per thread: make(j) builds chunk j's, which body(ws, i)
+// reuses for every row of the chunk (an integrator's stage workspaces, built once a thread
+// rather than once a row). make may throw like body.
+template <class Make, class Body>
+void parallelForWith(std::ptrdiff_t n, std::ptrdiff_t min_per_thread, Make&& make, Body&& body) {
+  const std::ptrdiff_t by_size =
+      std::max<std::ptrdiff_t>(1, n / std::max<std::ptrdiff_t>(1, min_per_thread));
+  const int k = std::max(1, static_cast<int>(std::min<std::ptrdiff_t>(numThreads(), by_size)));
+  std::vector<std::exception_ptr> fails(static_cast<std::size_t>(k));
+  detail::splitChunks(n, k, [&](std::ptrdiff_t begin, std::ptrdiff_t end, int j) noexcept {
+    try {
+      auto&& ws = make(j);
+      for (std::ptrdiff_t i = begin; i < end; ++i) body(ws, i);
+    } catch (...) {
+      fails[static_cast<std::size_t>(j)] = std::current_exception();
+    }
+  });
+  for (const auto& e : fails)
+    if (e) std::rethrow_exception(e);
+}
+
 // Calls body(i) for every i in [0, n), split over threads from min_per_thread items per
 // thread on (for work heavier than one model row, such as whole integration steps). body
 // may throw: the exception of the lowest failing index is rethrown once all threads have
 // joined, so the outcome does not depend on the thread count.
 template <class Body>
 void parallelFor(std::ptrdiff_t n, std::ptrdiff_t min_per_thread, Body&& body) {
-  const std::ptrdiff_t by_size =
-      std::max<std::ptrdiff_t>(1, n / std::max<std::ptrdiff_t>(1, min_per_thread));
-  const int k = std::max(1, static_cast<int>(std::min<std::ptrdiff_t>(numThreads(), by_size)));
-  std::vector<std::exception_ptr> fails(static_cast<std::size_t>(k));
-  detail::splitChunks(n, k, [&](std::ptrdiff_t begin, std::ptrdiff_t end, int j) noexcept {
-    for (std::ptrdiff_t i = begin; i < end; ++i) {
-      try {
-        body(i);
-      } catch (...) {
-        fails[static_cast<std::size_t>(j)] = std::current_exception();
-        return;
-      }
-    }
-  });
-  for (const auto& e : fails)
-    if (e) std::rethrow_exception(e);
+  parallelForWith(
+      n, min_per_thread, [](int) { return 0; }, [&body](int, std::ptrdiff_t i) { body(i); });
 }
 
 }  // namespace batch

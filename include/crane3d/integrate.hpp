@@ -16,6 +16,8 @@
 // request exceeds SolverOptions::memory_limit). Nothing is printed; nothing leaks.
 #pragma once
 
+#include <memory>
+
 #include "crane3d/integration/cvodes_integrator.hpp"
 #include "crane3d/integration/cvodes_sensitivity.hpp"
 #include "crane3d/integration/erk.hpp"
@@ -110,34 +112,87 @@ inline CostGradient costGradient(const CraneModel& model, const State& x0,
   return r;
 }
 
+// x+ = Phi(x, u, dt) for repeated calls with one model, dt, options and choice of
+// sensitivities (a controller's or an environment's loop; see step() for what it
+// computes): dt and the options are checked once, and the explicit methods keep their
+// integrator between calls. Results equal step()'s bit for bit (step() is one call of a
+// Stepper). One call at a time: give each thread its own (a copy is independent).
+class Stepper {
+ public:
+  Stepper(const CraneModel& model, double dt, const SolverOptions& opts = SolverOptions(),
+          erk::StepSensitivity which = erk::StepSensitivity::none)
+      : impl_(std::make_unique<Impl>(model, dt, opts, which)) {}
+  Stepper(const Stepper& other)
+      : Stepper(other.model(), other.dt(), other.options(), other.which()) {}
+  Stepper& operator=(const Stepper& other) {
+    if (this != &other) *this = Stepper(other);
+    return *this;
+  }
+  Stepper(Stepper&&) noexcept = default;
+  Stepper& operator=(Stepper&&) noexcept = default;
+
+  erk::StepResult operator()(const State& x, const Control& u) {
+    Impl& m = *impl_;
+    // validateProblem's checks of (x, u) for one interval, without its allocations
+    for (int j = 0; j < kNu; ++j)
+      if (!std::isfinite(u[j]))
+        throw std::invalid_argument("U[0, " + std::to_string(j) + "] is not finite");
+    DomainStatus st = m.model.tryCalc(m.d, x, u);
+    if (st) st = detail::horizontalMargin(m.d, m.o.horizontal_margin);
+    if (!st) throw DomainError(st);
+    erk::StepResult r;
+    if (m.dop853) {
+      r = (*m.dop853)(x, u, m.dt, m.which);
+    } else if (m.dopri5) {
+      r = (*m.dopri5)(x, u, m.dt, m.which);
+    } else {
+      r = cvodes::step(m.model, x, u, m.dt, m.o, m.which);
+    }
+    detail::requireFiniteOutput(r.x, "x+", m.dt);
+    detail::requireFiniteOutput(r.dx_dx, "dx+/dx", m.dt);
+    detail::requireFiniteOutput(r.dx_du, "dx+/du", m.dt);
+    detail::requireFiniteOutput(r.dx_dp, "dx+/dp", m.dt);
+    return r;
+  }
+
+  const CraneModel& model() const noexcept { return impl_->model; }
+  double dt() const noexcept { return impl_->dt; }
+  const SolverOptions& options() const noexcept { return impl_->o; }
+  erk::StepSensitivity which() const noexcept { return impl_->which; }
+
+ private:
+  // On the heap, so that a Stepper moves without moving what its integrator refers to.
+  struct Impl {
+    Impl(const CraneModel& m, double step, const SolverOptions& opts, erk::StepSensitivity w)
+        : model(m), dt(step), o(opts), which(w) {
+      if (!(std::isfinite(dt) && dt > 0))
+        throw std::invalid_argument("dt must be finite and > 0, got " + std::to_string(dt));
+      detail::validateOptions(o);
+      if (o.method == Method::dop853)
+        dop853 = std::make_unique<erk::StepWorkspace<erk::Dop853Tableau>>(model, o);
+      if (o.method == Method::dopri5)
+        dopri5 = std::make_unique<erk::StepWorkspace<erk::Dopri5Tableau>>(model, o);
+    }
+    CraneModel model;
+    double dt;
+    SolverOptions o;
+    erk::StepSensitivity which;
+    CraneData d;  // the check's evaluation
+    std::unique_ptr<erk::StepWorkspace<erk::Dop853Tableau>> dop853;
+    std::unique_ptr<erk::StepWorkspace<erk::Dopri5Tableau>> dopri5;
+  };
+  std::unique_ptr<Impl> impl_;
+};
+
 // x+ = Phi(x, u, dt) with u held over dt, and on request dx+/dx, dx+/du (and dx+/dp):
 // the discrete-time model of MPC and state estimators. The sensitivities are the forward
 // mode of the explicit methods (exact for the computed x+) or, with bdf and adams, CVODES
-// forward sensitivities under the same error control as x+ (to the tolerance).
+// forward sensitivities under the same error control as x+ (to the tolerance). For many
+// calls with the same dt and options, a Stepper does the same with less overhead.
 inline erk::StepResult step(const CraneModel& model, const State& x, const Control& u, double dt,
                             const SolverOptions& opts = SolverOptions(),
                             erk::StepSensitivity which = erk::StepSensitivity::none) {
-  if (!(std::isfinite(dt) && dt > 0))
-    throw std::invalid_argument("dt must be finite and > 0, got " + std::to_string(dt));
-  Eigen::VectorXd t(2);
-  t << 0.0, dt;
-  const RowMatrixX2 U = u.transpose();
-  detail::validateProblem(model, x, t, U, opts);
-  auto checked = [dt](erk::StepResult r) {
-    detail::requireFiniteOutput(r.x, "x+", dt);
-    detail::requireFiniteOutput(r.dx_dx, "dx+/dx", dt);
-    detail::requireFiniteOutput(r.dx_du, "dx+/du", dt);
-    detail::requireFiniteOutput(r.dx_dp, "dx+/dp", dt);
-    return r;
-  };
-  switch (opts.method) {
-    case Method::dop853:
-      return checked(erk::step<erk::Dop853Tableau>(model, x, u, dt, opts, which));
-    case Method::dopri5:
-      return checked(erk::step<erk::Dopri5Tableau>(model, x, u, dt, opts, which));
-    default:
-      return checked(cvodes::step(model, x, u, dt, opts, which));
-  }
+  return Stepper(model, dt, opts, which)(x, u);
 }
 
 }  // namespace crane3d

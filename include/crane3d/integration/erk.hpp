@@ -893,47 +893,68 @@ struct StepResult {
   SolverStats stats;
 };
 
+// step() with its integrator kept between calls: the integrator's stage workspaces are
+// 30 KB, and building them for every 20 ms step cost 7% of it (measured). The model and
+// options must outlive it; one call at a time (it is the calls' workspace).
+template <class Tab, class Model = CraneModel>
+class StepWorkspace {
+ public:
+  StepWorkspace(const Model& model, const SolverOptions& o) : in_(model, o, nullptr), o_(o) {}
+  StepWorkspace(const StepWorkspace&) = delete;  // the integrator points into itself
+  StepWorkspace& operator=(const StepWorkspace&) = delete;
+
+  StepResult operator()(const State& x0, const Control& u, double dt, StepSensitivity which) {
+    Integrator<Tab, Model>& in = in_;
+    in.stats = SolverStats{};
+    in.step_budget = o_.max_steps;
+    Checkpoint cp;
+    cp.h = o_.h_init > 0 ? o_.h_init : in.initialStep(0.0, dt, x0, u, 0);
+    StepResult out;
+    out.x = x0;
+    double q = 0;
+    if (which == StepSensitivity::none) {
+      in.interval(0, 0.0, dt, u, out.x, q, cp, nullptr, NoDense{});
+    } else {
+      // The tangent of each accepted step from the stages the forward pass just computed.
+      // F does not depend on the rail positions: their columns of dx+/dx stay unit vectors
+      // (exactly, in any Runge-Kutta scheme), so only the others are propagated.
+      constexpr int P = Model::kTranslationStates, X = kNx - P;
+      auto run = [&](auto& Sx) {
+        constexpr int C = std::decay_t<decltype(Sx)>::ColsAtCompileTime;
+        Sx.setZero();
+        Sx.template topLeftCorner<kNx, X>().template bottomRows<X>().setIdentity();
+        auto tangent = [&](double, double, Integrator<Tab, Model>& I) {
+          I.template tangentAccepted<C, X>(u, Sx);
+        };
+        in.interval(0, 0.0, dt, u, out.x, q, cp, nullptr, tangent);
+        out.dx_dx.template leftCols<P>().setIdentity();
+        out.dx_dx.template rightCols<X>() = Sx.template leftCols<X>();
+        out.dx_du = Sx.template middleCols<kNu>(X);
+      };
+      if (which == StepSensitivity::all) {
+        Eigen::Matrix<double, kNx, X + kNu + kNp> Sx;
+        run(Sx);
+        out.dx_dp = Sx.template rightCols<kNp>();
+      } else {
+        Eigen::Matrix<double, kNx, X + kNu> Sx;
+        run(Sx);
+      }
+    }
+    out.stats = in.stats;
+    out.stats.restarts = 1;
+    return out;
+  }
+
+ private:
+  Integrator<Tab, Model> in_;
+  const SolverOptions& o_;
+};
+
 template <class Tab, class Model>
 StepResult step(const Model& model, const State& x0, const Control& u, double dt,
                 const SolverOptions& o, StepSensitivity which) {
-  Integrator<Tab, Model> in(model, o, nullptr);
-  in.step_budget = o.max_steps;
-  Checkpoint cp;
-  cp.h = o.h_init > 0 ? o.h_init : in.initialStep(0.0, dt, x0, u, 0);
-  StepResult out;
-  out.x = x0;
-  double q = 0;
-  if (which == StepSensitivity::none) {
-    in.interval(0, 0.0, dt, u, out.x, q, cp, nullptr, NoDense{});
-  } else {
-    // The tangent of each accepted step from the stages the forward pass just computed.
-    // F does not depend on the rail positions: their columns of dx+/dx stay unit vectors
-    // (exactly, in any Runge-Kutta scheme), so only the others are propagated.
-    constexpr int P = Model::kTranslationStates, X = kNx - P;
-    auto run = [&](auto& Sx) {
-      constexpr int C = std::decay_t<decltype(Sx)>::ColsAtCompileTime;
-      Sx.setZero();
-      Sx.template topLeftCorner<kNx, X>().template bottomRows<X>().setIdentity();
-      auto tangent = [&](double, double, Integrator<Tab, Model>& I) {
-        I.template tangentAccepted<C, X>(u, Sx);
-      };
-      in.interval(0, 0.0, dt, u, out.x, q, cp, nullptr, tangent);
-      out.dx_dx.template leftCols<P>().setIdentity();
-      out.dx_dx.template rightCols<X>() = Sx.template leftCols<X>();
-      out.dx_du = Sx.template middleCols<kNu>(X);
-    };
-    if (which == StepSensitivity::all) {
-      Eigen::Matrix<double, kNx, X + kNu + kNp> Sx;
-      run(Sx);
-      out.dx_dp = Sx.template rightCols<kNp>();
-    } else {
-      Eigen::Matrix<double, kNx, X + kNu> Sx;
-      run(Sx);
-    }
-  }
-  out.stats = in.stats;
-  out.stats.restarts = 1;
-  return out;
+  StepWorkspace<Tab, Model> ws(model, o);
+  return ws(x0, u, dt, which);
 }
 
 }  // namespace erk
