@@ -486,9 +486,9 @@ TEST_CASE("A Stepper reused along a trajectory repeats step() bit for bit", "[er
     o.method = m;
     o.rtol = 1e-7;
     o.atol = 1e-9;
-    for (auto which : {crane3d::erk::StepSensitivity::none,
-                       crane3d::erk::StepSensitivity::state_control,
-                       crane3d::erk::StepSensitivity::all}) {
+    for (auto which :
+         {crane3d::erk::StepSensitivity::none, crane3d::erk::StepSensitivity::state_control,
+          crane3d::erk::StepSensitivity::all}) {
       crane3d::Stepper stepper(model, dt, o, which);
       Vec8 x = Vec8::Zero();
       Vec8 bad = x;
