@@ -226,6 +226,31 @@ BENCHMARK(BM_step)
     ->ArgsProduct({{2, 3}, {0, 1, 2}, {6, 8}})
     ->Unit(benchmark::kMicrosecond);
 
+// The same steps through a crane3d::Stepper made once, as a controller's loop calls it
+// (step() builds the integrator's workspaces and checks the options on every call).
+void BM_stepper(benchmark::State& st) {
+  const crane3d::CraneModel model;
+  crane3d::State x;
+  x << 0.1, -0.2, 0.08, -0.05, 0.3, -0.1, 0.2, 0.4;
+  const crane3d::Control u(6.0, -4.0);
+  crane3d::SolverOptions o;
+  o.method = methodArg(st);
+  o.rtol = std::pow(10.0, -static_cast<double>(st.range(2)));
+  o.atol = o.rtol * 1e-2;
+  crane3d::Stepper stepper(model, 0.02, o,
+                           static_cast<crane3d::erk::StepSensitivity>(st.range(1)));
+  crane3d::erk::StepResult r;
+  for (auto _ : st) {
+    r = stepper(x, u);
+    benchmark::DoNotOptimize(r.x);
+  }
+  st.counters["steps"] = static_cast<double>(r.stats.steps);
+}
+BENCHMARK(BM_stepper)
+    ->ArgNames({"method", "sens", "rtol"})
+    ->ArgsProduct({{2}, {0, 1}, {6, 8}})
+    ->Unit(benchmark::kMicrosecond);
+
 // The MPC of include/crane3d/mpc.hpp (N = 25, dt = 50 ms, defaults) in the closed loop of
 // the README example: the move (0, 0) -> (1.0, 0.5) m on a plant with a 20% longer rope and
 // a 50% heavier payload, 8 s, exact measurements (the noise changes the estimate, not the

@@ -195,6 +195,14 @@ def closed_loop_rows(k: dict, env: dict | None) -> list:
             f"| the same at rtol 1e-6 (the environment's tolerance) | {v:.3g} µs "
             f"| ≤ 10 µs | {'yes' if v <= 10 else '**no**'} |"
         )
+    for tol in ("8", "6"):
+        key = STEP_KEY.replace("BM_step/", "BM_stepper/").replace("rtol:8", "rtol:" + tol)
+        if key in k:
+            v = k[key] / 1e3
+            rows.append(
+                f"| the same at rtol 1e-{tol} through a `crane3d::Stepper` made once "
+                f"| {v:.3g} µs | ≤ 10 µs | {'yes' if v <= 10 else '**no**'} |"
+            )
     if not env:
         return rows
 
@@ -665,7 +673,7 @@ def main(argv=None) -> int:
     print("  C++ integration ...", flush=True)
     filt = (
         "transfer_J|scaling/method:./N:(10|100)/|gradient_ratio/method:2/N:(10|100)$|"
-        "BM_step/method:2"
+        "BM_step(per)?/method:2"
         if args.quick
         else None
     )

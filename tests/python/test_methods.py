@@ -229,3 +229,28 @@ def test_stepper_is_step_with_the_options_fixed():
         plain(X, np.zeros((3, 2)))
     with pytest.raises(TypeError, match="not initialised"):
         crane3d._core.Stepper.__new__(crane3d._core.Stepper)(X0, U0)
+
+
+def test_a_stepper_shared_by_threads_steps_each_call_on_its_own():
+    # a stepper keeps its integrator between calls; a call that finds it in use by another
+    # thread (the GIL released) steps with a copy: every thread gets Crane.step's numbers
+    from concurrent.futures import ThreadPoolExecutor
+
+    crane = crane3d.Crane()
+    rng = np.random.default_rng(11)
+    X = X0 + 0.05 * rng.standard_normal((64, 8))
+    U = U0 + 3.0 * rng.standard_normal((64, 2))
+    step = crane.stepper(0.02, sensitivities=True, rtol=1e-7, atol=1e-9)
+    ref = [crane.step(x, u, 0.02, sensitivities=True, rtol=1e-7, atol=1e-9) for x, u in zip(X, U)]
+
+    def run(i):
+        return [step(X[j], U[j]) for j in range(i % 4, 64, 4)], i % 4
+
+    with ThreadPoolExecutor(4) as pool:
+        for got, first in pool.map(run, range(16)):
+            for k, j in enumerate(range(first, 64, 4)):
+                for a, b in zip(got[k], ref[j]):
+                    np.testing.assert_array_equal(a, b)
+    # and a batch through the stepper splits over threads with a copy for each
+    for a, b in zip(step(X, U), crane.step(X, U, 0.02, sensitivities=True, rtol=1e-7, atol=1e-9)):
+        np.testing.assert_array_equal(a, b)
