@@ -239,9 +239,12 @@ class Integrator {
     // Column by column: one column's stage tangents (S vectors) stay in L1 and each stage
     // sum in registers, where S blocks of 8 x C spilled every partial sum (the block form
     // spent 1,900 instructions a stage, mostly moving partial sums; callgrind).
+    const Data* fd[S];
+    for (int i = 0; i < S; ++i) fd[i] = fd_[i];
+    const double h = dense_h_;
     for (int c = 0; c < C; ++c) {
       const int forcing = c < U0 ? -1 : c - U0;  // column of [F_u F_p] that drives it, if any
-      tangentColumn(Sx.col(c), forcing, std::make_integer_sequence<int, S>());
+      tangentColumn(Sx.col(c).data(), forcing, h, fd, std::make_integer_sequence<int, S>());
     }
   }
   // The tangent of a recorded step (stages recomputed) for chosen columns only, Sx =
@@ -325,31 +328,36 @@ class Integrator {
   }
 
   // One column of tangentAccepted: the stages in order, then the column's update. dY's
-  // position rows are never formed, since F does not read them.
-  template <class Col, int... I>
-  void tangentColumn(Col&& sx, int forcing, std::integer_sequence<int, I...>) {
+  // position rows are never formed, since F does not read them. Everything it reads is
+  // passed in and it writes only its locals until the end: reached through the
+  // integrator's members, the loads could not be kept across the stores, which cost 35%
+  // more instructions where the integrator lives on the heap (a Stepper's).
+  template <int... I>
+  static void tangentColumn(double* sx, int forcing, double h, const Data* const* fd,
+                            std::integer_sequence<int, I...>) {
     State dK[S];
-    (tangentStage<I>(sx, dK, forcing), ...);
-    const double h = dense_h_;
+    (tangentStage<I>(sx, dK, forcing, h, *fd[I]), ...);
     for (int r = 0; r < kNx; ++r)
       sx[r] += h * combineAt<RowA<S>>(dK, r, std::make_integer_sequence<int, S>());
   }
-  template <int I, class Col>
-  void tangentStage(const Col& sx, State* dK, int forcing) {
+  template <int I>
+  static void tangentStage(const double* sx, State* dK, int forcing, double h, const Data& d) {
     constexpr int Q = Model::kKinematicRows, P = Model::kTranslationStates;
     static_assert(2 * Q == kNx, "the kinematic rows are dx/dt = v");
-    const double h = dense_h_;
-    Eigen::Matrix<double, kNx - P, 1> dy;  // rows P .. kNx of dY_I
+    double dy[kNx - P];  // rows P .. kNx of dY_I
     for (int r = P; r < kNx; ++r)
       dy[r - P] = sx[r] + h * combineAt<RowA<I>>(dK, r, std::make_integer_sequence<int, I>());
-    const Data& d = *fd_[I];
-    dK[I].template head<Q>() = dy.template tail<kNx - Q>();
-    dK[I].template tail<kNx - Q>().noalias() =
-        d.df_dx.template block<kNx - Q, kNx - P>(Q, P).lazyProduct(dy);
+    for (int r = 0; r < Q; ++r) dK[I][r] = dy[r + Q - P];
+    // the 4 x 6 product as plain loops of fixed length (unrolled)
+    for (int r = Q; r < kNx; ++r) {
+      double v = 0.0;
+      for (int c = P; c < kNx; ++c) v += d.df_dx(r, c) * dy[c - P];
+      dK[I][r] = v;
+    }
     if (forcing >= kNu) {
-      dK[I].template tail<kNx - Q>() += d.df_dp.col(forcing - kNu).template tail<kNx - Q>();
+      for (int r = Q; r < kNx; ++r) dK[I][r] += d.df_dp(r, forcing - kNu);
     } else if (forcing >= 0) {
-      dK[I].template tail<kNx - Q>() += d.df_du.col(forcing).template tail<kNx - Q>();
+      for (int r = Q; r < kNx; ++r) dK[I][r] += d.df_du(r, forcing);
     }
   }
 
