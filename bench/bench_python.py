@@ -92,14 +92,15 @@ def main(argv=None) -> dict:
     # The fast back end, the one the C++ comparison is made on. Python and C++ alternate,
     # round by round, and the ratio is the median of the rounds' ratios: timed minutes
     # apart on a shared machine, the two differed by up to 1.7x with no difference in the
-    # work (callgrind: the binding adds under 1% to the instructions of one J).
+    # work (callgrind: the binding adds under 1% to the instructions of one J). Nine rounds:
+    # with five, one burst of load on a shared machine moved the median by 30%.
     def py_J():
         return crane3d.evaluate_cost(sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost, method="dop853")
 
     def py_G():
         return crane3d.cost_gradient(sc.crane, sc.x0, sc.t_grid, sc.U, sc.cost, method="dop853")
 
-    rounds = 3 if args.quick else 5
+    rounds = 3 if args.quick else 9
     pj, pg, cj, cg = [], [], [], []
     for _ in range(rounds):
         pj.append(median_time(py_J, 5, 3))
