@@ -203,23 +203,37 @@ BENCHMARK(BM_gradient_ratio)
     ->Unit(benchmark::kMillisecond);
 
 // One discrete step x+ = Phi(x, u, dt) at dt = 20 ms from a swinging state, with the
-// sensitivities dx+/dx, dx+/du (sens 1) or also dx+/dp (sens 2); rtol in 10^-rtol.
-void BM_step(benchmark::State& st) {
-  const crane3d::CraneModel model;
+// sensitivities dx+/dx, dx+/du (sens 1) or also dx+/dp (sens 2); rtol in 10^-rtol. run(x, u)
+// is one step: crane3d::step (BM_step) or a crane3d::Stepper made once (BM_stepper).
+template <class Run>
+void timeStep(benchmark::State& st, Run&& run) {
   crane3d::State x;
   x << 0.1, -0.2, 0.08, -0.05, 0.3, -0.1, 0.2, 0.4;
   const crane3d::Control u(6.0, -4.0);
+  crane3d::erk::StepResult r;
+  for (auto _ : st) {
+    r = run(x, u);
+    benchmark::DoNotOptimize(r.x);
+  }
+  st.counters["steps"] = static_cast<double>(r.stats.steps);
+}
+crane3d::SolverOptions stepOptions(const benchmark::State& st) {
   crane3d::SolverOptions o;
   o.method = methodArg(st);
   o.rtol = std::pow(10.0, -static_cast<double>(st.range(2)));
   o.atol = o.rtol * 1e-2;
-  const auto which = static_cast<crane3d::erk::StepSensitivity>(st.range(1));
-  crane3d::erk::StepResult r;
-  for (auto _ : st) {
-    r = crane3d::step(model, x, u, 0.02, o, which);
-    benchmark::DoNotOptimize(r.x);
-  }
-  st.counters["steps"] = static_cast<double>(r.stats.steps);
+  return o;
+}
+crane3d::erk::StepSensitivity stepWhich(const benchmark::State& st) {
+  return static_cast<crane3d::erk::StepSensitivity>(st.range(1));
+}
+
+void BM_step(benchmark::State& st) {
+  const crane3d::CraneModel model;
+  const crane3d::SolverOptions o = stepOptions(st);
+  timeStep(st, [&](const crane3d::State& x, const crane3d::Control& u) {
+    return crane3d::step(model, x, u, 0.02, o, stepWhich(st));
+  });
 }
 BENCHMARK(BM_step)
     ->ArgNames({"method", "sens", "rtol"})
@@ -230,21 +244,8 @@ BENCHMARK(BM_step)
 // (step() builds the integrator's workspaces and checks the options on every call).
 void BM_stepper(benchmark::State& st) {
   const crane3d::CraneModel model;
-  crane3d::State x;
-  x << 0.1, -0.2, 0.08, -0.05, 0.3, -0.1, 0.2, 0.4;
-  const crane3d::Control u(6.0, -4.0);
-  crane3d::SolverOptions o;
-  o.method = methodArg(st);
-  o.rtol = std::pow(10.0, -static_cast<double>(st.range(2)));
-  o.atol = o.rtol * 1e-2;
-  crane3d::Stepper stepper(model, 0.02, o,
-                           static_cast<crane3d::erk::StepSensitivity>(st.range(1)));
-  crane3d::erk::StepResult r;
-  for (auto _ : st) {
-    r = stepper(x, u);
-    benchmark::DoNotOptimize(r.x);
-  }
-  st.counters["steps"] = static_cast<double>(r.stats.steps);
+  crane3d::Stepper stepper(model, 0.02, stepOptions(st), stepWhich(st));
+  timeStep(st, [&](const crane3d::State& x, const crane3d::Control& u) { return stepper(x, u); });
 }
 BENCHMARK(BM_stepper)
     ->ArgNames({"method", "sens", "rtol"})
