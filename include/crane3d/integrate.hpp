@@ -116,7 +116,8 @@ inline CostGradient costGradient(const CraneModel& model, const State& x0,
 // sensitivities (a controller's or an environment's loop; see step() for what it
 // computes): dt and the options are checked once, and the explicit methods keep their
 // integrator between calls. Results equal step()'s bit for bit (step() is one call of a
-// Stepper). One call at a time: give each thread its own (a copy is independent).
+// Stepper). One call at a time: give each thread its own (a copy is independent). A
+// moved-from Stepper may only be assigned to or destroyed.
 class Stepper {
  public:
   Stepper(const CraneModel& model, double dt, const SolverOptions& opts = SolverOptions(),
