@@ -247,6 +247,7 @@ class Integrator {
       tangentColumn(Sx.col(c).data(), forcing, h, fd, std::make_integer_sequence<int, S>());
     }
   }
+
   // The tangent of a recorded step (stages recomputed) for chosen columns only, Sx =
   // [dx/dx0 (x0_cols = 0 or 8) | dx/dp_c for c in params[0..np)]: identification needs a
   // few parameters' columns, and each column costs a 4 x 6 product per stage (Block has
