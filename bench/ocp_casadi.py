@@ -79,7 +79,7 @@ def run(repeat: int = 1, N: int = 50, T: float = 5.0, hessians=("exact",)) -> li
     crane = crane3d.Crane()
     dt = T / N
     t0 = time.perf_counter()
-    ref = crane3d.optimize_transfer(crane, T=T, N=N, tol=1e-16, max_iter=3000)
+    ref = crane3d.optimize_transfer(crane, T=T, N=N)
     t_ref = time.perf_counter() - t0
     variants = {
         "crane3d step_function": crane3d.casadi.step_function(crane, dt, n=N),
@@ -88,7 +88,7 @@ def run(repeat: int = 1, N: int = 50, T: float = 5.0, hessians=("exact",)) -> li
     }
     rows = [
         {
-            "name": "crane3d.optimize_transfer (single shooting, L-BFGS-B, to convergence)",
+            "name": "crane3d.optimize_transfer (single shooting, SQP + Gauss-Newton)",
             "time_s": t_ref,
             "J": ref.J,
             "iterations": ref.iterations,

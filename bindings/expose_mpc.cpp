@@ -8,8 +8,6 @@
 
 namespace bind {
 
-namespace {
-
 using Vec8 = Eigen::Matrix<double, 8, 1>;
 using Vec4 = Eigen::Matrix<double, 4, 1>;
 using Vec2 = Eigen::Matrix<double, 2, 1>;
@@ -30,6 +28,21 @@ class PyMpc {
   Mpc mpc_;
   std::mutex mutex_;
 };
+
+}  // namespace bind
+
+namespace pybind11 {
+namespace detail {
+// Mpc.__new__(Mpc) holds no controller: every method's self goes through the same guard
+// as the other bound classes (common.hpp).
+template <>
+class type_caster<bind::PyMpc> : public constructed_caster<bind::PyMpc> {};
+}  // namespace detail
+}  // namespace pybind11
+
+namespace bind {
+
+namespace {
 
 void translate(std::exception_ptr p) {
   try {
@@ -61,7 +74,7 @@ void exposeMpc(py::module_& m) {
                        double rope_angle_weight, int max_iterations, int max_rollouts,
                        double tolerance, const std::string& method, double rtol, double atol,
                        const Vec8& process_std, const Vec4& measurement_std,
-                       const Vec8& initial_std) {
+                       const Vec8& initial_std, int history_capacity) {
              MpcOptions o;
              o.dt = dt;
              o.horizon = horizon;
@@ -82,6 +95,7 @@ void exposeMpc(py::module_& m) {
              o.estimator.process_std = process_std;
              o.estimator.measurement_std = measurement_std;
              o.estimator.initial_std = initial_std;
+             o.history_capacity = history_capacity;
              py::gil_scoped_release release;  // the Riccati iteration of the terminal weight
              return new PyMpc(c, o, target);
            }),
@@ -90,7 +104,7 @@ void exposeMpc(py::module_& m) {
            py::arg("max_rope_angle"), py::arg("rope_angle_weight"), py::arg("max_iterations"),
            py::arg("max_rollouts"), py::arg("tolerance"), py::arg("method"), py::arg("rtol"),
            py::arg("atol"), py::arg("process_std"), py::arg("measurement_std"),
-           py::arg("initial_std"))
+           py::arg("initial_std"), py::arg("history_capacity") = 12000)
       .def(
           "__call__",
           [](PyMpc& s, double t, const Vec4& y) {
@@ -133,6 +147,8 @@ void exposeMpc(py::module_& m) {
           [](PyMpc& s) {
             return s.locked([](Mpc& c) { return Mpc::Mat8(c.estimator().covariance()); });
           })
+      .def_property_readonly("calls",
+                             [](PyMpc& s) { return s.locked([](Mpc& c) { return c.calls(); }); })
       .def_property_readonly(
           "terminal_weight",
           [](PyMpc& s) { return s.locked([](Mpc& c) { return Mpc::Mat8(c.terminalWeight()); }); })

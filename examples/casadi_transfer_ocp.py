@@ -101,15 +101,16 @@ def transfer_ocp(
 def main() -> int:
     crane = crane3d.Crane()
     T, N = 5.0, 50
-    step = crane3d.casadi.step_function(crane, T / N, n=N)
-    U, X, J, stats = transfer_ocp(step, crane, T=T, N=N)
-    # optimize_transfer's default tol stops L-BFGS-B ~6e-4 above the optimum: run it out
-    ref = crane3d.optimize_transfer(crane, T=T, N=N, tol=1e-16, max_iter=3000)
+    # the step at rtol 1e-12: at its default 1e-8 the optimum of the discretised NLP lies
+    # ~2e-6 above the continuous problem's
+    step = crane3d.casadi.step_function(crane, T / N, n=N, rtol=1e-12, atol=1e-14)
+    U, X, J, stats = transfer_ocp(step, crane, T=T, N=N, tol=1e-12)
+    ref = crane3d.optimize_transfer(crane, T=T, N=N)
     print(
         f"IPOPT, multiple shooting through crane3d.casadi.step_function: J = {J:.10g} in "
         f"{stats['iterations']} iterations, {stats['time_s']:.2f} s ({stats['status']})"
     )
-    print(f"crane3d.optimize_transfer (single shooting, L-BFGS-B, converged): J = {ref.J:.10g}")
+    print(f"crane3d.optimize_transfer (single shooting, SQP + Gauss-Newton): J = {ref.J:.10g}")
     print(f"relative difference: {abs(J - ref.J) / ref.J:.1e}")
     print(f"cart at T: {X[-1, :2]} (target (1.0, 0.5)), max |u| = {np.abs(U).max():.2f} N")
     return 0

@@ -298,10 +298,44 @@ TEST_CASE("mpc: a solve whose rollouts leave the domain falls back to the shifte
   bad[2] = 1.5;
   bad[6] = 40.0;
   const Control u1 = mpc.solveFromState(0.05, bad);
-  const crane3d::MpcStats& s = mpc.history().back();
+  const crane3d::MpcStats s = mpc.history().back();
+  CHECK(mpc.lastStats().t == s.t);
   CHECK(s.fallback);
   CHECK(s.failed_trials >= 1);
   CHECK(std::isnan(s.cost));
   CHECK(u1 == plan.row(1).transpose());  // the shifted previous plan's first control
   CHECK(u0.allFinite());
+}
+
+TEST_CASE("mpc: the history is a ring of history_capacity entries, oldest first", "[mpc]") {
+  const CraneModel model;
+  MpcOptions o;
+  o.horizon = 5;
+  o.history_capacity = 3;
+  Mpc mpc(model, o, target(0.2, 0.0));
+  const State x = State::Zero();
+  for (int k = 0; k < 7; ++k) mpc.solveFromState(0.05 * k, x);
+  const std::vector<crane3d::MpcStats> h = mpc.history();
+  REQUIRE(h.size() == 3);
+  CHECK(mpc.calls() == 7);
+  // the last three calls, in the order they were made
+  CHECK(h[0].t == 0.05 * 4);
+  CHECK(h[1].t == 0.05 * 5);
+  CHECK(h[2].t == 0.05 * 6);
+  CHECK(mpc.lastStats().t == 0.05 * 6);
+  mpc.reset();
+  CHECK(mpc.history().empty());
+  CHECK(mpc.calls() == 0);
+
+  o.history_capacity = 0;  // nothing kept, the latest call still reported
+  Mpc none(model, o, target(0.2, 0.0));
+  none.solveFromState(0.25, x);
+  CHECK(none.history().empty());
+  CHECK(none.lastStats().t == 0.25);
+  CHECK(none.calls() == 1);
+
+  o.history_capacity = -1;
+  CHECK_THROWS_AS(Mpc(model, o), crane3d::ControllerSettingError);
+  o.history_capacity = 2000000;
+  CHECK_THROWS_AS(Mpc(model, o), crane3d::ControllerSettingError);
 }

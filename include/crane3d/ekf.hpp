@@ -43,9 +43,17 @@ inline Measurement sensorOutput(const State& x, SensorJacobian* H = nullptr) {
 }
 
 // Throws InvalidMeasurementError for a NaN/Inf entry or an encoder angle |beta| >= pi/2.
+// The largest |value| a controller takes for a position [m] or a rate: no crane's rails run
+// a thousand kilometres, and past ~1e150 the quadratic costs and covariances overflow to
+// inf and NaN without a word, so a value beyond it is a unit or wiring error, said as one.
+constexpr double kMaxControllerMagnitude = 1e6;
+
 inline void validateMeasurement(const Measurement& y) {
   for (int i = 0; i < 4; ++i)
     if (!std::isfinite(y[i])) throw InvalidMeasurementError(i, y[i], "is not finite");
+  for (int i = 0; i < 2; ++i)
+    if (!(std::abs(y[i]) <= kMaxControllerMagnitude))
+      throw InvalidMeasurementError(i, y[i], "is beyond the 1e6 m a crane's position can be");
   for (int i = 2; i < 4; ++i)
     if (!(std::abs(y[i]) < 1.5707963267948966))
       throw InvalidMeasurementError(i, y[i], "is outside the encoder range |beta| < pi/2");

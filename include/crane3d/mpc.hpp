@@ -85,6 +85,10 @@ struct MpcOptions {
   // The second rollout is for the first step (no warm start) and a failed trial.
   int max_rollouts = 2;
   double tolerance = 1e-6;                       // on the predicted decrease / (1 + J)
+  // Statistics kept of the latest control steps (a ring, allocated once at construction,
+  // so a loop that runs for hours does no heap work for them): 12,000 is 10 min at
+  // dt = 50 ms, about 1 MB. 0 keeps none (lastStats() still holds the latest call's).
+  int history_capacity = 12000;
   SolverOptions step = controllerStepOptions();  // the rollouts' step (ekf.hpp says why)
   EkfOptions estimator;
 };
@@ -171,7 +175,11 @@ class Mpc {
     u_last_.setZero();
     have_plan_ = false;
     ekf_.reset();
-    history_.clear();
+    history_.assign(static_cast<size_t>(o_.history_capacity), MpcStats{});
+    history_next_ = 0;
+    history_count_ = 0;
+    calls_ = 0;
+    last_ = MpcStats{};
   }
 
   // The controller: u for the measurement y taken at time t. The previous call's u is
@@ -190,12 +198,12 @@ class Mpc {
     const Control u = control(t, ekf_.state(), st);
     st.solve_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     st.solve_cpu_time = detail::threadCpuTime() - c0;
-    history_.push_back(st);
+    record(st);
     return u;
   }
 
   // The solve alone, from a known state (no estimator): for tests and for callers with
-  // a state estimate of their own. Statistics go to the history as for operator().
+  // a state estimate of their own. Statistics are recorded as for operator().
   Control solveFromState(double t, const State& x0) {
     if (!std::isfinite(t)) throw ControllerSettingError("t", t, "must be finite [s]");
     requireFinite(x0, "x0");
@@ -206,14 +214,27 @@ class Mpc {
     const Control u = control(t, x0, st);
     st.solve_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     st.solve_cpu_time = detail::threadCpuTime() - c0;
-    history_.push_back(st);
+    record(st);
     return u;
   }
 
   // The plan of the last solve: U (N x 2) and its rollout X (N + 1 x 8) from the estimate.
   const RowMatrixX2& plan() const noexcept { return U_; }
   const RowMatrixX8& predicted() const noexcept { return X_; }
-  const std::vector<MpcStats>& history() const noexcept { return history_; }
+  // The statistics of the latest min(calls, history_capacity) control steps since the
+  // last reset, oldest first (a copy: not for the control path; lastStats() is).
+  std::vector<MpcStats> history() const {
+    std::vector<MpcStats> h;
+    h.reserve(history_count_);
+    const size_t cap = history_.size();
+    for (size_t i = 0; i < history_count_; ++i)
+      h.push_back(history_[(history_next_ + cap - history_count_ + i) % cap]);
+    return h;
+  }
+  // The latest call's statistics (all zero before the first call).
+  const MpcStats& lastStats() const noexcept { return last_; }
+  // Control steps since the last reset, including those the history no longer holds.
+  long calls() const noexcept { return calls_; }
   const Ekf& estimator() const noexcept { return ekf_; }
   const MpcOptions& options() const noexcept { return o_; }
   const Mat8& terminalWeight() const noexcept { return Qf_; }
@@ -235,29 +256,44 @@ class Mpc {
   }
 
  private:
+  void record(const MpcStats& st) noexcept {
+    last_ = st;
+    ++calls_;
+    if (history_.empty()) return;
+    history_[history_next_] = st;
+    history_next_ = (history_next_ + 1) % history_.size();
+    if (history_count_ < history_.size()) ++history_count_;
+  }
+
   static double checkedDt(double dt) {
     if (!(std::isfinite(dt) && dt > 0))
       throw ControllerSettingError("dt", dt, "must be finite and > 0 [s]");
     return dt;
   }
 
+  // Finite, and within kMaxControllerMagnitude (ekf.hpp says why): states, references.
   template <class M>
   static void requireFinite(const Eigen::MatrixBase<M>& m, const char* name) {
     for (Eigen::Index i = 0; i < m.rows(); ++i)
       for (Eigen::Index j = 0; j < m.cols(); ++j)
-        if (!std::isfinite(m(i, j)))
+        if (!(std::abs(m(i, j)) <= kMaxControllerMagnitude))
           throw ControllerSettingError(std::string(name) + "[" + std::to_string(i) +
                                            (m.cols() > 1 ? ", " + std::to_string(j) : "") + "]",
-                                       m(i, j), "must be finite");
+                                       m(i, j),
+                                       std::isfinite(m(i, j)) ? "must be within +-1e6 (SI units)"
+                                                              : "must be finite");
   }
 
   void validate() const {
-    if (o_.horizon < 1)
-      throw ControllerSettingError("horizon", o_.horizon, "must be >= 1 (intervals)");
+    if (o_.horizon < 1 || o_.horizon > 100000)
+      throw ControllerSettingError("horizon", o_.horizon, "must be in [1, 100000] (intervals)");
     if (o_.max_iterations < 1)
       throw ControllerSettingError("max_iterations", o_.max_iterations, "must be >= 1");
     if (o_.max_rollouts < 1)
       throw ControllerSettingError("max_rollouts", o_.max_rollouts, "must be >= 1");
+    if (o_.history_capacity < 0 || o_.history_capacity > 1000000)
+      throw ControllerSettingError("history_capacity", o_.history_capacity,
+                                   "must be in [0, 1000000] (control steps kept, ~80 B each)");
     if (!(std::isfinite(o_.tolerance) && o_.tolerance > 0))
       throw ControllerSettingError("tolerance", o_.tolerance, "must be finite and > 0");
     for (int i = 0; i < kNx; ++i)
@@ -607,7 +643,11 @@ class Mpc {
   std::vector<StageGain> K_;
   Control u_last_ = Control::Zero();
   bool have_plan_ = false;
-  std::vector<MpcStats> history_;
+  std::vector<MpcStats> history_;  // ring of history_capacity entries
+  size_t history_next_ = 0;        // where the next entry goes
+  size_t history_count_ = 0;       // entries held
+  long calls_ = 0;
+  MpcStats last_;
 };
 
 }  // namespace crane3d

@@ -670,7 +670,7 @@ def cmd_transfer(args) -> int:
             raise RunError(_oneline(e)) from None
         print()
         print(cmp.table())
-        opt = cmp.results["optimal (L-BFGS-B)"]
+        opt = cmp.results["optimal (SQP)"]
         print(
             f"\noptimiser: {opt.iterations} iterations, {opt.function_evals} cost+gradient "
             f"evaluations, {opt.wall_time:.2f} s; {opt.message}"
@@ -686,8 +686,7 @@ def cmd_transfer(args) -> int:
             )
             if not args.no_animation:
                 pick = {
-                    k: cmp.results[k]
-                    for k in ("bang-coast-bang", "ZV shaped", "optimal (L-BFGS-B)")
+                    k: cmp.results[k] for k in ("bang-coast-bang", "ZV shaped", "optimal (SQP)")
                 }
                 from matplotlib import animation
 
@@ -1107,7 +1106,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="optimal anti-sway transfer compared with bang-coast-bang and input shaping",
         description=(
             "Move the load from START to TARGET in T seconds and leave it hanging still: the "
-            "optimum over piecewise-constant controls (L-BFGS-B with adjoint gradients) "
+            "optimum over piecewise-constant controls (SQP on the terminal sensitivities) "
             "next to an unshaped bang-coast-bang move and its ZV / ZVD-shaped versions, all "
             "with the same T and bound, measured on the full model including a free "
             "settling window after T. Prints the table, writes transfer.png and an "

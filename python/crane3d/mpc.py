@@ -90,7 +90,9 @@ class MPC:
     interval, measurement_std (4,) of y, initial_std (8,) at the first measurement.
 
     Call it as controller(t, y) every dt, in order: it predicts with the control it
-    returned last. `stats` holds the statistics per call, `reset()` starts over.
+    returned last. `stats` holds the statistics of the latest `history_capacity` calls (a
+    ring allocated once, so a loop that runs for hours does no heap work for it),
+    `reset()` starts over.
     Raises ControllerSettingError for a setting that cannot work and
     InvalidMeasurementError for a NaN, Inf or out-of-range measurement."""
 
@@ -119,17 +121,40 @@ class MPC:
         process_std=None,
         measurement_std=None,
         initial_std=None,
+        history_capacity: int = 12000,
     ):
         if not isinstance(crane, Crane):
             raise TypeError(f"crane must be a crane3d.Crane, got {type(crane).__name__}")
         if not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool):
             raise TypeError(f"horizon must be an integer >= 1, got {type(horizon).__name__}")
-        for name, v in (("max_iterations", max_iterations), ("max_rollouts", max_rollouts)):
+        for name, v in (
+            ("max_iterations", max_iterations),
+            ("max_rollouts", max_rollouts),
+            ("history_capacity", history_capacity),
+        ):
             if not isinstance(v, (int, np.integer)) or isinstance(v, bool):
-                raise TypeError(f"{name} must be an integer >= 1, got {v!r}")
+                raise TypeError(f"{name} must be an integer, got {v!r}")
+        # the C++ options are ints: a value past their range is the named error of the
+        # controller's own check, not a failed conversion
+        for name, v, lo, hi in (
+            ("horizon", horizon, 1, 100_000),
+            ("max_iterations", max_iterations, 1, 2**31 - 1),
+            ("max_rollouts", max_rollouts, 1, 2**31 - 1),
+            ("history_capacity", history_capacity, 0, 1_000_000),
+        ):
+            if not lo <= int(v) <= hi:
+                raise ControllerSettingError(f"{name} must be in [{lo}, {hi}], got {int(v)}")
         default_max = 1.0 if crane.params.actuator else 30.0
         u_max = _vec(u_max, 2, "u_max", default_max)
-        u_min = -u_max if u_min is None else _vec(u_min, 2, "u_min")
+        if u_min is None:
+            if not np.all(u_max > 0):
+                raise ControllerSettingError(
+                    f"u_max must be > 0 when u_min is not given (the bounds are then "
+                    f"-u_max..u_max), got {u_max.tolist()}"
+                )
+            u_min = -u_max
+        else:
+            u_min = _vec(u_min, 2, "u_min")
         self.crane = crane
         self.dt = float(dt)
         self.horizon = int(horizon)
@@ -155,7 +180,9 @@ class MPC:
             _vec(process_std, 8, "process_std", [1e-4] * 4 + [5e-3, 5e-3, 1e-2, 1e-2]),
             _vec(measurement_std, 4, "measurement_std", [5e-4, 5e-4, 0.1 * _DEG, 0.1 * _DEG]),
             _vec(initial_std, 8, "initial_std", [1e-3, 1e-3, 2e-3, 2e-3, 0.1, 0.1, 0.2, 0.2]),
+            int(history_capacity),
         )
+        self._target = np.array(_target_state(target)[:2])
         if reference is not None:
             self.set_reference(reference, u_reference)
 
@@ -174,6 +201,16 @@ class MPC:
 
     def set_target(self, target) -> None:
         self._core.set_target(_target_state(target))
+        self._target = np.array(_target_state(target)[:2])
+
+    def __repr__(self) -> str:
+        t = ", ".join(f"{v:g}" for v in self._target)
+        lo = ", ".join(f"{v:g}" for v in self.u_min)
+        hi = ", ".join(f"{v:g}" for v in self.u_max)
+        return (
+            f"MPC(dt={self.dt:g} s, horizon={self.horizon}, target=({t}) m, "
+            f"u in [({lo}), ({hi})] N, calls={self._core.calls})"
+        )
 
     def set_reference(self, reference, u_reference=None) -> None:
         """See the class: an (M, 8) array (u_reference (M, 2) or None) or a TransferResult."""

@@ -1,7 +1,8 @@
 """Anti-sway transfer: move the load from A to B in a set time and leave it hanging still.
 
 optimize_transfer minimises a terminal-state cost over bounded piecewise-constant
-controls with SciPy's L-BFGS-B and the adjoint gradient (cost_gradient). The baselines
+controls by SQP and Gauss-Newton on its residuals (SciPy's SLSQP and least_squares, the
+terminal state's sensitivities from one forward run). The baselines
 are what industry does without a model: a rest-to-rest bang-coast-bang move, unshaped or
 convolved with a ZV / ZVD input shaper tuned to the pendulum frequency sqrt(g / l), turned
 into forces by feedforward of the cart's own dynamics. Every number a result reports is
@@ -10,16 +11,16 @@ measured by simulating the full model, including a free-motion settling window a
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import minimize
 
 from ._core import Crane
 from .errors import DomainError, SolverError
-from .integrate import QuadraticCost, SimulationResult, cost_gradient, simulate
+from .integrate import SimulationResult, simulate
 
 __all__ = [
     "TransferInfeasibleError",
@@ -31,6 +32,10 @@ __all__ = [
     "measure_transfer",
     "default_u_max",
 ]
+
+
+# the name of the optimum in results and comparisons
+OPTIMAL = "optimal (SQP)"
 
 
 class TransferInfeasibleError(ValueError):
@@ -131,6 +136,24 @@ def _check_settings(T, N, settle) -> None:
         raise TypeError(f"N must be an integer >= 2, got {type(N).__name__}")
     if N < 2:
         raise TransferInfeasibleError(f"N must be an integer >= 2, got {N!r}")
+
+
+def _check_effort(max_iter, tol, effort_weight) -> None:
+    """The optimiser's settings: a non-integer evaluation bound never matches SciPy's
+    counter (it ran forever), a negative one returned the start as the optimum."""
+    if not isinstance(max_iter, (int, np.integer)) or isinstance(max_iter, bool):
+        raise TypeError(f"max_iter must be an integer >= 1, got {max_iter!r}")
+    if max_iter < 1:
+        raise TransferInfeasibleError(f"max_iter must be an integer >= 1, got {max_iter!r}")
+    for name, v in (("tol", tol), ("effort_weight", effort_weight)):
+        if not _is_real(v):
+            raise TypeError(f"{name} must be a real number, got {type(v).__name__}")
+    if not (np.isfinite(tol) and 0 < tol < 1):
+        raise TransferInfeasibleError(f"tol must be in (0, 1), got {tol!r}")
+    if not (np.isfinite(effort_weight) and effort_weight >= 0):
+        raise TransferInfeasibleError(
+            f"effort_weight must be finite and >= 0, got {effort_weight!r}"
+        )
 
 
 def _check_request(crane: Crane, start, target, T: float, N: int, u_max: np.ndarray):
@@ -345,12 +368,15 @@ def optimize_transfer(
 
     Minimises J = sum_i ((x_i(T) - x_target_i) / s_i)^2 + effort_weight * int |u / u_max|^2 dt
     with s = (1 mm, 1 mm, 1 mrad, 1 mrad, 1 mm/s, 1 mm/s, 5 mrad/s, 5 mrad/s): a load at
-    rest over the target at T, so it stays still afterwards. L-BFGS-B on U / u_max with
-    the adjoint gradient; starts from the unshaped baseline unless `initial` is given.
-    progress=True prints one line per iteration to stderr. `method` integrates J and its
-    gradient: DOP853 with its discrete adjoint by default (the fastest that meets rtol on
-    the lab crane, see docs/integration.md); the result is measured with BDF, a second,
-    independent integrator.
+    rest over the target at T, so it stays still afterwards. SQP on U / u_max (SLSQP with
+    the terminal state as an equality constraint), then Gauss-Newton with bounds on J
+    itself, both on the terminal state's forward sensitivities, to J's optimum whatever
+    machine it runs on (see _nominal_plan); it stops when an iteration lowers J by less
+    than tol of it, or after max_iter evaluations; starts from the unshaped baseline
+    unless `initial` is given. progress=True prints one line per evaluation to stderr. `method`
+    integrates J and the terminal state's sensitivities: DOP853 by default (the fastest
+    that meets rtol on the lab crane, see docs/integration.md); the result is measured
+    with BDF, a second, independent integrator.
 
     Robust planning: with uncertainty={"rope_length": (0.4, 0.6), "m_load": (0.5, 1.5)}
     (any real Params fields), J is taken on every crane of a scenario set over that box
@@ -366,6 +392,7 @@ def optimize_transfer(
     the horizontal, a solver giving up) is rejected like a step that raised the cost. The
     result is measured on `crane` (the nominal one), and carries the scenario set."""
     _check_settings(T, N, settle)
+    _check_effort(max_iter, tol, effort_weight)
     u_max = _bounds(crane, u_max)
     if objective not in ("mean", "worst"):
         raise ValueError(f"objective must be 'mean' or 'worst', got {objective!r}")
@@ -384,7 +411,6 @@ def optimize_transfer(
     x_ref = np.zeros(8)
     x_ref[:2] = target
     scale = np.array([1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 5e-3, 5e-3])
-    cost = QuadraticCost(np.zeros(8), effort_weight / u_max**2, 1.0 / scale**2, x_ref)
     if initial is None:
         shaper = "zvd" if scenarios is not None else None
         try:
@@ -423,74 +449,165 @@ def optimize_transfer(
             scenarios=scenarios,
             **info,
         )
+    z, info = _nominal_plan(
+        crane,
+        x0,
+        t_grid,
+        x_ref,
+        scale,
+        u_max,
+        z0,
+        effort_weight,
+        max_iter,
+        tol,
+        method,
+        1e-8 if rtol is None else rtol,
+        atol,
+        progress,
+    )
+    return _measure(
+        crane,
+        OPTIMAL,
+        start,
+        target,
+        t_grid,
+        z.reshape(N, 2) * u_max,
+        settle,
+        **info,
+    )
+
+
+def _nominal_plan(
+    crane,
+    x0,
+    t_grid,
+    x_ref,
+    scale,
+    u_max,
+    z0,
+    effort_weight,
+    max_iter,
+    tol,
+    method,
+    rtol,
+    atol,
+    progress,
+):
+    """z = U / u_max minimising J = |r(z)|^2 + |sqrt(w dt) z|^2, r the terminal state's
+    scaled residuals. Returns (z, info).
+
+    Two stages, both on the terminal state's sensitivities (8 x 2N, one forward run):
+    1. SLSQP on the constrained form: min |sqrt(w dt) z|^2 subject to r(z) = 0 and the
+       bounds. With the terminal weights 1e6 times the effort's, J's optimum leaves a
+       residual of ~1e-7 (sub-micrometre), so this is the same optimum to ~1e-11 in J, and
+       SQP converges to it superlinearly (measured on the README's transfer: 21 evaluations).
+       Gauss-Newton on J directly converges only linearly there (~300 evaluations): the
+       curvature it leaves out, sum r_i d2r_i/dz2, outweighs the effort's in the null
+       space of dr/dz. L-BFGS-B on the adjoint gradient (before) stopped ~2e-4 above the
+       optimum at a point that moved with one machine's rounding or another's.
+    2. Gauss-Newton with bounds (trust-region reflective) on J itself from the better of
+       the SLSQP point and the start: it lands on J's own optimum (a step or two where
+       SLSQP met it; the whole way where the target cannot be met exactly, e.g. for a
+       large effort weight or a short T). It stops when an iteration lowers J by less
+       than tol of it (1e-13 at the least: below it a decrease is the integrator's and
+       the rounding's). max_iter bounds the evaluations of both stages together."""
+    from scipy.optimize import least_squares, minimize
+    from threadpoolctl import threadpool_limits
+
+    from . import _core
+    from .robust import _EnsembleLSQ
+
+    opts = _core.SolverOptions()
+    opts.method = method
+    opts.rtol = rtol
+    opts.atol = atol
+    opts.max_steps = 200_000
+    prob = _EnsembleLSQ([crane], x0, t_grid, x_ref, scale, u_max, effort_weight, opts)
     t_start = time.perf_counter()
-    evals = [0]
-    best = [np.inf]
-    first = [None]
+    # least_squares starts strictly inside the bounds, moving a control at a bound in by
+    # 1e-10: check the point it will use
+    z0 = np.clip(z0, -1.0 + 1e-10, 1.0 - 1e-10)
+    _, _, failed = prob.raw(z0)
+    if failed:
+        raise TransferInfeasibleError(
+            f"the initial controls fail ({failed[0][0]}); start from other controls"
+        )
 
-    def fun(z):
-        evals[0] += 1
-        try:
-            g = cost_gradient(
-                crane,
-                x0,
-                t_grid,
-                z.reshape(N, 2) * u_max,
-                cost,
-                method=method,
-                rtol=1e-8 if rtol is None else rtol,
-                atol=atol,
-                param_gradient=False,
-                max_steps=200_000,
-            )
-        except (SolverError, DomainError):
-            # A trial point of the line search that flings the load towards the horizontal
-            # (the model's domain edge): report it as far worse than anything seen, so the
-            # line search backs off; the flat gradient keeps it out of the curvature pairs.
-            return 1e3 * (1.0 + best[0]), np.zeros_like(z)
-        best[0] = min(best[0], g.J)
-        if first[0] is None:
-            first[0] = g.J
-        return g.J, (g.dJ_dU * u_max).ravel()
+    def J_of(z) -> float:
+        _, _, bad = prob.raw(z)
+        return math.inf if bad else float(np.sum(prob.residuals(z, 0.0) ** 2))
 
-    iteration = [0]
-
-    def report(intermediate_result):
-        iteration[0] += 1
+    def report(stage: str, z) -> None:
         if progress:
             print(
-                f"  transfer: iteration {iteration[0]:4d}  J = {intermediate_result.fun:.6g}  "
+                f"  transfer: {stage} evaluation {prob.evals:4d}  J = {J_of(z):.6g}  "
                 f"({time.perf_counter() - t_start:.1f} s)",
                 file=sys.stderr,
                 flush=True,
             )
 
-    res = minimize(
-        fun,
-        z0,
-        jac=True,
-        method="L-BFGS-B",
-        bounds=[(-1.0, 1.0)] * z0.size,
-        callback=report,
-        options={"maxiter": max_iter, "ftol": tol, "gtol": 1e-9},
-    )
-    U = res.x.reshape(N, 2) * u_max
-    wall = time.perf_counter() - t_start
-    return _measure(
-        crane,
-        "optimal (L-BFGS-B)",
-        start,
-        target,
-        t_grid,
-        U,
-        settle,
-        J=float(res.fun),
-        J_initial=first[0],
-        iterations=int(res.nit),
-        function_evals=evals[0],
-        wall_time=wall,
-        message=str(res.message),
-    )
+    J_initial = J_of(z0)
+    w = prob.effort**2
+    wn = w / np.mean(w) if np.mean(w) > 0 else np.ones_like(w)  # SLSQP's BFGS starts at I
+
+    def constraint(z):
+        R, _, bad = prob.raw(z)
+        # a trial that failed: violated many times over, so the line search backs off
+        return np.full(R.shape[1], 1e3) if bad else R[0]
+
+    def constraint_jac(z):
+        R, D, bad = prob.raw(z)
+        return np.zeros((R.shape[1], z.size)) if bad else D[0]
+
+    # the Jacobians are small (8 + 2N rows): threaded BLAS would only contend with itself
+    with threadpool_limits(limits=1, user_api="blas"):
+        sq = minimize(
+            lambda z: float(np.sum(wn * z * z)),
+            z0,
+            jac=lambda z: 2.0 * wn * z,
+            method="SLSQP",
+            bounds=[(-1.0, 1.0)] * z0.size,
+            constraints=[{"type": "eq", "fun": constraint, "jac": constraint_jac}],
+            callback=lambda z: report("SQP", z),
+            options={"maxiter": max(1, max_iter // 2), "ftol": max(tol, 1e-12)},
+        )
+        z1 = np.clip(sq.x, -1.0 + 1e-10, 1.0 - 1e-10)
+        if not J_of(z1) < J_initial:
+            z1 = z0
+        penalty = 1e3 * (1.0 + J_initial)
+        budget = max(1, max_iter - prob.evals)
+
+        def fun(z):
+            r = prob.residuals(z, penalty)
+            report("Gauss-Newton", z)
+            return r
+
+        gn = least_squares(
+            fun,
+            z1,
+            jac=prob.jacobian,
+            bounds=(-1.0, 1.0),
+            method="trf",
+            # below ~1e-13 of J a decrease is the integrator's and the rounding's, not the
+            # optimiser's: a tighter tol would only spend the budget (and SciPy warns on
+            # stderr for a tolerance below eps)
+            ftol=max(tol, 1e-13),
+            xtol=max(1e-2 * tol, 1e-15),
+            gtol=max(1e-2 * tol, 1e-15),
+            max_nfev=budget,
+        )
+    z = gn.x if J_of(gn.x) <= J_of(z1) else z1
+    message = f"SLSQP: {sq.message} ({sq.nit} iterations); Gauss-Newton: {gn.message}"
+    if prob.rejected:
+        message += f" ({prob.rejected} rejected trial points)"
+    return z, {
+        "J": J_of(z),
+        "J_initial": J_initial,
+        "iterations": int(sq.nit) + int(gn.nfev),
+        "function_evals": prob.evals,
+        "wall_time": time.perf_counter() - t_start,
+        "message": message,
+    }
 
 
 def compare_transfers(

@@ -257,16 +257,32 @@ def test_transfer_ocp_reaches_optimize_transfer_optimum(crane):
     from casadi_transfer_ocp import transfer_ocp
 
     N, T = 50, 5.0
-    step = cc.step_function(crane, T / N, n=N)
-    U, X, J, stats = transfer_ocp(step, crane, T=T, N=N, hessian="exact")
+    # the step at rtol 1e-12: at its default 1e-8 the optimum of the discretised NLP lies
+    # ~2e-6 above the continuous problem's (measured: 4.948673e-4 against 4.948665e-4)
+    step = cc.step_function(crane, T / N, n=N, rtol=1e-12, atol=1e-14)
+    U, X, J, stats = transfer_ocp(step, crane, T=T, N=N, hessian="exact", tol=1e-12)
     assert stats["success"], stats
     assert stats["max_gap"] < 1e-8
-    ref = crane3d.optimize_transfer(crane, T=T, N=N, tol=1e-16, max_iter=3000)
+    ref = crane3d.optimize_transfer(crane, T=T, N=N)
+    # two algorithms (multiple shooting + interior point, single shooting + SQP) on one
+    # optimum; neither can be below the other's by more than the tolerances allow
     assert abs(J - ref.J) / ref.J < 1e-6
+    assert ref.J <= J * (1 + 1e-9)
     # the optimum, simulated by BDF (another integrator), lands on the target at rest
     sim = crane3d.simulate(crane, X[0], np.linspace(0, T, N + 1), U, rtol=1e-10, atol=1e-12)
     assert np.abs(sim.x[-1, :2] - [1.0, 0.5]).max() < 1e-5
     assert np.abs(sim.x[-1, 2:]).max() < 1e-4
+
+
+def test_optimize_transfer_stops_at_the_optimum_whatever_its_tolerance(crane):
+    # the default stop and a tight one land on the same J: the result does not depend on
+    # where a stopping test happens to fire (with L-BFGS-B they were 1e-3 apart)
+    a = crane3d.optimize_transfer(crane)
+    b = crane3d.optimize_transfer(crane, tol=1e-16, max_iter=3000)
+    assert abs(a.J - b.J) / b.J < 1e-9
+    # and the integrator's tolerance does not move it either
+    c = crane3d.optimize_transfer(crane, rtol=1e-11, atol=1e-13)
+    assert abs(a.J - c.J) / c.J < 1e-9
 
 
 def test_example_script_runs():
@@ -416,5 +432,5 @@ def test_docs_page_examples_run(capsys):
         exec(compile(code, f"docs/casadi.md block {i}", "exec"), {})
     out = capsys.readouterr().out
     J = float(re.search(r"J = ([0-9.e-]+)", out).group(1))
-    ref = crane3d.optimize_transfer(crane3d.Crane(), tol=1e-16, max_iter=3000)
+    ref = crane3d.optimize_transfer(crane3d.Crane())
     assert abs(J - ref.J) / ref.J < 1e-6

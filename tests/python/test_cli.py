@@ -90,7 +90,7 @@ def test_module_entry_point(tmp_path):
 def test_transfer_prints_the_table_and_writes_pictures(tmp_path, capsys):
     assert main(["transfer", "--out", str(tmp_path), "--settle", "1", "--quiet"]) == 0
     out = capsys.readouterr().out
-    for name in ("bang-coast-bang", "ZV shaped", "ZVD shaped", "optimal (L-BFGS-B)"):
+    for name in ("bang-coast-bang", "ZV shaped", "ZVD shaped", "optimal (SQP)"):
         assert name in out
     assert (tmp_path / "transfer.png").read_bytes()[:4] == b"\x89PNG"
     gif = (tmp_path / "transfer.gif").read_bytes()

@@ -175,3 +175,59 @@ def test_tracking_a_planned_transfer_follows_the_plan():
         mpc.set_reference(np.zeros((5, 7)))
     with pytest.raises(crane3d.ControllerSettingError):
         mpc.set_reference(np.zeros((5, 8)), np.zeros((4, 2)))
+
+
+def test_an_uninitialised_core_controller_is_a_type_error_not_a_crash():
+    from crane3d import _core
+
+    bare = _core.Mpc.__new__(_core.Mpc)
+    for call in (
+        bare.reset,
+        lambda: bare(0.0, np.zeros(4)),
+        lambda: bare.plan,
+        bare.history,
+        lambda: bare.calls,
+    ):
+        with pytest.raises(TypeError, match="not initialised"):
+            call()
+
+
+def test_the_history_keeps_the_latest_calls_and_does_not_grow():
+    mpc = crane3d.MPC(crane3d.Crane(), horizon=4, target=(0.1, 0.0), history_capacity=5)
+    for k in range(12):
+        mpc.solve_from_state(0.05 * k, np.zeros(8))
+    st = mpc.stats
+    assert len(st.t) == 5
+    np.testing.assert_array_equal(st.t, 0.05 * np.arange(7, 12))  # oldest first
+    assert "calls=12" in repr(mpc)
+    mpc.reset()
+    assert len(mpc.stats.t) == 0
+
+
+def test_settings_out_of_range_are_named_errors():
+    crane = crane3d.Crane()
+    err = crane3d.ControllerSettingError
+    with pytest.raises(err, match="horizon must be in"):
+        crane3d.MPC(crane, horizon=2**31)
+    with pytest.raises(err, match="history_capacity"):
+        crane3d.MPC(crane, history_capacity=-1)
+    # a negative bound without u_min: the error is about u_max, the argument given
+    with pytest.raises(err, match="u_max must be > 0"):
+        crane3d.MPC(crane, u_max=-30.0)
+
+
+def test_absurd_magnitudes_are_rejected_not_turned_into_nan_costs():
+    crane = crane3d.Crane()
+    with pytest.raises(crane3d.ControllerSettingError, match="target"):
+        crane3d.MPC(crane, target=(1e300, 0.5))
+    mpc = crane3d.MPC(crane, horizon=5, target=(0.5, 0.0))
+    with pytest.raises(crane3d.InvalidMeasurementError, match="1e6 m"):
+        mpc(0.0, [1e300, 0.0, 0.0, 0.0])
+    with pytest.raises(crane3d.ControllerSettingError, match="x0"):
+        mpc.solve_from_state(0.0, [1e300, 0, 0, 0, 0, 0, 0, 0])
+    assert len(mpc.stats.t) == 0  # nothing was solved
+    # the controller still works after the refusals
+    u = mpc(0.0, [0.0, 0.0, 0.0, 0.0])
+    assert np.all(np.isfinite(u))
+    r = repr(mpc)
+    assert r.startswith("MPC(dt=0.05 s, horizon=5, target=(0.5, 0) m") and len(r) < 200

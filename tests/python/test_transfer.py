@@ -13,7 +13,7 @@ def comparison():
 
 def test_optimum_meets_the_targets_and_beats_the_baselines(comparison):
     res = comparison.results
-    opt = res["optimal (L-BFGS-B)"]
+    opt = res["optimal (SQP)"]
     assert opt.J < opt.J_initial
     assert opt.residual_sway <= 0.5
     assert opt.final_error <= 0.01
@@ -30,7 +30,7 @@ def test_optimum_meets_the_targets_and_beats_the_baselines(comparison):
 
 
 def test_measurements_come_from_the_simulated_motion(comparison):
-    opt = comparison.results["optimal (L-BFGS-B)"]
+    opt = comparison.results["optimal (SQP)"]
     # the settling window starts where the move ends, with the controls off
     assert np.allclose(opt.settle.x[0], opt.run.x[-1])
     assert np.all(opt.settle.U == 0)
@@ -41,7 +41,7 @@ def test_measurements_come_from_the_simulated_motion(comparison):
 
 
 def test_a_plan_measured_on_another_crane(comparison):
-    opt = comparison.results["optimal (L-BFGS-B)"]
+    opt = comparison.results["optimal (SQP)"]
     # on its own crane: the plan's own figures, since it is the same simulation
     same = crane3d.measure_transfer(crane3d.Crane(), opt)
     assert same.final_error == pytest.approx(opt.final_error, rel=1e-9, abs=1e-12)
