@@ -10,6 +10,7 @@ sample: a digital controller with a zero-order hold. The same loop in C++ is
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from dataclasses import dataclass, field
 
@@ -59,16 +60,52 @@ def _samples(dt, T) -> int:
     return int(math.floor(T / dt * (1 + 1e-12)))
 
 
+# The keys of simulate_measurements' noise dict that the encoders have; groups first.
+_NOISE_KEYS = {
+    "pos": (0, 1),
+    "angle": (2, 3),
+    "x_M": (0,),
+    "y_M": (1,),
+    "beta_x": (2,),
+    "beta_y": (3,),
+}
+
+
+def _noise_value(key, v) -> float:
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real):
+        raise TypeError(f"measurement_noise[{key!r}] must be a real number, got {v!r}")
+    f = float(v)
+    if not (math.isfinite(f) and f >= 0):
+        raise ValueError(f"measurement_noise[{key!r}] must be finite and >= 0, got {v!r}")
+    return f
+
+
 def _noise_std(noise) -> np.ndarray | None:
+    """The standard deviations (4,) on (x_M, y_M, beta_x, beta_y), or None for no noise,
+    from the dict form of simulate_measurements ({'pos': m, 'angle': rad}, or by output
+    name) or the older (position std, angle std) pair."""
     if noise is None:
         return None
-    arr = np.asarray(noise, dtype=np.float64) if np.ndim(noise) == 1 else None
-    if arr is None or arr.shape != (2,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+    if isinstance(noise, dict):
+        std = np.zeros(4)
+        for key, v in noise.items():
+            if key not in _NOISE_KEYS:
+                raise ValueError(
+                    f"measurement_noise: unknown key {key!r}; the encoders give "
+                    f"{', '.join(_NOISE_KEYS)} (no velocities: the crane measures none)"
+                )
+            std[list(_NOISE_KEYS[key])] = _noise_value(key, v)
+        return std
+    arr = np.asarray(noise) if np.ndim(noise) == 1 else None
+    if arr is None or arr.shape != (2,) or arr.dtype.kind not in "iuf":
         raise ValueError(
-            "measurement_noise must be (position std [m], angle std [rad]), two finite "
-            f"numbers >= 0, got {noise!r}"
+            "measurement_noise must be a dict {'pos': std [m], 'angle': std [rad]} (or by "
+            "output name: x_M, y_M, beta_x, beta_y) or a pair (position std [m], angle std "
+            f"[rad]), got {noise!r}"
         )
-    return np.repeat(arr, 2)
+    for key, v in zip(("pos", "angle"), arr.tolist()):
+        _noise_value(key, v)
+    return np.repeat(arr.astype(np.float64), 2)
 
 
 def _control(out) -> np.ndarray | str:
@@ -105,9 +142,12 @@ def simulate_closed_loop(
     control units]; u is held while ``plant.step`` (``method``, ``rtol``, ``atol``)
     advances the state to t_{k+1}.
 
-    measurement_noise: None, or (position std [m], angle std [rad]): each sample draws
-    Gaussian noise for (x_M, y_M, beta_x, beta_y) from ``numpy.random.default_rng(seed)``
-    (four standard normals per sample, in that order).
+    measurement_noise: None, or the standard deviations as simulate_measurements takes
+    them, ``{'pos': m, 'angle': rad}`` or by output name (``x_M``, ``y_M``, ``beta_x``,
+    ``beta_y``; a key left out is noise-free); the older pair (position std [m], angle
+    std [rad]) is the same as ``{'pos': ..., 'angle': ...}``. Each sample draws Gaussian
+    noise for (x_M, y_M, beta_x, beta_y) from ``numpy.random.default_rng(seed)`` (four
+    standard normals per sample, in that order, whichever form).
 
     delay_steps d >= 0: at sample k the controller sees the (noisy) measurement of sample
     k - d; during the first d samples it sees that of sample 0, as a sensor buffer filled

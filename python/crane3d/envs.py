@@ -23,13 +23,20 @@ goal. [0:4] the measurement y = (x_M, y_M, beta_x, beta_y) [m, m, rad, rad]: the
 positions and the encoder angles of eq. (4) (``crane3d.sensor_from_state``); [4:8] its
 backward difference (y_k - y_{k-1}) / dt [m/s, rad/s], the rates a controller derives
 from encoders, since the crane measures no velocity (zero at reset: the crane starts at
-rest); [8:10] the target cart position (x_T, y_T) [m]. With ``measurement_noise =
-(position std [m], angle std [rad])`` the measurement carries Gaussian noise drawn from the
-environment's ``np_random``. The true state is in ``info["state"]``.
+rest); [8:10] the target cart position (x_T, y_T) [m]. With
+``measurement_noise={"pos": std [m], "angle": std [rad]}`` (the form of
+``simulate_measurements``, or by output name x_M, y_M, beta_x, beta_y; the older pair
+(position std, angle std) is the same) the measurement carries Gaussian noise drawn from
+the environment's ``np_random``, at most 1 m and 0.5 rad. The measurement saturates at the
+observation space's bounds (the cart positions at the rails widened by 1 m, the angles at
++-pi/2), so that the observation is always inside ``observation_space`` whatever the
+noise draws; the rates are differences of saturated readings. The true state is in
+``info["state"]``.
 
 **Action** (2,) float32 in [-1, 1]: the normalised forces; the crane receives u = u_max a
 (u_max = 30 N for force inputs, ``transfer.default_u_max``). Actions outside the box are
-clipped, non-finite ones raise ValueError.
+clipped; non-finite ones raise ValueError, non-real ones (complex, bool, strings)
+TypeError, a wrong shape ValueError.
 
 **Reward** per step, after the step:
     r = -dt (||p - p_T|| + l ||beta|| + w_u ||a||^2)
@@ -40,12 +47,21 @@ on the noisy measurement. Leaving the rails (the workspace widened by ``rail_mar
 ends the episode with an extra -``rail_penalty`` (10).
 
 **Termination**: at the target and still, ||p - p_T|| < 1 cm, both |beta| < 0.2 deg, cart
-speed < 1 cm/s and rope rates < 0.02 rad/s (``tolerances``), or off the rails.
-**Truncation**: at ``time_limit`` (10 s, 500 steps of 20 ms).
+speed < 1 cm/s and rope rates < 0.02 rad/s (``tolerances``), or off the rails, or at the
+model's domain edge: a step whose integration leaves the model's domain (the payload
+swung up to a horizontal rope) ends the episode with the reward -``domain_penalty`` (100:
+more than the worst whole episode at the defaults, 500 steps of at most 0.054 plus the
+rail penalty, so that ending an episode there never pays) and ``info["domain_error"]``
+its condition (e.g. ``"rope_horizontal"``); the state stays the last valid one and the
+observation holds the last reading (rates zero, no new noise draw).
+**Truncation**: at ``time_limit`` (10 s, 500 steps of 20 ms); the environment applies it
+itself, and its ``spec.max_episode_steps`` (from ``gymnasium.make``) states it, with no
+TimeLimit wrapper added.
 
 **Reset**: start and target cart positions uniform in the workspace ([0, 1] x [0, 0.8] m
 by default) from the seed, rope vertical, at rest; ``options={"start": (x, y),
-"target": (x, y)}`` fixes them.
+"target": (x, y)}`` fixes them (in the vector environment either one (x, y) for all or
+an array (num_envs, 2), one per sub-environment).
 
 **Vector environment**: ``CraneTransferVectorEnv`` (``gymnasium.make_vec(...,
 vectorization_mode="vector_entry_point")``), next-step autoreset
@@ -53,12 +69,22 @@ vectorization_mode="vector_entry_point")``), next-step autoreset
 reset by the following ``step``, whose action for it is ignored and whose reward,
 terminated and truncated for it are 0, False, False. ``reset(seed=s)`` seeds sub-
 environment i with s + i, as ``SyncVectorEnv`` does, so its trajectories are those of
-num_envs single environments seeded s, s + 1, ...
+num_envs single environments seeded s, s + 1, ...; a sub-environment that reaches the
+model's domain edge terminates alone and autoresets as any other. Its ``info`` carries
+SyncVectorEnv's masks: for every key k a boolean array ``info["_k"]`` saying which
+sub-environments set it (``domain_error`` only those that failed; the rest all).
+
+**Settings**: real scalars (Python or NumPy; not bools, strings or complex), finite,
+``dt`` in [1 us, 1 s], ``time_limit`` >= dt and at most 1e9 samples, ``workspace`` and
+``rail_margin`` within a kilometre: others raise TypeError or ValueError naming the
+argument, at construction.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import numbers
 from typing import Any
 
 import gymnasium as gym
@@ -69,6 +95,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ._core import Crane, sensor_from_state
+from .closed_loop import _noise_std
+from .errors import DomainError
 from .transfer import default_u_max
 
 __all__ = ["CraneTransferEnv", "CraneTransferVectorEnv", "ENV_ID"]
@@ -81,6 +109,56 @@ _DEFAULT_TOLERANCES = {
     "speed": 0.01,  # m/s
     "rope_rate": 0.02,  # rad/s
 }
+
+
+# Settings beyond these mean nothing for a crane and would only overflow the float32
+# observation: a sample period at most 1 s (the lab pendulum's period is 1.4 s) and at
+# least 1 us, at most 1e9 samples an episode, coordinates within a kilometre, noise that
+# does not hide the workspace (1 m) or the swing (0.5 rad).
+_DT_RANGE = (1e-6, 1.0)
+_MAX_STEPS = 10**9
+_MAX_COORD = 1e3
+_MAX_NOISE = (1.0, 0.5)
+
+
+def _real(name: str, v) -> float:
+    """v as a float: a Python or NumPy real scalar (a 0-d array too), not a bool."""
+    if isinstance(v, np.ndarray) and v.ndim == 0:
+        v = v[()]
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real):
+        raise TypeError(f"{name} must be a real number, got {v!r}")
+    return float(v)
+
+
+def _setting(name: str, v, lo: float, hi: float = math.inf, lo_open: bool = False) -> float:
+    f = _real(name, v)
+    if not (math.isfinite(f) and (f > lo if lo_open else f >= lo) and f <= hi):
+        bound = f"> {lo:g}" if lo_open else f">= {lo:g}"
+        if hi != math.inf:
+            bound += f" and <= {hi:g}"
+        raise ValueError(f"{name} must be a finite number {bound}, got {v!r}")
+    return f
+
+
+def _real_array(name: str, v) -> np.ndarray:
+    """v as a float64 array, if it holds real numbers (not bools, strings or complex)."""
+    try:
+        a = np.asarray(v)
+    except (TypeError, ValueError):
+        a = None
+    if a is None or a.dtype.kind not in "iuf":
+        raise TypeError(f"{name} must be real numbers, got {v!r}")
+    return a.astype(np.float64, copy=False)
+
+
+def _seed(v, name: str = "seed"):
+    if v is None:
+        return None
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+        raise TypeError(f"{name} must be None or an integer >= 0, got {v!r}")
+    if v < 0:
+        raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
+    return int(v)
 
 
 class _Task:
@@ -103,54 +181,59 @@ class _Task:
         method: str,
         rtol: float,
         atol: float,
+        domain_penalty: float = 100.0,
     ):
         self.crane = Crane() if crane is None else crane
         if not isinstance(self.crane, Crane):
             raise TypeError(f"crane must be a crane3d.Crane, got {type(crane).__name__}")
-        for name, v in (("dt", dt), ("time_limit", time_limit)):
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-        self.dt = float(dt)
+        dt = _setting("dt", dt, *_DT_RANGE)
+        time_limit = _setting("time_limit", time_limit, dt)
+        self.dt = dt
         self.max_steps = max(1, int(math.floor(time_limit / dt * (1 + 1e-12))))
-        self.u_max = float(default_u_max(self.crane) if u_max is None else u_max)
-        if not (math.isfinite(self.u_max) and self.u_max > 0):
-            raise ValueError(f"u_max must be finite and > 0, got {u_max!r}")
-        ws = np.asarray(workspace, dtype=np.float64)
-        if ws.shape != (2, 2) or not np.all(np.isfinite(ws)) or np.any(ws[:, 1] <= ws[:, 0]):
+        if self.max_steps > _MAX_STEPS:
             raise ValueError(
-                "workspace must be ((x_min, x_max), (y_min, y_max)) with min < max, "
-                f"got {workspace!r}"
+                f"time_limit / dt must be at most {_MAX_STEPS:.0e} samples, got "
+                f"time_limit = {time_limit!r}, dt = {dt!r}"
+            )
+        if u_max is None:
+            self.u_max = float(default_u_max(self.crane))
+        else:
+            self.u_max = _setting("u_max", u_max, 0.0, lo_open=True)
+        ws = _real_array("workspace", workspace)
+        if (
+            ws.shape != (2, 2)
+            or not np.all(np.isfinite(ws))
+            or np.any(np.abs(ws) > _MAX_COORD)
+            or np.any(ws[:, 1] <= ws[:, 0])
+        ):
+            raise ValueError(
+                "workspace must be ((x_min, x_max), (y_min, y_max)) [m] with min < max, "
+                f"within +-{_MAX_COORD:g} m, got {workspace!r}"
             )
         self.workspace = ws
-        if measurement_noise is None:
-            self.noise = None
-        else:
-            nz = np.asarray(measurement_noise, dtype=np.float64)
-            if nz.shape != (2,) or not np.all(np.isfinite(nz)) or np.any(nz < 0):
-                raise ValueError(
-                    "measurement_noise must be (position std [m], angle std [rad]), two "
-                    f"finite numbers >= 0, got {measurement_noise!r}"
-                )
-            self.noise = np.repeat(nz, 2)
+        self.noise = _noise_std(measurement_noise)
+        if self.noise is not None:
+            for j, name in enumerate(("position", "angle")):
+                if self.noise[2 * j : 2 * j + 2].max() > _MAX_NOISE[j]:
+                    unit = ("m", "rad")[j]
+                    raise ValueError(
+                        f"measurement_noise: the {name} std must be at most "
+                        f"{_MAX_NOISE[j]:g} {unit}, got {measurement_noise!r}"
+                    )
             self.noise_list = self.noise.tolist()
-        for name, v in (
-            ("effort_weight", effort_weight),
-            ("rail_margin", rail_margin),
-            ("rail_penalty", rail_penalty),
-        ):
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
-        self.effort_weight = float(effort_weight)
+        self.effort_weight = _setting("effort_weight", effort_weight, 0.0)
+        rail_margin = _setting("rail_margin", rail_margin, 0.0, _MAX_COORD)
         self.rails = ws + np.array([-rail_margin, rail_margin])
         self.rails_list = self.rails.tolist()
-        self.rail_penalty = float(rail_penalty)
+        self.rail_penalty = _setting("rail_penalty", rail_penalty, 0.0)
+        self.domain_penalty = _setting("domain_penalty", domain_penalty, 0.0)
         tol = dict(_DEFAULT_TOLERANCES)
+        if tolerances is not None and not isinstance(tolerances, dict):
+            raise TypeError(f"tolerances must be a dict or None, got {tolerances!r}")
         for k, v in (tolerances or {}).items():
             if k not in tol:
                 raise ValueError(f"unknown tolerance {k!r}; known: {', '.join(tol)}")
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"tolerance {k!r} must be a finite number > 0, got {v!r}")
-            tol[k] = float(v)
+            tol[k] = _setting(f"tolerance {k!r}", v, 0.0, lo_open=True)
         self.tolerances = tol
         self.step_options = dict(method=method, rtol=rtol, atol=atol)
         self.rope = self.crane.params.rope_length
@@ -169,6 +252,11 @@ class _Task:
         self.observation_space = spaces.Box(
             lo.astype(np.float32), hi.astype(np.float32), dtype=np.float32
         )
+        # The measurement saturates at these bounds (Gaussian noise has no bound, nor has
+        # a cart that a huge force throws far in one sample); its differences over dt are
+        # then within theirs as well.
+        self.y_lo, self.y_hi = lo[:4], hi[:4]
+        self.y_lo_list, self.y_hi_list = self.y_lo.tolist(), self.y_hi.tolist()
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
 
     def draw_start(self, rng: np.random.Generator, options: dict | None, i: int | None = None):
@@ -182,7 +270,7 @@ class _Task:
             raise ValueError(f"unknown reset options {sorted(unknown)}; known: 'start', 'target'")
         for key in ("start", "target"):
             if key in options:
-                v = np.asarray(options[key], dtype=np.float64)
+                v = _real_array(f"reset option {key!r}", options[key])
                 if i is not None and v.ndim == 2:
                     v = v[i]
                 box = self.workspace if key == "target" else self.rails
@@ -214,6 +302,7 @@ class _Task:
         y = np.concatenate([x[:, :2], beta], axis=1)
         if self.noise is not None:
             y += self.noise * np.stack([r.standard_normal(4) for r in rngs])
+        np.clip(y, self.y_lo, self.y_hi, out=y)
         return y, beta
 
     def measure1(self, x: np.ndarray, rng) -> tuple:
@@ -222,6 +311,8 @@ class _Task:
         if self.noise is not None:
             z = rng.standard_normal(4).tolist()
             y = [y[i] + self.noise_list[i] * z[i] for i in range(4)]
+        lo, hi = self.y_lo_list, self.y_hi_list
+        y = [min(max(y[i], lo[i]), hi[i]) for i in range(4)]
         return y, beta
 
     def observe(self, y: np.ndarray, y_prev: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -232,7 +323,7 @@ class _Task:
         return np.array(y + [(y[i] - y_prev[i]) / dt for i in range(4)] + target, np.float32)
 
     def force(self, action) -> np.ndarray:
-        a = np.asarray(action, dtype=np.float64)
+        a = _real_array("actions", action)
         if not np.all(np.isfinite(a)):
             raise ValueError(f"actions must be finite, got {a.tolist()}")
         return np.clip(a, -1.0, 1.0)
@@ -323,8 +414,9 @@ _DOC_ARGS = """
     crane: the plant (a crane3d.Crane; the lab crane by default). dt: sampling period [s].
     time_limit: episode length [s]. u_max: force of a full action (30 N). workspace:
     ((x_min, x_max), (y_min, y_max)) [m] of starts and targets. measurement_noise: None or
-    (position std [m], angle std [rad]). effort_weight, rail_margin [m], rail_penalty,
-    tolerances ({"position", "sway", "speed", "rope_rate"}): see the module docstring.
+    {"pos": std [m], "angle": std [rad]} (or the older pair (position std, angle std)).
+    effort_weight, rail_margin [m], rail_penalty, domain_penalty, tolerances ({"position",
+    "sway", "speed", "rope_rate"}): see the module docstring.
     method, rtol, atol: of Crane.step (DOPRI5 at rtol 1e-6 by default). render_mode: None
     or "rgb_array".
 """
@@ -347,6 +439,7 @@ class CraneTransferEnv(gym.Env):
         rail_margin: float = 0.2,
         rail_penalty: float = 10.0,
         tolerances: dict | None = None,
+        domain_penalty: float = 100.0,
         # DOPRI5: at rtol 1e-6 on random actions it needs 103 F evaluations per 20 ms
         # step against DOP853's 137, and the environment step is 12% faster; its state
         # error over a 10 s episode stays below 1e-6 m (DOP853's: 1.3e-7), far under any
@@ -372,6 +465,7 @@ class CraneTransferEnv(gym.Env):
             method,
             rtol,
             atol,
+            domain_penalty,
         )
         self.render_mode = render_mode
         self.observation_space = self.task.observation_space
@@ -380,8 +474,20 @@ class CraneTransferEnv(gym.Env):
         self._u = np.zeros(2)  # the force of a step, reused (a list converts slower)
         self._renderer = None
 
+    # gymnasium.make records the spec with max_episode_steps=None, as no TimeLimit wrapper
+    # is needed: the environment applies its own limit, which the spec then states.
+    _spec = None
+
+    @property
+    def spec(self):
+        return self._spec
+
+    @spec.setter
+    def spec(self, value):
+        self._spec = _with_limit(value, self.task.max_steps)
+
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
+        super().reset(seed=_seed(seed))
         start, target = self.task.draw_start(self.np_random, options)
         self._target = target.tolist()
         self._x = _start_state(start)
@@ -395,10 +501,12 @@ class CraneTransferEnv(gym.Env):
     def step(self, action):
         if self._x is None:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(action, dtype=np.float64)
+        a = np.asarray(action)
+        if a.dtype.kind not in "iuf":
+            raise TypeError(f"action must be real numbers, got {action!r}")
         if a.shape != (2,):
             raise ValueError(f"action must have shape (2,), got {a.shape}")
-        a0, a1 = a.tolist()
+        a0, a1 = a.astype(np.float64, copy=False).tolist()
         if not (math.isfinite(a0) and math.isfinite(a1)):
             raise ValueError(f"actions must be finite, got {[a0, a1]}")
         a0, a1 = min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0)
@@ -406,7 +514,10 @@ class CraneTransferEnv(gym.Env):
         u_max = task.u_max
         u = self._u
         u[0], u[1] = u_max * a0, u_max * a1
-        self._x = task.step(self._x, u)
+        try:
+            self._x = task.step(self._x, u)
+        except DomainError as e:
+            return self._domain_failure(e)
         self._steps += 1
         x = self._x.tolist()
         y, beta = task.measure1(self._x, self.np_random)
@@ -416,6 +527,18 @@ class CraneTransferEnv(gym.Env):
             x, beta, [a0, a1], self._target, self._steps
         )
         return obs, reward, term, trunc, self._info(dist, at_target)
+
+    def _domain_failure(self, e: DomainError):
+        """The step that would leave the model's domain ends the episode: the state stays
+        the last valid one, the encoders' last reading is held (rates zero, no new noise
+        draw), the reward is -domain_penalty."""
+        self._steps += 1
+        obs = self.task.observe1(self._y, self._y, self._target)
+        x = self._x
+        dx, dy = x[0] - self._target[0], x[1] - self._target[1]
+        info = self._info(math.sqrt(dx * dx + dy * dy), False)
+        info["domain_error"] = _condition(e)
+        return obs, -self.task.domain_penalty, True, False, info
 
     def _info(self, dist: float, at_target: bool) -> dict:
         return {
@@ -477,6 +600,7 @@ class CraneTransferVectorEnv(VectorEnv):
             rail_margin=0.2,
             rail_penalty=10.0,
             tolerances=None,
+            domain_penalty=100.0,
             method="dopri5",  # as the single environment's
             rtol=1e-6,
             atol=1e-8,
@@ -496,6 +620,16 @@ class CraneTransferVectorEnv(VectorEnv):
         self._x = None
         self._renderers = None
 
+    _spec = None
+
+    @property
+    def spec(self):
+        return self._spec
+
+    @spec.setter
+    def spec(self, value):
+        self._spec = _with_limit(value, self.task.max_steps)
+
     def _reset_rows(self, rows, options=None):
         for i in rows:
             start, self._target[i] = self.task.draw_start(self._rngs[i], options, i)
@@ -509,11 +643,16 @@ class CraneTransferVectorEnv(VectorEnv):
     def reset(self, *, seed=None, options: dict[str, Any] | None = None):
         n = self.num_envs
         if seed is not None:
-            seeds = list(seed) if isinstance(seed, (list, tuple)) else [seed + i for i in range(n)]
-            if len(seeds) != n:
-                raise ValueError(f"seed must be an int or {n} seeds, got {len(seeds)}")
+            if isinstance(seed, (list, tuple)):
+                if len(seed) != n:
+                    raise ValueError(f"seed must be an int or {n} seeds, got {len(seed)}")
+                seeds = [_seed(s, f"seed[{i}]") for i, s in enumerate(seed)]
+            else:
+                s0 = _seed(seed)
+                seeds = [s0 + i for i in range(n)]
             super().reset(seed=seeds[0])
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        self._check_options(options)
         self._x = np.zeros((n, 8))
         self._target = np.zeros((n, 2))
         self._y = np.zeros((n, 4))
@@ -526,6 +665,29 @@ class CraneTransferVectorEnv(VectorEnv):
         dist = _distance(self._x, self._target)
         return obs, self._info(dist, np.zeros(n, dtype=bool))
 
+    def _check_options(self, options) -> None:
+        """A start or target for all: (2,), or one per sub-environment: (num_envs, 2)."""
+        for key in ("start", "target"):
+            if options and key in options:
+                shape = _real_array(f"reset option {key!r}", options[key]).shape
+                if shape not in ((2,), (self.num_envs, 2)):
+                    raise ValueError(
+                        f"reset option {key!r} must have shape (2,) or ({self.num_envs}, 2) "
+                        f"(one (x, y) per sub-environment), got {shape}"
+                    )
+
+    def _step_rows(self, u, live) -> tuple:
+        """(x+, failed rows' conditions): the rows of live one by one, after the batch call
+        failed, so that a row that leaves the model's domain ends its own episode only."""
+        x_new = self._x.copy()
+        failed = {}
+        for i in np.flatnonzero(live):
+            try:
+                x_new[i] = self.task.step(self._x[i], u[i])
+            except DomainError as e:
+                failed[int(i)] = _condition(e)
+        return x_new, failed
+
     def step(self, actions):
         if self._x is None:
             raise RuntimeError("call reset() before step()")
@@ -535,18 +697,29 @@ class CraneTransferVectorEnv(VectorEnv):
         done = self._prev_done
         live = ~done
         y_prev = self._y.copy()
+        u = self.task.u_max * a
         # one C++ call for every sub-environment; those resetting are stepped too (their
         # result is discarded) so that the batch keeps its shape and needs no gather
-        x_new = self.task.step(self._x, self.task.u_max * a)
-        self._x[live] = x_new[live]
+        try:
+            x_new = self.task.step(self._x, u)
+            failed = {}
+        except DomainError:
+            x_new, failed = self._step_rows(u, live)
+        if failed:
+            bad = np.zeros(self.num_envs, dtype=bool)
+            bad[list(failed)] = True
+            measured = live & ~bad
+        else:
+            measured = live
+        self._x[measured] = x_new[measured]
         self._steps[live] += 1
-        if done.any():
-            rows = np.flatnonzero(live)
-            y = np.empty((self.num_envs, 4))
+        if failed or done.any():
+            rows = np.flatnonzero(measured)
+            y = self._y.copy()  # a failed row holds its last reading
             beta = np.zeros((self.num_envs, 2))
             if rows.size:
-                y[live], beta[live] = self.task.measure(
-                    self._x[live], [self._rngs[i] for i in rows]
+                y[measured], beta[measured] = self.task.measure(
+                    self._x[measured], [self._rngs[i] for i in rows]
                 )
         else:
             y, beta = self.task.measure(self._x, self._rngs)
@@ -554,6 +727,12 @@ class CraneTransferVectorEnv(VectorEnv):
         reward, term, trunc, at_target, dist = self.task.outcome(
             self._x, beta, a, self._target, self._steps
         )
+        if failed:
+            y_prev[bad] = y[bad]
+            reward[bad] = -self.task.domain_penalty
+            term[bad] = True
+            trunc[bad] = False
+            at_target[bad] = False
         if done.any():
             rows = np.flatnonzero(done)
             y[done] = self._reset_rows(rows)
@@ -565,14 +744,26 @@ class CraneTransferVectorEnv(VectorEnv):
             dist[done] = _distance(self._x[done], self._target[done])
         self._prev_done = term | trunc
         obs = self.task.observe(y, y_prev, self._target)
-        return obs, reward, term, trunc, self._info(dist, at_target)
+        info = self._info(dist, at_target)
+        if failed:
+            info["domain_error"] = np.full(self.num_envs, None, dtype=object)
+            for i, condition in failed.items():
+                info["domain_error"][i] = condition
+            info["_domain_error"] = bad
+        return obs, reward, term, trunc, info
 
     def _info(self, dist, at_target) -> dict:
+        # with SyncVectorEnv's masks: every sub-environment gives these keys every step
+        n = self.num_envs
         return {
             "state": self._x.copy(),
             "target": self._target.copy(),
             "distance": dist,
             "at_target": at_target,
+            "_state": np.ones(n, dtype=bool),
+            "_target": np.ones(n, dtype=bool),
+            "_distance": np.ones(n, dtype=bool),
+            "_at_target": np.ones(n, dtype=bool),
         }
 
     def render(self):
@@ -596,6 +787,16 @@ class CraneTransferVectorEnv(VectorEnv):
 
     def close_extras(self, **kwargs):
         self._renderers = None
+
+
+def _condition(e: DomainError) -> str:
+    return getattr(e, "condition", None) or type(e).__name__
+
+
+def _with_limit(spec, max_steps: int):
+    if spec is not None and spec.max_episode_steps is None:
+        return dataclasses.replace(spec, max_episode_steps=max_steps)
+    return spec
 
 
 def _register() -> None:
