@@ -1,5 +1,7 @@
-"""The Python examples of the documentation pages run as written (each page's blocks in
-order, in one namespace); their asserts check the figures the page quotes."""
+"""The Python examples of the documentation pages run as written; their asserts check the
+figures the page quotes. On the pages of SELF_CONTAINED each block runs on its own, in a
+fresh namespace, as a reader who copies one would run it; on the others a page's blocks
+run in order, in one namespace."""
 
 import re
 from pathlib import Path
@@ -8,6 +10,7 @@ import pytest
 
 DOCS = Path(__file__).resolve().parents[2] / "docs"
 PAGES = ["control-design.md", "robust.md", "closed-loop.md"]
+SELF_CONTAINED = {"closed-loop.md"}
 
 
 def blocks(page: str) -> list:
@@ -20,4 +23,6 @@ def test_docs_examples_run(page, capsys):
     assert code, f"docs/{page} has no python examples"
     namespace = {"__name__": "__docs__"}
     for i, block in enumerate(code):
+        if page in SELF_CONTAINED:
+            namespace = {"__name__": "__docs__"}
         exec(compile(block, f"docs/{page} python block {i + 1}", "exec"), namespace)
