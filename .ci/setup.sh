@@ -10,6 +10,7 @@ APT_PACKAGES=(
   catch2                 # unit tests (v2)
   libbenchmark-dev       # Google Benchmark
   clang-format
+  ccache                 # compiler cache: rebuilds of unchanged sources are nearly free
   valgrind               # leak check of the integration tests
   python3-venv python3-dev  # the Python package is built into a venv
 )
@@ -26,6 +27,10 @@ if [ ${#missing[@]} -gt 0 ]; then
   $SUDO apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
+
+# ccache, where installed (setup.sh installs it): a rebuild of unchanged sources on the
+# same machine is nearly free; CMake reads the launcher from the environment
+if command -v ccache >/dev/null; then export CMAKE_CXX_COMPILER_LAUNCHER=ccache; fi
 
 # Python: a venv in .venv with the build and test requirements, then crane3d itself
 # (editable, so a rebuild picks up C++ changes; build files reused from build/py-*).

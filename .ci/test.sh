@@ -3,6 +3,9 @@
 # package and build the consumer project against the installed copy, sanitizers and fuzzing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# ccache, where installed (setup.sh installs it): a rebuild of unchanged sources on the
+# same machine is nearly free; CMake reads the launcher from the environment
+if command -v ccache >/dev/null; then export CMAKE_CXX_COMPILER_LAUNCHER=ccache; fi
 bash .ci/build.sh
 
 echo "== unit tests (ctest)"

@@ -378,3 +378,20 @@ def test_docs_parameter_table_is_generated_from_the_field_table():
 
     text = (ROOT / "docs" / "model.md").read_text()
     assert _docgen.update(text) == text, "run: python -m crane3d._docgen docs/model.md"
+
+
+# ---- a tolerance no step can meet ------------------------------------------------------
+@pytest.mark.parametrize("method", ["dop853", "dopri5", "bdf"])
+def test_a_relative_tolerance_below_double_precision_is_named_before_any_step(method):
+    crane = crane3d.Crane()
+    for call in (
+        lambda: crane.step(np.zeros(8), np.array([5.0, 0.0]), 0.02, method=method, rtol=1e-300),
+        lambda: crane3d.simulate(
+            crane, np.zeros(8), np.linspace(0, 1, 3), np.ones((2, 2)), method=method, rtol=1e-17
+        ),
+    ):
+        with pytest.raises(ValueError, match=r"rtol must be >= 1e-15"):
+            call()
+    # the floor itself is a tolerance the methods meet
+    x1 = crane.step(np.zeros(8), np.array([5.0, 0.0]), 0.02, method=method, rtol=1e-15)
+    assert np.all(np.isfinite(x1))
