@@ -33,6 +33,7 @@ include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(Threads REQUIRED)  # crane3d/batch.hpp: batches and ensembles on threads
 
 # --- the header-only core -----------------------------------------------------------
 add_library(crane3d INTERFACE)
@@ -40,7 +41,7 @@ add_library(crane3d::crane3d ALIAS crane3d)
 target_include_directories(crane3d INTERFACE
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_link_libraries(crane3d INTERFACE Eigen3::Eigen)
+target_link_libraries(crane3d INTERFACE Eigen3::Eigen Threads::Threads)
 target_compile_features(crane3d INTERFACE cxx_std_17)
 
 # --- the CVODES integration layer (header-only too; links SUNDIALS) --------------------
@@ -52,6 +53,10 @@ if(CRANE3D_WITH_CVODES)
   set_target_properties(crane3d_cvodes PROPERTIES EXPORT_NAME cvodes)
   target_link_libraries(crane3d_cvodes INTERFACE crane3d
     SUNDIALS::cvodes SUNDIALS::nvecserial SUNDIALS::sunmatrixdense SUNDIALS::sunlinsoldense)
+  # what turns on the bdf / adams back end in the headers (crane3d/integrate.hpp): every
+  # translation unit of a program sees the same headers only if all of them link
+  # crane3d::cvodes, or none does
+  target_compile_definitions(crane3d_cvodes INTERFACE CRANE3D_HAS_CVODES=1)
 endif()
 
 if(CRANE3D_SANITIZE)

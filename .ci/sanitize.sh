@@ -5,9 +5,7 @@
 # FUZZ_MODEL / FUZZ_INTEGRATIONS size the pass.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-# ccache, where installed (setup.sh installs it): a rebuild of unchanged sources on the
-# same machine is nearly free; CMake reads the launcher from the environment
-if command -v ccache >/dev/null; then export CMAKE_CXX_COMPILER_LAUNCHER=ccache; fi
+source .ci/ccache.sh
 BUILD_DIR=${ASAN_BUILD_DIR:-build-asan}
 FUZZ_MODEL=${FUZZ_MODEL:-1000000}
 FUZZ_INTEGRATIONS=${FUZZ_INTEGRATIONS:-1000}

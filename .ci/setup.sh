@@ -28,13 +28,10 @@ if [ ${#missing[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
 
-# ccache, where installed (setup.sh installs it): a rebuild of unchanged sources on the
-# same machine is nearly free; CMake reads the launcher from the environment
-if command -v ccache >/dev/null; then export CMAKE_CXX_COMPILER_LAUNCHER=ccache; fi
-
 # Python: a venv in .venv with the build and test requirements, then crane3d itself
 # (editable, so a rebuild picks up C++ changes; build files reused from build/py-*).
 cd "$(dirname "$0")/.."
+source .ci/ccache.sh
 PY=${PYTHON:-python3}
 if [ ! -x .venv/bin/python ]; then
   echo "setup: creating .venv"

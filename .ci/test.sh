@@ -3,9 +3,7 @@
 # package and build the consumer project against the installed copy, sanitizers and fuzzing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-# ccache, where installed (setup.sh installs it): a rebuild of unchanged sources on the
-# same machine is nearly free; CMake reads the launcher from the environment
-if command -v ccache >/dev/null; then export CMAKE_CXX_COMPILER_LAUNCHER=ccache; fi
+source .ci/ccache.sh
 bash .ci/build.sh
 
 echo "== unit tests (ctest)"
@@ -18,7 +16,11 @@ cmake -S tests/consumer -B build/consumer -G Ninja -DCMAKE_BUILD_TYPE=Release \
   -DCMAKE_PREFIX_PATH="$PWD/build/prefix" >/dev/null
 cmake --build build/consumer >/dev/null
 ./build/consumer/crane3d_consumer
+./build/consumer/crane3d_consumer_mpc
 ./build/consumer/crane3d_consumer_gradient
+
+echo "== the core without SUNDIALS (-DCRANE3D_WITH_CVODES=OFF, build-core/)"
+bash .ci/core_only.sh
 
 echo "== the closed-loop example src/lqr_transfer, against the installed package"
 rm -rf build/lqr

@@ -4,10 +4,14 @@ include(Catch)
 add_executable(crane3d_tests
   main.cpp test_solution.cpp test_derivatives.cpp test_linear.cpp test_domain.cpp
   test_errata.cpp test_sensors.cpp test_params.cpp)
-find_package(Threads REQUIRED)  # crane3d/batch.hpp
-target_link_libraries(crane3d_tests PRIVATE crane3d::crane3d crane3d_warnings Catch2::Catch2
-  Threads::Threads)
+target_link_libraries(crane3d_tests PRIVATE crane3d::crane3d crane3d_warnings Catch2::Catch2)
 catch_discover_tests(crane3d_tests)
+
+# the core without SUNDIALS (crane3d::crane3d alone): explicit methods, ensembles, EKF, MPC,
+# and the CVODES methods as a named error; built in every configuration
+add_executable(crane3d_core_tests main.cpp test_core_only.cpp)
+target_link_libraries(crane3d_core_tests PRIVATE crane3d::crane3d crane3d_warnings Catch2::Catch2)
+catch_discover_tests(crane3d_core_tests)
 
 if(CRANE3D_WITH_CVODES)
   add_executable(crane3d_cvodes_tests main.cpp test_cvodes.cpp test_erk.cpp test_measurements.cpp
@@ -16,7 +20,7 @@ if(CRANE3D_WITH_CVODES)
   catch_discover_tests(crane3d_cvodes_tests)
 endif()
 
-# the closed loop (crane3d/closed_loop.hpp): its own target, it needs CVODES like step()
+# the closed loop (crane3d/closed_loop.hpp): its own target; its references run on CVODES
 if(CRANE3D_WITH_CVODES)
   add_executable(crane3d_closed_loop_tests main.cpp test_closed_loop.cpp)
   target_link_libraries(crane3d_closed_loop_tests PRIVATE crane3d::cvodes crane3d_warnings

@@ -8,7 +8,11 @@
 //                   adjoint; restarts for free at every control jump, so several times
 //                   faster on the lab crane (see docs/integration.md).
 // A back end provides simulate / evaluateCost / costGradient on the types of
-// integration/types.hpp; adding one means a Method value and a case below.
+// integration/types.hpp; adding one means a Method value and a case below. CVODES is
+// compiled in where CRANE3D_HAS_CVODES is defined (the crane3d::cvodes CMake target does
+// it and links SUNDIALS); without it, bdf and adams throw UnavailableMethodError and
+// everything else (the explicit methods, step, Stepper, and what stands on them: the
+// ensembles, the EKF, the MPC, the closed loop) needs Eigen alone.
 //
 // Every function throws std::invalid_argument (bad grid, controls, options),
 // DomainError (x0 outside the model's domain), IntegrationDomainError (the state left
@@ -18,10 +22,12 @@
 
 #include <memory>
 
-#include "crane3d/integration/cvodes_integrator.hpp"
-#include "crane3d/integration/cvodes_sensitivity.hpp"
 #include "crane3d/integration/erk.hpp"
 #include "crane3d/integration/types.hpp"
+#ifdef CRANE3D_HAS_CVODES
+#include "crane3d/integration/cvodes_integrator.hpp"
+#include "crane3d/integration/cvodes_sensitivity.hpp"
+#endif
 
 namespace crane3d {
 
@@ -61,7 +67,11 @@ inline Trajectory simulate(const CraneModel& model, const State& x0,
       r = erk::simulate<erk::Dopri5Tableau>(model, x0, t_grid, U, opts, t_eval);
       break;
     default:
+#ifdef CRANE3D_HAS_CVODES
       r = cvodes::simulate(model, x0, t_grid, U, opts, t_eval);
+#else
+      throw UnavailableMethodError(opts.method);
+#endif
   }
   detail::checkOutputs(r);
   return r;
@@ -83,7 +93,11 @@ inline CostResult evaluateCost(const CraneModel& model, const State& x0,
       r = erk::evaluateCost<erk::Dopri5Tableau>(model, x0, t_grid, U, cost, opts);
       break;
     default:
+#ifdef CRANE3D_HAS_CVODES
       r = cvodes::evaluateCost(model, x0, t_grid, U, cost, opts);
+#else
+      throw UnavailableMethodError(opts.method);
+#endif
   }
   detail::checkOutputs(r, t_grid[t_grid.size() - 1]);
   return r;
@@ -106,7 +120,11 @@ inline CostGradient costGradient(const CraneModel& model, const State& x0,
       r = erk::costGradient<erk::Dopri5Tableau>(model, x0, t_grid, U, cost, opts);
       break;
     default:
+#ifdef CRANE3D_HAS_CVODES
       r = cvodes::costGradient(model, x0, t_grid, U, cost, opts);
+#else
+      throw UnavailableMethodError(opts.method);
+#endif
   }
   detail::checkOutputs(r, t_grid[t_grid.size() - 1]);
   return r;
@@ -147,7 +165,11 @@ class Stepper {
     } else if (m.dopri5) {
       r = (*m.dopri5)(x, u, m.dt, m.which);
     } else {
+#ifdef CRANE3D_HAS_CVODES
       r = cvodes::step(m.model, x, u, m.dt, m.o, m.which);
+#else
+      throw UnavailableMethodError(m.o.method);  // validateOptions refused it already
+#endif
     }
     detail::requireFiniteOutput(r.x, "x+", m.dt);
     detail::requireFiniteOutput(r.dx_dx, "dx+/dx", m.dt);

@@ -3,16 +3,18 @@
 // times (integration/measurement_types.hpp), their Jacobian dr/dx0, dr/dp (the explicit
 // scheme's forward mode, integration/erk_measurements.hpp, or CVODES forward
 // sensitivities, integration/cvodes_sensitivity.hpp) and the gradient of J = 1/2 |r|^2 by
-// the explicit scheme's discrete adjoint. Like integrate.hpp it needs SUNDIALS; a program
-// on Eigen alone includes integration/erk_measurements.hpp.
+// the explicit scheme's discrete adjoint. Like integrate.hpp, its bdf / adams path is there
+// where CRANE3D_HAS_CVODES is defined (crane3d::cvodes).
 #pragma once
 
 #include <string>
 #include <type_traits>
 
-#include "crane3d/integration/cvodes_sensitivity.hpp"
 #include "crane3d/integration/erk_measurements.hpp"
 #include "crane3d/integration/measurement_types.hpp"
+#ifdef CRANE3D_HAS_CVODES
+#include "crane3d/integration/cvodes_sensitivity.hpp"
+#endif
 
 namespace crane3d {
 
@@ -50,9 +52,14 @@ inline ResidualResult measurementResiduals(const CraneModel& model, const State&
       throw std::invalid_argument("JacobianColumns: parameter index " + std::to_string(p) +
                                   " outside [0, " + std::to_string(kNp) + ")");
   const double T = t_grid[t_grid.size() - 1];
-  if (!isExplicit(opts.method))
+  if (!isExplicit(opts.method)) {
+#ifdef CRANE3D_HAS_CVODES
     return detail::checkedMeasurementResult(
         cvodes::measurementResiduals(model, x0, t_grid, U, meas, opts, jacobian, columns), T);
+#else
+    throw UnavailableMethodError(opts.method);
+#endif
+  }
   if (opts.method == Method::dopri5)
     return detail::checkedMeasurementResult(
         erk::measurementResiduals<erk::Dopri5Tableau>(model, x0, t_grid, U, meas, opts, jacobian,

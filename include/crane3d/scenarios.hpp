@@ -5,7 +5,7 @@
 #include <cmath>
 
 #include "crane3d/cost.hpp"
-#include "crane3d/cvodes.hpp"
+#include "crane3d/integrate.hpp"
 
 namespace crane3d {
 

@@ -135,6 +135,21 @@ void forEachStat(const SolverStats& s, F&& f) {
   f("recomputed_steps", s.recomputed_steps);
 }
 
+// A method whose back end this build does not have: bdf and adams are CVODES', compiled
+// in where the program links crane3d::cvodes (which defines CRANE3D_HAS_CVODES).
+class UnavailableMethodError : public std::invalid_argument {
+ public:
+  explicit UnavailableMethodError(Method m)
+      : std::invalid_argument(std::string("method ") + methodName(m) +
+                              " needs the CVODES back end, which this program was built "
+                              "without (link crane3d::cvodes, or use dop853 or dopri5)"),
+        method_(m) {}
+  Method method() const noexcept { return method_; }
+
+ private:
+  Method method_;
+};
+
 class SolverError : public std::runtime_error {
  public:
   SolverError(int flag, std::string flag_name, double t, std::string solver_message)
@@ -302,6 +317,9 @@ inline void validateOptions(const SolverOptions& o) {
                                 std::to_string(o.checkpoint_steps));
   if (static_cast<int>(o.method) < 0 || static_cast<int>(o.method) > 3)
     throw std::invalid_argument("method must be bdf, adams, dop853 or dopri5");
+#ifndef CRANE3D_HAS_CVODES
+  if (!isExplicit(o.method)) throw UnavailableMethodError(o.method);
+#endif
 }
 
 inline void validateProblem(const CraneModel& model, const State& x0,
