@@ -164,6 +164,52 @@ def _parse_set(items) -> dict:
     return out
 
 
+def _load_params(path_text: str) -> dict:
+    """--params FILE: the identification.json that 'crane3d identify' writes (its full
+    parameter set, or, without one, its estimates) or a JSON object of Params fields."""
+    path = Path(path_text)
+    if not path.exists():
+        raise UsageError(f"--params '{path}' does not exist")
+    if path.is_dir():
+        raise UsageError(f"--params '{path}' is a directory, not a file")
+    try:
+        obj = json.loads(path.read_text(encoding="utf-8"), parse_constant=_reject_constant)
+    except (OSError, UnicodeDecodeError) as e:
+        raise UsageError(f"cannot read --params '{path}': {_oneline(e)}") from None
+    except RecursionError:
+        raise UsageError(f"--params '{path}' is nested too deeply") from None
+    except ValueError as e:
+        raise UsageError(f"--params '{path}' is not valid JSON: {_oneline(e)}") from None
+    if not isinstance(obj, dict):
+        raise UsageError(
+            f"--params '{path}' must hold a JSON object of crane parameters, got a "
+            f"{type(obj).__name__}"
+        )
+    where = f" in --params '{path}'"
+    if "estimates" in obj:  # written by crane3d identify
+        if obj.get("success") is not True:
+            raise UsageError(
+                f"--params '{path}': the identification it holds did not succeed "
+                f"({_show(obj.get('message'))}); fix the fit, or give the parameters with --set"
+            )
+        params = obj.get("params", obj["estimates"])
+        where = f" in the identification --params '{path}'"
+    else:
+        params = obj
+    if not isinstance(params, dict):
+        raise UsageError(
+            f"--params '{path}': the parameters must be an object, got {_show(params)}"
+        )
+    return {k: _check_param(k, v, where) for k, v in params.items()}
+
+
+def _cli_params(args) -> dict:
+    """The crane parameters given by --params, then --set (which wins)."""
+    params = _load_params(args.params) if getattr(args, "params", None) is not None else {}
+    params.update(_parse_set(args.set))
+    return params
+
+
 def _make_crane(params: dict):
     try:
         return _core.Crane(**params)
@@ -237,7 +283,7 @@ def _build_problem(args) -> dict:
     if not isinstance(cfg_params, dict):
         raise UsageError(f"params in the config must be a table, got {_show(cfg_params)}")
     params = {k: _check_param(k, v, " in the config") for k, v in cfg_params.items()}
-    params.update(_parse_set(args.set))
+    params.update(_cli_params(args))
 
     T = args.T if args.T is not None else cfg.get("T")
     T_from = "--T" if args.T is not None else "T"
@@ -566,11 +612,11 @@ def cmd_identify(args) -> int:
     for key, v in noise.items():
         if not v > 0:
             raise UsageError(f"--noise {key} must be > 0 for weighting, got {v}")
-    crane = _make_crane({**_core.Params().to_dict(), **_parse_set(args.set)})
+    crane = _make_crane({**_core.Params().to_dict(), **_cli_params(args)})
     try:
         data = load_measurements(args.data)
     except MeasurementError as e:
-        raise RunError(str(e)) from None
+        raise UsageError(str(e)) from None
     fit_x0 = {"positions": None, "all": True, "none": False}[args.fit_x0]
     out = _Outputs(args.out)
     try:
@@ -583,9 +629,9 @@ def cmd_identify(args) -> int:
             if not args.quiet:
                 ps = ", ".join(f"{k} {v:.6g}" for k, v in info["params"].items())
                 print(f"  pass {info['stage']} iteration {info['iteration']:3d}: "
-                      f"cost {info['cost']:.6g}  {ps}", flush=True)  # fmt: skip
+                      f"cost {info['cost']:.6g}  {ps}", file=sys.stderr, flush=True)  # fmt: skip
 
-        from .identify import IdentificationError, identify
+        from .identify import IdentificationError, InsufficientDataError, identify
 
         try:
             res = identify(
@@ -593,8 +639,12 @@ def cmd_identify(args) -> int:
                 rtol=rtol, atol=atol,
                 max_iterations=max_iterations, progress=progress,
             )  # fmt: skip
-        except (IdentificationError, MeasurementError, DomainError, SolverError) as e:
+        except (InsufficientDataError, MeasurementError) as e:
+            raise UsageError(_oneline(e)) from None
+        except (IdentificationError, DomainError, SolverError) as e:
             raise RunError(_oneline(e)) from None
+        except (TypeError, ValueError) as e:  # an option identify rejects
+            raise UsageError(_oneline(e)) from None
         print()
         print(res.table())
         print()
@@ -627,6 +677,9 @@ def cmd_identify(args) -> int:
         raise
     for path in written:
         print(f"wrote {path}")
+    if not res.success:
+        # the files are written for diagnosis, but a script must not take this fit for one
+        return _fail(f"the fit is not to be trusted: {res.message}", 1)
     return 0
 
 
@@ -649,7 +702,7 @@ def cmd_transfer(args) -> int:
     if args.animation is not None and (args.no_plot or args.no_animation):
         why = "--no-plot" if args.no_plot else "--no-animation"
         raise UsageError(f"--animation cannot apply with {why}")
-    crane = _make_crane({**_core.Params().to_dict(), **_parse_set(args.set)})
+    crane = _make_crane({**_core.Params().to_dict(), **_cli_params(args)})
     u_max = default_u_max(crane)
     if args.u_max is not None:
         u_max = _real("--u-max", args.u_max, lo=0.0)
@@ -751,7 +804,7 @@ def _cmd_transfer_robust(args) -> int:
         raise UsageError("--N does not apply with --T min (it plans 20 intervals per second)")
     if args.animation is not None:
         raise UsageError("--animation applies without --robust and --T min only")
-    crane = _make_crane({**_core.Params().to_dict(), **_parse_set(args.set)})
+    crane = _make_crane({**_core.Params().to_dict(), **_cli_params(args)})
     u_max = default_u_max(crane)
     if args.u_max is not None:
         u_max = _real("--u-max", args.u_max, lo=0.0)
@@ -1048,6 +1101,12 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     s.add_argument("--config", help="TOML or JSON file describing the scenario")
+    s.add_argument(
+        "--params",
+        metavar="FILE",
+        help="crane parameters from a JSON file: identification.json as 'crane3d identify' "
+        "writes it, or an object of Params fields; --set overrides it",
+    )
     s.add_argument("--T", type=_float_arg, help="horizon [s] (default 5)")
     s.add_argument(
         "--N", type=_int_arg, help=f"number of control intervals, 1..{MAX_N} (default 100)"
@@ -1197,6 +1256,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="override a crane parameter (repeatable), e.g. --set actuator=true",
     )
     tr.add_argument("--out", default="crane3d-out", help="output directory (default crane3d-out)")
+    tr.add_argument(
+        "--params",
+        metavar="FILE",
+        help="crane parameters from a JSON file: identification.json as 'crane3d identify' "
+        "writes it, or an object of Params fields; --set overrides it",
+    )
     tr.add_argument("--no-plot", action="store_true", help="write no pictures")
     tr.add_argument(
         "--animation",
@@ -1234,6 +1299,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         metavar="NAME=VALUE",
         help="a starting / fixed parameter value (repeatable)",
+    )
+    idp.add_argument(
+        "--params",
+        metavar="FILE",
+        help="starting / fixed crane parameters from a JSON file: identification.json as "
+        "'crane3d identify' writes it, or an object of Params fields; --set overrides it",
     )
     idp.add_argument(
         "--fit-x0",

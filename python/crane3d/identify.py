@@ -22,8 +22,11 @@ sensitivities, so an LM loop in C++ would buy nothing measurable.
 from __future__ import annotations
 
 import csv
+import io
 import math
+import numbers
 import time
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,6 +44,7 @@ __all__ = [
     "MeasurementError",
     "IdentificationError",
     "IdentifiabilityError",
+    "InsufficientDataError",
     "IdentificationResult",
     "load_measurements",
     "simulate_measurements",
@@ -55,11 +59,42 @@ _NOMINAL_STD = {"x_M": 1e-3, "y_M": 1e-3, "xdot_M": 1e-2, "ydot_M": 1e-2}
 _NOMINAL_STD.update(beta_x=1e-3, beta_y=1e-3)
 _GROUPS = {"pos": ("x_M", "y_M"), "vel": ("xdot_M", "ydot_M"), "angle": ("beta_x", "beta_y")}
 DEFAULT_FIT = ("m_load", "c_x", "c_y", "fc_x", "fc_y")
+# Magnitudes no crane reaches: a log beyond them has wrong units or corrupt cells, and
+# would only drive the fit to absurd parameters.
+_MAX_ABS = {"x_M": 1e4, "y_M": 1e4, "xdot_M": 1e3, "ydot_M": 1e3}
+_MAX_ABS_U = 1e6
+# A log this short cannot separate signal from noise (the noise estimate alone needs
+# third differences), whatever is fitted.
+_MIN_SAMPLES = 10
+# Residuals this many times the noise level mean the model does not explain the data.
+_MISFIT_RATIO = 3.0
+# Integration work. The start may take up to _START_STEPS_PER_SAMPLE steps per sample
+# (or per second: BDF at rtol 1e-10 takes about 100 per sample and 10,000 per second on
+# the lab crane, DOP853 at 1e-8 about 5 and 500); beyond that it is too stiff to be a
+# crane. A trial point may then take _TRIAL_FACTOR times the start's steps: one far
+# beyond (a rope shrunk to nothing, friction grown a thousandfold) is stiff and rejected
+# like one that leaves the domain, instead of being integrated for seconds. The whole fit
+# may take _BUDGET_FACTOR evaluations' worth of the start's steps (a fit typically takes
+# 10-30), and at least _MIN_BUDGET steps (a fraction of a second per 100,000).
+_START_STEPS_PER_SAMPLE = 1_000
+_START_STEPS_PER_SECOND = 50_000
+_MIN_STEPS = 20_000
+_TRIAL_FACTOR = 10
+_BUDGET_FACTOR = 60
+_MIN_BUDGET = 200_000
 
 
 class MeasurementError(ValueError):
     """Measurement data that cannot be used: missing columns, times not strictly
-    increasing, NaN or Inf, wrong shapes. The message names the offending entries."""
+    increasing, NaN or Inf, values outside the model's domain or any physical range,
+    wrong shapes, unreadable files. The message names the offending entries; ``column``,
+    ``row`` and ``value`` hold them where one cell is to blame (else None)."""
+
+    def __init__(self, message: str, column=None, row=None, value=None):
+        super().__init__(message)
+        self.column = column
+        self.row = row
+        self.value = value
 
 
 class IdentificationError(RuntimeError):
@@ -78,6 +113,32 @@ class IdentifiabilityError(IdentificationError):
         self.correlation = correlation
 
 
+class InsufficientDataError(IdentifiabilityError):
+    """The log cannot determine any fitted parameter, found before the fit starts.
+    ``reason``: ``"too_few_samples"``, ``"no_variation"`` (no measured output moves
+    beyond its noise) or ``"no_excitation"`` (zero controls from rest)."""
+
+    def __init__(self, message: str, parameters: tuple, reason: str):
+        super().__init__(message, parameters)
+        self.reason = reason
+
+
+def _name_tuple(names, what: str) -> tuple:
+    """A single name, or a sequence of names (a string is one name, not its letters)."""
+    if isinstance(names, str):
+        return (names,)
+    try:
+        out = tuple(names)
+    except TypeError:
+        raise TypeError(
+            f"{what} must be a name or a sequence of names, got {type(names).__name__}"
+        ) from None
+    for n in out:
+        if not isinstance(n, str):
+            raise TypeError(f"{what} must hold names (strings), got {n!r} in {out!r}")
+    return out
+
+
 def _finite_1d(a, name: str) -> np.ndarray:
     arr = np.asarray(a)
     if arr.dtype.kind not in "biuf":
@@ -85,13 +146,44 @@ def _finite_1d(a, name: str) -> np.ndarray:
     return np.ascontiguousarray(arr, dtype=np.float64)
 
 
+def _first_bad(arr: np.ndarray, bad: np.ndarray, name: str, columns):
+    idx = np.argwhere(bad)[0]
+    row = int(idx[0])
+    column = name if arr.ndim == 1 else columns[int(idx[1])]
+    where = f"row {row}" if arr.ndim == 1 else f"row {row}, column {column}"
+    return where, column, row, float(arr[tuple(idx)])
+
+
 def _check_finite(arr: np.ndarray, name: str, columns=None):
     bad = ~np.isfinite(arr)
     if bad.any():
-        idx = np.argwhere(bad)[0]
-        row = int(idx[0])
-        where = f"row {row}" if arr.ndim == 1 else f"row {row}, column {columns[int(idx[1])]}"
-        raise MeasurementError(f"{name} is not finite at {where} (value {arr[tuple(idx)]})")
+        where, column, row, value = _first_bad(arr, bad, name, columns)
+        raise MeasurementError(
+            f"{name} is not finite at {where} (value {value})", column, row, value
+        )
+
+
+def _check_range(arr: np.ndarray, name: str, columns, limits, why: str):
+    """limits: per column the bound on |value| that the column must stay below (None:
+    unbounded)."""
+    lim = np.array([np.inf if v is None else v for v in limits])
+    bad = np.abs(arr) >= lim
+    if bad.any():
+        where, column, row, value = _first_bad(arr, bad, name, columns)
+        bound = lim[list(columns).index(column)]
+        raise MeasurementError(
+            f"{name} at {where} is {value:g}: {why(column, bound)}", column, row, value
+        )
+
+
+def _range_reason(column: str, bound: float) -> str:
+    if column.startswith("beta"):
+        return (
+            "encoder angles lie in (-pi/2, pi/2) rad, the model's domain (a log in degrees? "
+            "convert with np.deg2rad)"
+        )
+    unit = UNITS.get(column, "N")
+    return f"|{column}| must be below {bound:g} {unit}: no crane reaches that (units? a bad cell?)"
 
 
 @dataclass(frozen=True)
@@ -109,7 +201,7 @@ class Measurements:
         t = _finite_1d(self.t, "t")
         u = _finite_1d(self.u, "u")
         y = _finite_1d(self.y, "y")
-        outputs = tuple(self.outputs)
+        outputs = _name_tuple(self.outputs, "outputs")
         if t.ndim != 1 or t.size < 2:
             raise MeasurementError(f"t must be one-dimensional with >= 2 samples, got {t.shape}")
         K = t.size
@@ -129,6 +221,9 @@ class Measurements:
         _check_finite(t, "t")
         _check_finite(u, "u", ("u_x", "u_y"))
         _check_finite(y, "y", outputs)
+        _check_range(u, "u", ("u_x", "u_y"), (_MAX_ABS_U,) * 2, _range_reason)
+        limits = [math.pi / 2 if n.startswith("beta") else _MAX_ABS[n] for n in outputs]
+        _check_range(y, "y", outputs, limits, _range_reason)
         dt = np.diff(t)
         if not (dt > 0).all():
             k = int(np.argmax(~(dt > 0))) + 1
@@ -143,6 +238,13 @@ class Measurements:
     def __len__(self) -> int:
         return int(self.t.size)
 
+    def __repr__(self) -> str:
+        span = f"{self.t[0]:g} .. {self.t[-1]:g} s"
+        return (
+            f"Measurements({len(self)} samples over {span}, u (K, 2), "
+            f"outputs {', '.join(self.outputs)})"
+        )
+
     def output(self, name: str) -> np.ndarray:
         """The measured column of one output."""
         if name not in self.outputs:
@@ -151,7 +253,7 @@ class Measurements:
 
     def select(self, outputs) -> Measurements:
         """The same run with a subset of the outputs."""
-        outputs = tuple(outputs)
+        outputs = _name_tuple(outputs, "outputs")
         return Measurements(self.t, self.u, np.stack([self.output(n) for n in outputs], 1), outputs)
 
     def to_csv(self, path) -> Path:
@@ -198,50 +300,172 @@ def _from_columns(columns: dict, source: str) -> Measurements:
     )
 
 
-def load_measurements(path) -> Measurements:
-    """Reads a log: CSV with a header row naming the columns t,u_x,u_y and any of
-    x_M,y_M,xdot_M,ydot_M,beta_x,beta_y (SI units, angles in rad; other columns are
-    ignored), or an .npz with arrays of those names."""
-    path = Path(path)
-    if not path.is_file():
-        raise MeasurementError(f"{path}: no such file")
-    if path.suffix.lower() == ".npz":
-        with np.load(path, allow_pickle=False) as z:
-            cols = {k: np.asarray(z[k]).ravel() for k in z.files}
-        lengths = {k: v.size for k, v in cols.items() if k in ("t", "u_x", "u_y") + OUTPUTS}
-        if len(set(lengths.values())) > 1:
-            raise MeasurementError(f"{path}: arrays of different lengths {lengths}")
-        return _from_columns(cols, str(path))
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
-    rows = [r for r in rows if r and any(c.strip() for c in r)]
-    if not rows:
-        raise MeasurementError(f"{path}: empty file")
-    header = [c.strip() for c in rows[0]]
-    if len(set(header)) != len(header):
-        raise MeasurementError(f"{path}: repeated column names in the header {header}")
-    wanted = {n: i for i, n in enumerate(header) if n in ("t", "u_x", "u_y") + OUTPUTS}
-    data = {n: np.empty(len(rows) - 1) for n in wanted}
-    for line, row in enumerate(rows[1:], start=2):
-        if len(row) != len(header):
-            raise MeasurementError(
-                f"{path}, line {line}: {len(row)} fields, the header has {len(header)}"
-            )
-        for n, i in wanted.items():
-            try:
-                data[n][line - 2] = float(row[i])
-            except ValueError:
-                raise MeasurementError(
-                    f"{path}, line {line}, column {n}: not a number: {row[i]!r}"
-                ) from None
-    if len(rows) < 3:
-        raise MeasurementError(f"{path}: fewer than two samples")
+_KNOWN_COLUMNS = ("t", "u_x", "u_y") + OUTPUTS
+
+
+def _load_npz(path: Path) -> Measurements:
     try:
-        return _from_columns(data, str(path))
+        with open(path, "rb") as f:
+            magic = f.read(6)
+    except OSError as e:
+        raise MeasurementError(f"{path}: cannot be read ({_one_line(e)})") from None
+    if magic == b"\x93NUMPY":
+        raise MeasurementError(
+            f"{path}: a single .npy array, not an .npz archive of named columns "
+            f"(t, u_x, u_y, outputs); write it with np.savez(path, t=..., u_x=..., ...)"
+        )
+    if not magic.startswith(b"PK"):
+        raise MeasurementError(f"{path}: not an .npz archive (it is not a zip file)")
+    try:
+        z = np.load(path, allow_pickle=False)
+    except (OSError, EOFError, ValueError, zipfile.BadZipFile) as e:
+        raise MeasurementError(f"{path}: not a readable .npz archive ({_one_line(e)})") from None
+    if not isinstance(z, np.lib.npyio.NpzFile):
+        raise MeasurementError(
+            f"{path}: a single .npy array, not an .npz archive of named columns "
+            f"(t, u_x, u_y, outputs); write it with np.savez(path, t=..., u_x=..., ...)"
+        )
+    with z:
+        cols = {}
+        for k in z.files:
+            if k not in _KNOWN_COLUMNS:
+                continue
+            try:
+                cols[k] = np.asarray(z[k]).ravel()
+            except ValueError as e:
+                raise MeasurementError(
+                    f"{path}: array {k} holds Python objects, not numbers ({_one_line(e)})",
+                    column=k,
+                ) from None
+            except Exception as e:  # truncated or corrupt member: zlib, zipfile, EOF
+                if isinstance(e, MemoryError):
+                    raise
+                raise MeasurementError(
+                    f"{path}: array {k} cannot be read, the archive is damaged or truncated "
+                    f"({type(e).__name__}: {_one_line(e)})",
+                    column=k,
+                ) from None
+    for k, v in cols.items():
+        if v.dtype.kind not in "biuf":
+            raise MeasurementError(
+                f"{path}: array {k} must hold real numbers, got dtype {v.dtype}", column=k
+            )
+    lengths = {k: v.size for k, v in cols.items()}
+    if len(set(lengths.values())) > 1:
+        raise MeasurementError(f"{path}: arrays of different lengths {lengths}")
+    return _with_source(lambda: _from_columns(cols, str(path)), path)
+
+
+def _one_line(e: BaseException) -> str:
+    return " ".join(str(e).split())
+
+
+def _decode(path: Path, raw: bytes) -> str:
+    """The text of a CSV file: UTF-8 (a spreadsheet's byte-order mark dropped) or UTF-16
+    with its byte-order mark; anything else is named, not guessed."""
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        try:
+            return raw.decode("utf-16")
+        except UnicodeDecodeError as e:
+            raise MeasurementError(f"{path}: broken UTF-16 text at byte {e.start}") from None
+    if b"\x00" in raw:
+        raise MeasurementError(
+            f"{path}: a binary file (it holds NUL bytes), not CSV text; give a .csv or .npz log"
+        )
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = raw[: e.start].count(b"\n") + 1
+        raise MeasurementError(
+            f"{path}, line {line}: not UTF-8 text (byte 0x{raw[e.start]:02x}); save the log "
+            "as UTF-8 CSV"
+        ) from None
+
+
+def _with_source(build, path: Path) -> Measurements:
+    try:
+        return build()
     except MeasurementError as e:
         if str(e).startswith(str(path)):
             raise
-        raise MeasurementError(f"{path}: {e}") from None
+        raise MeasurementError(f"{path}: {e}", e.column, e.row, e.value) from None
+
+
+def load_measurements(path) -> Measurements:
+    """Reads a log: CSV with a header row naming the columns t,u_x,u_y and any of
+    x_M,y_M,xdot_M,ydot_M,beta_x,beta_y (SI units, angles in rad; other columns are
+    ignored), or an .npz with arrays of those names.
+
+    The CSV is UTF-8 (a byte-order mark is allowed) or UTF-16 with a byte-order mark;
+    lines starting with ``#`` are comments, and a commented header (``# t,u_x,...`` as
+    ``np.savetxt`` writes it) is used when no other names the columns. Anything
+    unreadable is a MeasurementError naming the file and what is wrong."""
+    path = Path(path)
+    if path.is_dir():
+        raise MeasurementError(f"{path}: a directory, not a log file")
+    if not path.exists():
+        raise MeasurementError(f"{path}: no such file")
+    if path.suffix.lower() == ".npz":
+        return _load_npz(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as e:
+        raise MeasurementError(f"{path}: cannot be read ({_one_line(e)})") from None
+    if raw.startswith(b"PK\x03\x04") or raw.startswith(b"\x93NUMPY"):
+        raise MeasurementError(
+            f"{path}: a NumPy file, not CSV text; name it .npz if it is an np.savez archive"
+        )
+    text = _decode(path, raw)
+    try:
+        parsed = list(enumerate(csv.reader(io.StringIO(text, newline="")), start=1))
+    except csv.Error as e:
+        raise MeasurementError(f"{path}: not a readable CSV file ({_one_line(e)})") from None
+    comments = [(n, r) for n, r in parsed if r and r[0].lstrip().startswith("#")]
+    rows = [
+        (n, r)
+        for n, r in parsed
+        if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")
+    ]
+    if not rows:
+        raise MeasurementError(f"{path}: empty file")
+
+    def names(row):
+        return [c.strip() for c in row]
+
+    if (
+        comments
+        and comments[0][0] < rows[0][0]
+        and not set(names(rows[0][1])) & set(_KNOWN_COLUMNS)
+    ):
+        # np.savetxt's default writes the header as a comment: use the last comment before
+        # the data if it names the columns
+        n, r = [c for c in comments if c[0] < rows[0][0]][-1]
+        cells = [r[0].lstrip()[1:], *r[1:]]
+        if set(names(cells)) & set(_KNOWN_COLUMNS):
+            rows.insert(0, (n, cells))
+    header = names(rows[0][1])
+    if len(set(header)) != len(header):
+        raise MeasurementError(f"{path}: repeated column names in the header {header}")
+    wanted = {n: i for i, n in enumerate(header) if n in _KNOWN_COLUMNS}
+    data = {n: np.empty(len(rows) - 1) for n in wanted}
+    for k, (line, row) in enumerate(rows[1:]):
+        if len(row) != len(header):
+            raise MeasurementError(
+                f"{path}, line {line}: {len(row)} fields, the header has {len(header)}", row=k
+            )
+        for n, i in wanted.items():
+            try:
+                data[n][k] = float(row[i])
+            except ValueError:
+                raise MeasurementError(
+                    f"{path}, line {line}, column {n}: not a number: {row[i]!r}",
+                    column=n,
+                    row=k,
+                    value=row[i],
+                ) from None
+    if len(rows) < 3:
+        raise MeasurementError(f"{path}: fewer than two samples")
+    return _with_source(lambda: _from_columns(data, str(path)), path)
 
 
 def _noise_std(noise, outputs) -> dict:
@@ -249,17 +473,29 @@ def _noise_std(noise, outputs) -> dict:
     if noise is None:
         return {}
     if not isinstance(noise, dict):
-        raise TypeError("noise must be a dict {output or 'pos'/'vel'/'angle': std}")
+        raise TypeError(
+            f"noise must be a dict {{output or 'pos'/'vel'/'angle': std}}, got "
+            f"{type(noise).__name__}"
+        )
     std = {}
     for key, v in noise.items():
-        names = _GROUPS.get(key, (key,))
+        names = _GROUPS.get(key, (key,)) if isinstance(key, str) else (key,)
         if names[0] not in OUTPUTS:
             raise ValueError(
-                f"noise: unknown key '{key}'; use pos, vel, angle or one of {', '.join(OUTPUTS)}"
+                f"noise: unknown key {key!r}; use pos, vel, angle or one of {', '.join(OUTPUTS)}"
             )
+        if isinstance(v, bool) or not isinstance(v, numbers.Real):
+            raise TypeError(f"noise: {key} must be a number, got {v!r}")
         v = float(v)
         if not (math.isfinite(v) and v >= 0):
             raise ValueError(f"noise: {key} must be finite and >= 0, got {v}")
+        hi = 1e3 * _NOMINAL_STD[names[0]]
+        if v > hi:
+            unit = UNITS[names[0]]
+            raise ValueError(
+                f"noise: {key} = {v:g} {unit} is no sensor's noise standard deviation (at most "
+                f"{hi:g} {unit}); the noise argument is in SI units, angles in rad"
+            )
         for n in names:
             std[n] = v
     return {n: s for n, s in std.items() if n in outputs}
@@ -364,7 +600,8 @@ class IdentificationResult:
     residual_rms: per output, in its unit; noise_std: the standard deviation each output
     was weighted with (given, or estimated from the data); x0, and x0_std_errors by state
     for the fitted ones; y_fit: the model's outputs at the estimate; iterations (Jacobian
-    evaluations), wall_time [s], cost (1/2 sum of squared weighted residuals)."""
+    evaluations), wall_time [s], cost (1/2 sum of squared weighted residuals); success,
+    message and problems (why a fit is not to be trusted: see ``identify``)."""
 
     crane: Crane
     names: tuple
@@ -384,6 +621,18 @@ class IdentificationResult:
     success: bool
     message: str
     start: dict = field(default_factory=dict)
+    problems: tuple = ()
+
+    def __repr__(self) -> str:
+        est = ", ".join(
+            f"{n}={self.estimates[n]:.6g}+-{self.std_errors[n]:.2g}" for n in self.names
+        )
+        return (
+            f"IdentificationResult({est}; success={self.success}, cost={self.cost:.6g}, "
+            f"iterations={self.iterations}, evaluations={self.evaluations}, "
+            f"{len(self.data)} samples of {', '.join(self.data.outputs)}, "
+            f"y_fit {self.y_fit.shape}, message={self.message!r})"
+        )
 
     def relative_std_errors(self) -> dict:
         return {
@@ -419,6 +668,8 @@ class IdentificationResult:
             "cost": self.cost,
             "success": self.success,
             "message": self.message,
+            "problems": list(self.problems),
+            "params": self.crane.params.to_dict(),
             "samples": len(self.data),
             "outputs": list(self.data.outputs),
         }
@@ -502,6 +753,88 @@ def _rank_check(Jw: np.ndarray, names: tuple, what: str):
         )
 
 
+def _positive_int(name: str, v) -> int:
+    # bool is an Integral, but True for a count is always a slip; a float never matches
+    # SciPy's evaluation counter, so 2.5 would never stop
+    if isinstance(v, bool) or not isinstance(v, numbers.Integral):
+        raise TypeError(f"{name} must be a positive integer, got {v!r}")
+    if v < 1:
+        raise ValueError(f"{name} must be >= 1, got {v}")
+    return int(v)
+
+
+def _tolerance(name: str, v) -> float:
+    if isinstance(v, bool) or not isinstance(v, numbers.Real):
+        raise TypeError(f"{name} must be a number, got {v!r}")
+    v = float(v)
+    if not (math.isfinite(v) and 0 < v < 1):
+        raise ValueError(f"{name} must be finite and in (0, 1), got {v}")
+    return v
+
+
+def _check_bounds_keys(bounds, names) -> dict:
+    if bounds is None:
+        return {}
+    if not isinstance(bounds, dict):
+        raise TypeError(f"bounds must be a dict {{name: (low, high)}}, got {type(bounds).__name__}")
+    for key, pair in bounds.items():
+        if key not in names:
+            what = "not a parameter" if key not in Crane.param_names else "not fitted"
+            raise ValueError(
+                f"bounds: {key!r} is {what}; bounds apply to the fitted parameters: "
+                f"{', '.join(names) or 'none'}"
+            )
+        if isinstance(pair, (str, bytes)) or np.ndim(pair) != 1 or len(pair) != 2:
+            raise ValueError(f"bounds for {key}: need a pair (low, high), got {pair!r}")
+    return dict(bounds)
+
+
+def _start_steps(data: Measurements) -> int:
+    span = float(data.t[-1] - data.t[0])
+    return int(max(_MIN_STEPS, _START_STEPS_PER_SAMPLE * len(data), _START_STEPS_PER_SECOND * span))
+
+
+def _check_informative(data, names, labels, std, x0, x0_idx):
+    """Rejects, before any integration, logs that cannot determine any fitted unknown."""
+    n_theta = len(labels)
+    K, outputs = len(data), data.outputs
+    n_res = K * len(outputs)
+    if n_res <= n_theta:
+        raise InsufficientDataError(
+            f"{K} samples of {len(outputs)} outputs give {n_res} residuals, not more "
+            f"than the {n_theta} unknowns",
+            labels,
+            "too_few_samples",
+        )
+    if K < max(_MIN_SAMPLES, 2 * n_theta):
+        raise InsufficientDataError(
+            f"a log of {K} samples is too short to fit {n_theta} unknowns "
+            f"({', '.join(labels)}): give at least {max(_MIN_SAMPLES, 2 * n_theta)} samples, "
+            "better hundreds over several swings of the load",
+            labels,
+            "too_few_samples",
+        )
+    spread = {n: float(np.std(data.y[:, j])) for j, n in enumerate(outputs)}
+    if all(spread[n] <= 3.0 * std[n] for n in outputs):
+        detail = ", ".join(f"{n} {spread[n]:.3g} {UNITS[n]}" for n in outputs)
+        raise InsufficientDataError(
+            f"no measured output varies beyond its noise level (spread {detail}): the log "
+            "shows no motion to fit the parameters to; check that the crane moved (forces "
+            "well above the Coulomb friction) and that the right columns were logged",
+            labels,
+            "no_variation",
+        )
+    moving_start = bool(np.any(x0[2:] != 0)) or any(i >= 2 for i in x0_idx)
+    if not np.any(data.u) and not moving_start:
+        raise InsufficientDataError(
+            "the controls are zero throughout and the run starts at rest: the model predicts "
+            "no motion for any parameters; log a run with forces (crane3d.excitation), or "
+            "fit the initial state (fit_x0=True) of a free swing",
+            labels,
+            "no_excitation",
+        )
+
+
 def identify(
     crane: Crane,
     data: Measurements,
@@ -518,30 +851,44 @@ def identify(
     ftol: float = 1e-8,
     progress=None,
 ) -> IdentificationResult:
-    """Fits the ``Params`` fields named in ``fit`` (and with ``fit_x0`` the initial state)
-    to a logged run by weighted least squares on the outputs at the sample times, starting
-    from ``crane``'s parameters.
+    """Fits the ``Params`` fields named in ``fit`` (one name, or a sequence of names; and
+    with ``fit_x0`` the initial state) to a logged run by weighted least squares on the
+    outputs at the sample times, starting from ``crane``'s parameters.
 
     Each output is weighted by 1 / its noise standard deviation: ``noise`` gives it
-    ({'pos': 0.5e-3, 'angle': np.deg2rad(0.1)} or by output name); without it, it is
-    estimated from the data's third differences, and where the fit's residuals disagree
-    with that by more than a third, re-estimated from them and the fit repeated.
+    ({'pos': 0.5e-3, 'angle': np.deg2rad(0.1)} or by output name, SI units); without it,
+    it is estimated from the data's third differences, and where the fit's residuals
+    disagree with that by more than a third, re-estimated from them and the fit repeated.
     ``x0`` defaults to rest at the first measured position, with the cart positions of
     the measured axes fitted; ``fit_x0`` = True fits all 8 states of x0, False none, a
     list those state indices (with x0 given the default is none). ``bounds`` ({name: (low,
-    high)}) narrow the physical ones (masses > 0, friction >= 0). ``progress`` is called
-    after every iteration with a dict (stage, iteration, cost, params).
+    high)}, fitted names only) narrow the physical ones (masses > 0, friction >= 0).
+    ``max_iterations`` (a positive integer) bounds the evaluations of each pass, and the
+    integration work of each evaluation and of the whole fit is bounded by the log's
+    length, so that trial parameters that make the model stiff are rejected rather than
+    integrated for minutes. ``progress`` is called after every iteration with a dict
+    (stage, iteration, cost, params).
 
-    Raises MeasurementError (unusable data), ValueError (unknown or repeated parameter
-    names, bad bounds or options), IdentifiabilityError (the data cannot determine some
-    fitted parameters: says which), IdentificationError (the start leaves the model's
-    domain, fewer residuals than unknowns)."""
+    A fit that ends but should not be trusted returns ``success=False``, with the reasons
+    in ``message`` and ``problems``: the residuals of an output are more than 3 times the
+    noise level it was given or first estimated with (the model does not explain the
+    data, e.g. a start in the wrong basin), an unknown ends at a bound (its standard error
+    means nothing there), a standard error exceeds its estimate, or the solver stopped
+    without converging. Check ``success`` before using ``crane``.
+
+    Raises MeasurementError (unusable data), TypeError / ValueError (unknown or repeated
+    parameter names, bounds for names not fitted, an implausible noise level, bad options),
+    InsufficientDataError (before any integration: too few samples for the unknowns, no
+    output varying beyond its noise, zero controls from rest), IdentifiabilityError (the
+    data cannot determine some fitted parameters: says which), IdentificationError (the
+    start leaves the model's domain or is too stiff to integrate, the fit used up its
+    integration budget)."""
     from scipy.optimize import least_squares
 
     t_start = time.perf_counter()
     if not isinstance(data, Measurements):
         raise TypeError(f"data must be crane3d.Measurements, got {type(data).__name__}")
-    names = tuple(fit)
+    names = _name_tuple(fit, "fit")
     known = Crane.param_names
     for n in names:
         if n not in known:
@@ -550,9 +897,12 @@ def identify(
         raise ValueError(f"fit lists a parameter twice: {names}")
     if not names and not fit_x0:
         raise ValueError("nothing to fit: give parameter names in fit, or fit_x0=True")
+    max_iterations = _positive_int("max_iterations", max_iterations)
+    xtol = _tolerance("xtol", xtol)
+    ftol = _tolerance("ftol", ftol)
     idx = [known.index(n) for n in names]
     p0 = {n: float(getattr(crane.params, n)) for n in names}
-    lo, hi = _param_bounds(names, p0, dict(bounds or {}))
+    lo, hi = _param_bounds(names, p0, _check_bounds_keys(bounds, names))
     if fit_x0 is None:
         # the cart's start on a measured axis is as uncertain as that first sample, and a
         # position offset fixed at a noisy sample biases the friction estimates: fit it (it
@@ -571,23 +921,34 @@ def identify(
             raise ValueError(f"fit_x0: state indices must be in 0..7, got {fit_x0}")
     fit_x0 = bool(x0_idx)
     o = _options(method, rtol, atol)
-    if max_iterations < 1:
-        raise ValueError(f"max_iterations must be >= 1, got {max_iterations}")
     n_theta = len(names) + len(x0_idx)
     outputs = data.outputs
     n_res = len(data) * len(outputs)
-    if n_res <= n_theta:
-        raise IdentificationError(
-            f"{len(data)} samples of {len(outputs)} outputs give {n_res} residuals, not more "
-            f"than the {n_theta} unknowns"
-        )
+    labels = names + tuple(f"x0[{i}]" for i in x0_idx)
+
+    std = _noise_std(noise, outputs)
+    for n, v in std.items():
+        if not v > 0:
+            raise ValueError(f"noise for {n} is 0: it would weight {n} infinitely")
+        if v < 1e-9 * _NOMINAL_STD[n]:
+            raise ValueError(
+                f"noise for {n} is {v:g} {UNITS[n]}, below {1e-9 * _NOMINAL_STD[n]:g}: no "
+                "sensor resolves that, and its weight would swamp every other output; the "
+                "noise argument is in SI units, angles in rad"
+            )
+    given = set(std)
+    for j, n in enumerate(outputs):
+        if n not in std:
+            std[n] = _difference_noise(data.y[:, j], _NOMINAL_STD[n])
+    first_std = dict(std)
+    _check_informative(data, names, labels, std, x0, x0_idx)
+
     half_pi = math.pi / 2
     x_lo = np.array([-np.inf, -np.inf, -half_pi, -half_pi] + [-np.inf] * 4)
     lo = np.concatenate([lo, x_lo[x0_idx]])
     hi = np.concatenate([hi, -x_lo[x0_idx]])
     theta0 = np.concatenate([[p0[n] for n in names], x0[x0_idx]])
     t_grid, U = data.t, np.ascontiguousarray(data.u[:-1])
-    labels = names + tuple(f"x0[{i}]" for i in x0_idx)
 
     def x0_of(theta):
         if not x0_idx:
@@ -598,18 +959,34 @@ def identify(
 
     cache = {}
     counts = {"evaluations": 0, "iterations": 0}
+    start_cap = _start_steps(data)
+    # set by the first evaluation, from the start's own cost
+    budget = {"cap": start_cap, "left": start_cap, "total": None}
 
     def evaluate(theta, w, jacobian):
         key = (theta.tobytes(), w.tobytes())
         hit = cache.get(key)
         if hit is not None and (hit[2] is not None or not jacobian):
             return hit
+        if budget["left"] <= 0:
+            raise _BudgetExhausted
         c = crane.with_params(**dict(zip(names, theta[: len(names)].tolist())))
         counts["evaluations"] += 1
-        r, _, J, dr_dx0, dr_dp = _core.measurement_residuals(
-            c, x0_of(theta), t_grid, U, data.t, data.y, list(outputs), w, o, jacobian,
-            bool(x0_idx), idx,
-        )[:5]  # fmt: skip
+        o.max_steps = int(min(budget["cap"], budget["left"]))
+        try:
+            r, _, J, dr_dx0, dr_dp, stats = _core.measurement_residuals(
+                c, x0_of(theta), t_grid, U, data.t, data.y, list(outputs), w, o, jacobian,
+                bool(x0_idx), idx,
+            )[:6]  # fmt: skip
+        except SolverError:
+            budget["left"] -= o.max_steps
+            raise
+        steps = int(stats.get("steps", 0))
+        if budget["total"] is None:
+            budget["cap"] = max(_MIN_STEPS, _TRIAL_FACTOR * steps)
+            budget["total"] = max(_MIN_BUDGET, _BUDGET_FACTOR * steps)
+            budget["left"] = budget["total"]
+        budget["left"] -= steps
         jac = None
         if jacobian:
             jac = np.hstack([dr_dp, dr_dx0[:, x0_idx]]) if x0_idx else dr_dp
@@ -624,8 +1001,9 @@ def identify(
             try:
                 return evaluate(theta, w, True)[0].ravel()
             except (DomainError, SolverError):
-                # a trial point whose run leaves the domain or defeats the solver: an
-                # infinite residual makes the trust region shrink back (SciPy's trf)
+                # a trial point whose run leaves the domain, defeats the solver or needs
+                # more steps than a healthy run by far (stiff): an infinite residual makes
+                # the trust region shrink back (SciPy's trf)
                 return np.full(n_res, np.inf)
 
         def jac(theta):
@@ -645,8 +1023,16 @@ def identify(
         try:
             _, _, Jr = evaluate(theta_start, w, True)
         except (DomainError, SolverError) as e:
+            hint = ""
+            if isinstance(e, SolverError) and budget["total"] is None:
+                hint = (
+                    f" (the start may take {start_cap} integration steps, "
+                    f"{_START_STEPS_PER_SAMPLE} per sample: a model this stiff, e.g. a tiny "
+                    "rope or huge friction, is far from any real crane)"
+                )
             raise IdentificationError(
-                f"the starting point cannot be simulated over the log: {type(e).__name__}: {e}"
+                f"the starting point cannot be simulated over the log: {type(e).__name__}: "
+                f"{e}{hint}"
             ) from e
         _rank_check(Jr, labels, "at the starting point")
         return least_squares(
@@ -654,34 +1040,35 @@ def identify(
             xtol=xtol, ftol=ftol, gtol=1e-10, max_nfev=max_iterations,
         )  # fmt: skip
 
-    std = _noise_std(noise, outputs)
-    for n, v in std.items():
-        if not v > 0:
-            raise ValueError(f"noise for {n} is 0: it would weight {n} infinitely")
-    given = set(std)
-    for j, n in enumerate(outputs):
-        if n not in std:
-            std[n] = _difference_noise(data.y[:, j], _NOMINAL_STD[n])
     w = np.array([1.0 / std[n] for n in outputs])
-    sol = solve(theta0, w, 1)
-    if len(given) < len(outputs):
-        # the difference estimate misjudges signals that are rough at the sample rate (a
-        # PRBS input's steps): where the residuals disagree with it, re-weight with their
-        # own spread and refit from the estimate (a few iterations)
-        r1 = evaluate(sol.x, w, False)[0] / w
-        dof = n_res / (n_res - n_theta)
-        changed = False
-        for j, n in enumerate(outputs):
-            if n in given:
-                continue
-            s_res = max(float(np.sqrt(np.mean(r1[:, j] ** 2) * dof)), 1e-9 * _NOMINAL_STD[n])
-            if not 0.75 < s_res / std[n] < 1.33:
-                std[n] = s_res
-                changed = True
-        if changed:
-            w = np.array([1.0 / std[n] for n in outputs])
-            sol = solve(sol.x, w, 2)
-    r, J, Jr = evaluate(sol.x, w, True)
+    try:
+        sol = solve(theta0, w, 1)
+        if len(given) < len(outputs):
+            # the difference estimate misjudges signals that are rough at the sample rate (a
+            # PRBS input's steps): where the residuals disagree with it, re-weight with their
+            # own spread and refit from the estimate (a few iterations)
+            r1 = evaluate(sol.x, w, False)[0] / w
+            dof = n_res / (n_res - n_theta)
+            changed = False
+            for j, n in enumerate(outputs):
+                if n in given:
+                    continue
+                s_res = max(float(np.sqrt(np.mean(r1[:, j] ** 2) * dof)), 1e-9 * _NOMINAL_STD[n])
+                if not 0.75 < s_res / std[n] < 1.33:
+                    std[n] = s_res
+                    changed = True
+            if changed:
+                w = np.array([1.0 / std[n] for n in outputs])
+                sol = solve(sol.x, w, 2)
+        r, J, Jr = evaluate(sol.x, w, True)
+    except _BudgetExhausted:
+        raise IdentificationError(
+            f"the fit used up its integration budget ({budget['total']} steps, "
+            f"{_BUDGET_FACTOR} times what the start took) after "
+            f"{counts['evaluations']} evaluations: its trial parameters make the model stiff "
+            "(tiny rope, huge friction); start nearer the truth, narrow bounds=, or check "
+            "that the log's units and columns are right"
+        ) from None
     _rank_check(Jr, labels, "at the estimate")
     s2 = float(np.sum(r**2)) / (n_res - n_theta)
     cov = s2 * np.linalg.inv(Jr.T @ Jr)
@@ -693,13 +1080,20 @@ def identify(
     xs = x0_of(theta).copy()
     resid = r / w
     y_fit = data.y + resid
+    residual_rms = {n: float(np.sqrt(np.mean(resid[:, j] ** 2))) for j, n in enumerate(outputs)}
+    problems = _fit_problems(
+        sol, labels, theta, se, lo, hi, residual_rms, first_std, given, n_res / (n_res - n_theta)
+    )
+    message = str(sol.message)
+    if problems:
+        message = "not a trustworthy fit: " + "; ".join(problems) + f" (solver: {message})"
     return IdentificationResult(
         crane=fitted,
         names=names,
         estimates=est,
         std_errors=dict(zip(names, se[: len(names)].tolist())),
         correlation=corr[: len(names), : len(names)],
-        residual_rms={n: float(np.sqrt(np.mean(resid[:, j] ** 2))) for j, n in enumerate(outputs)},
+        residual_rms=residual_rms,
         noise_std=dict(std),
         x0=xs,
         x0_std_errors=dict(zip(labels[len(names) :], se[len(names) :].tolist()))
@@ -711,7 +1105,55 @@ def identify(
         evaluations=counts["evaluations"],
         wall_time=time.perf_counter() - t_start,
         cost=float(J),
-        success=bool(sol.success),
-        message=str(sol.message),
+        success=bool(sol.success) and not problems,
+        message=message,
         start=p0,
+        problems=tuple(problems),
     )
+
+
+class _BudgetExhausted(Exception):
+    pass
+
+
+def _fit_problems(sol, labels, theta, se, lo, hi, residual_rms, first_std, given, dof) -> list:
+    """Why a fit that ended should not be trusted (empty: no reason found)."""
+    problems = []
+    if not sol.success:
+        problems.append("the solver stopped before converging")
+    misfit = False
+    for n, rms in residual_rms.items():
+        s_res = rms * math.sqrt(dof)
+        # residuals below a thousandth of a typical sensor's noise are integration error
+        # on noise-free data, not misfit, however small the difference estimate
+        ref = first_std[n] if n in given else max(first_std[n], 1e-3 * _NOMINAL_STD[n])
+        if s_res > _MISFIT_RATIO * ref:
+            how = "given" if n in given else "estimated from the data"
+            problems.append(
+                f"the residuals of {n} ({s_res:.3g} {UNITS[n]} rms) are {s_res / ref:.3g} times "
+                f"its noise level ({ref:.3g} {UNITS[n]}, {how})"
+            )
+            misfit = True
+    if misfit:
+        problems.append(
+            "the model does not explain the data: a start in the wrong basin, wrong fixed "
+            "parameters, or a wrong log"
+        )
+    for i, n in enumerate(labels):
+        tol = 1e-10 * max(1.0, abs(theta[i]))
+        at = lo[i] if theta[i] - lo[i] <= tol else (hi[i] if hi[i] - theta[i] <= tol else None)
+        if at is None and sol.active_mask[i] != 0:
+            at = lo[i] if sol.active_mask[i] < 0 else hi[i]
+        if at is not None:
+            problems.append(
+                f"{n} ends at its bound {at:g}: the data push it beyond, and its standard error "
+                "means nothing there"
+            )
+        elif not (math.isfinite(se[i]) and se[i] <= abs(theta[i])):
+            if n.startswith("x0["):
+                continue
+            problems.append(
+                f"{n} = {theta[i]:.6g} has a standard error of {se[i]:.3g}, larger than itself: "
+                "the data do not determine it"
+            )
+    return problems

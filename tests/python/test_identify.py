@@ -275,8 +275,10 @@ def test_cli_simulate_then_identify(tmp_path, capsys):
     log = load_measurements(data_dir / "measurements.csv")
     assert log.outputs == ("x_M", "y_M", "beta_x", "beta_y") and len(log) == 1001
     assert main(["identify", str(data_dir / "measurements.csv"), "--out", str(fit_dir)]) == 0
-    out = capsys.readouterr().out
-    assert "iteration   1" in out and "std error" in out
+    captured = capsys.readouterr()
+    # progress on stderr, the results on stdout
+    assert "iteration   1" in captured.err and "pass 1 iteration" not in captured.out
+    assert "std error" in captured.out
     res = json.loads((fit_dir / "identification.json").read_text())
     for n, v in TRUTH.items():
         assert abs(res["estimates"][n] - v) <= 3 * res["std_errors"][n], n
@@ -305,7 +307,7 @@ def test_cli_identify_bad_arguments(tmp_path, capsys, truth, args, code, match):
 def test_cli_identify_bad_data_writes_nothing(tmp_path, capsys):
     path = write(tmp_path, "t,u_x,u_y,x_M\n0,0,0,0\n0,0,0,0\n")
     out = tmp_path / "out"
-    assert main(["identify", str(path), "--out", str(out)]) == 1
+    assert main(["identify", str(path), "--out", str(out)]) == 2  # bad input
     assert "strictly increasing" in capsys.readouterr().err
     assert not out.exists()
     assert main(["simulate", "--noise", "pos=1e-3", "--out", str(out)]) == 2
