@@ -442,11 +442,10 @@ def _parse_noise(text) -> dict:
     return noise
 
 
-def _simulate_measurements(args, prob, samples: int, out) -> tuple:
-    """The log a crane's sensors would write: controls resampled to the sample times and
-    held from each to the next, as a logging drive applies them; outputs with noise."""
-    from .identify import excitation, simulate_measurements
-    from .integrate import simulate
+def _measurement_inputs(args, prob, samples: int) -> tuple:
+    """The sample times, the controls held from each to the next, the noise and the
+    seed of --format measurements, all checked before anything is simulated."""
+    from .identify import excitation
 
     noise = _parse_noise(args.noise)
     t_grid = prob["t_grid"]
@@ -455,7 +454,16 @@ def _simulate_measurements(args, prob, samples: int, out) -> tuple:
         if args.config is not None and "U" in _load_config(args.config):
             raise UsageError("--excitation replaces the controls: do not also give U")
         u_max = 15.0 if args.u_max is None else _real("--u-max", args.u_max, lo=0.0)
-        _, u = excitation(T=t[-1] - t[0], dt=t[1] - t[0], u_max=u_max, kind=args.excitation)
+        T, dt = float(t[-1] - t[0]), float(t[1] - t[0])
+        try:
+            _, u = excitation(T=T, dt=dt, u_max=u_max, kind=args.excitation)
+        except ValueError as e:
+            raise UsageError(
+                f"--excitation {args.excitation} over --T {T:g} s with --samples {samples} "
+                f"(a sample every {dt:g} s) is not possible: {_oneline(e)}; it needs "
+                f"{'--T >= 1 s and ' if args.excitation == 'multisine' else ''}"
+                "a sample every 0.25 s or less (its band reaches 2 Hz)"
+            ) from None
         u = u[: len(t)]
     else:
         if args.u_max is not None:
@@ -463,6 +471,16 @@ def _simulate_measurements(args, prob, samples: int, out) -> tuple:
         k = np.clip(np.searchsorted(t_grid, t, side="right") - 1, 0, len(prob["U"]) - 1)
         u = prob["U"][k]
     seed = None if args.seed is None else _integer("--seed", args.seed, 0, 2**63 - 1)
+    return t, u, noise, seed
+
+
+def _simulate_measurements(prob, inputs, out) -> tuple:
+    """The log a crane's sensors would write: controls resampled to the sample times and
+    held from each to the next, as a logging drive applies them; outputs with noise."""
+    from .identify import simulate_measurements
+    from .integrate import simulate
+
+    t, u, noise, seed = inputs
     method = prob["method"]
     try:
         data = simulate_measurements(
@@ -489,6 +507,7 @@ def cmd_simulate(args) -> int:
                         ("--excitation", args.excitation), ("--u-max", args.u_max)):  # fmt: skip
             if v is not None:
                 raise UsageError(f"{flag} applies to --format measurements only")
+    inputs = _measurement_inputs(args, prob, samples) if args.format == "measurements" else None
     out = _Outputs(args.out)
     try:
         crane = prob["crane"]
@@ -496,7 +515,7 @@ def cmd_simulate(args) -> int:
         t_eval = np.linspace(t_grid[0], t_grid[-1], samples)
         t0 = time.perf_counter()
         if args.format == "measurements":
-            data, r = _simulate_measurements(args, prob, samples, out)
+            data, r = _simulate_measurements(prob, inputs, out)
         else:
             try:
                 r = simulate(

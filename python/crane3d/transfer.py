@@ -77,12 +77,28 @@ class TransferResult:
     scenario_J: np.ndarray | None = None
     rejected_trials: int = 0
 
+    def __repr__(self) -> str:
+        # the generated repr prints every array and both simulations: tens of kilobytes
+        T = float(self.t_grid[-1] - self.t_grid[0]) if len(self.t_grid) else 0.0
+        u = float(np.abs(self.U).max()) if np.size(self.U) else 0.0
+        robust = f", {len(self.scenarios)} scenarios" if self.scenarios is not None else ""
+        return (
+            f"<TransferResult {self.method!r}: N = {len(self.U)} over T = {T:g} s, "
+            f"final_error {self.final_error:.3g} m, residual_sway {self.residual_sway:.3g} deg, "
+            f"max_sway {self.max_sway:.3g} deg, max |u| {u:.3g}, "
+            f"{self.iterations} iterations, {self.wall_time:.2f} s{robust}>"
+        )
+
 
 @dataclass
 class TransferComparison:
     """The optimum next to the baselines, same T and force bound."""
 
     results: dict
+
+    def __repr__(self) -> str:
+        names = ", ".join(repr(k) for k in self.results)
+        return f"<TransferComparison of {len(self.results)} transfers: {names}; .table()>"
 
     def table(self) -> str:
         head = (

@@ -93,6 +93,21 @@ CASES = [
     ("set-v-eps-zero", sim("--set", "v_eps=0"), 2, "v_eps"),
     ("set-c-negative", sim("--set", "c_x=-1"), 2, "c_x"),
     ("set-gain-zero", sim("--set", "gain_x=0"), 2, "gain_x"),
+    # --format measurements
+    (
+        "excitation-too-short",
+        sim(
+            "--format", "measurements", "--excitation", "multisine", "--T", "0.01", "--samples", "3"
+        ),
+        2,
+        "--excitation multisine over --T 0.01 s with --samples 3",
+    ),  # fmt: skip
+    (
+        "excitation-too-coarse",
+        sim("--format", "measurements", "--excitation", "prbs", "--T", "10", "--samples", "11"),
+        2,
+        "a sample every 0.25 s or less",
+    ),
     # the config file
     ("config-missing", sim("--config", "{d}/none.toml"), 2, "does not exist"),
     ("config-directory", (sim("--config", "{d}/dir.toml"), {"dir.toml": DIR}), 2, "directory"),
