@@ -969,17 +969,37 @@ def _minimum_time(
 
 
 def cmd_fmu(args) -> int:
-    from .fmu import FMUBuildError, build_fmu, fmi2_platform, fmi3_platform
+    from .fmu import (
+        FMUBuildError,
+        _output_path,
+        build_fmu,
+        check_initialisable,
+        fmi2_platform,
+        fmi3_platform,
+    )
 
     params = _parse_set(args.set)
-    _make_crane({**_core.Params().to_dict(), **params})
+    crane = _make_crane({**_core.Params().to_dict(), **params})
+    try:
+        check_initialisable(crane.params.to_dict())
+    except ParameterError as e:
+        raise UsageError(f"--set {_oneline(e)}") from None
     out = args.out
     if not out.strip() or not out.lower().endswith(".fmu"):
         raise UsageError(f"--out must be a file name ending in .fmu, got {out!r}")
+    try:
+        _output_path(out)
+    except ValueError as e:
+        raise UsageError(f"--out: {_oneline(e)}") from None
+
+    def progress(line: str) -> None:
+        if not args.quiet:
+            print(f"crane3d fmu: {line} ...", file=sys.stderr, flush=True)
+
     t0 = time.perf_counter()
     try:
-        path = build_fmu(out, fmi_version=args.fmi_version, **params)
-    except ValueError as e:  # the path (the parameters were checked above)
+        path = build_fmu(out, fmi_version=args.fmi_version, progress=progress, **params)
+    except ValueError as e:  # checked above; a directory changed under the build
         raise UsageError(f"--out: {_oneline(e)}") from None
     except FMUBuildError as e:
         # the reason, and the compiler's first error line rather than all of its output
@@ -1294,7 +1314,7 @@ def build_parser() -> argparse.ArgumentParser:
             "every crane parameter under its own name, with the defaults given by --set. "
             "The library is compiled from the C++ core with the system C++ compiler ($CXX "
             "or c++) and needs Eigen 3 and the FMI headers of the fmpy package "
-            "(pip install 'crane3d[fmu]'). See docs/fmu.md."
+            "(the fmu extra: pip install '.[fmu]' in a checkout). See docs/fmu.md."
         ),
     )
     fm.add_argument(
@@ -1310,6 +1330,7 @@ def build_parser() -> argparse.ArgumentParser:
         default="2.0",
         help="FMI version (default 2.0, which every FMI tool imports)",
     )
+    fm.add_argument("--quiet", action="store_true", help="no progress line on stderr")
     fm.set_defaults(func=cmd_fmu)
     return p
 

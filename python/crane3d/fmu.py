@@ -524,6 +524,14 @@ def _compile(cxx: str, src: Path, out: Path, includes: list, workdir: Path):
         except subprocess.TimeoutExpired:
             raise FMUBuildError(f"the C++ compiler {cxx!r} took more than 900 s") from None
         if last.returncode == 0:
+            # exit status 0 proves nothing: CXX may name a program that is not a compiler
+            if not (out.is_file() and out.stat().st_size > 0):
+                said = " ".join((last.stdout + last.stderr).split())
+                said = said if len(said) <= 200 else said[:197] + "..."
+                raise FMUBuildError(
+                    f"the C++ compiler {cxx!r} exited with status 0 but wrote no shared "
+                    f"library {out.name} (is it a C++ compiler?); its output: {said!r}"
+                )
             return
     tail = (last.stderr or last.stdout).strip() or f"exit code {last.returncode}, no output"
     if len(tail) > 4000:
@@ -531,16 +539,40 @@ def _compile(cxx: str, src: Path, out: Path, includes: list, workdir: Path):
     raise FMUBuildError(f"compiling the FMU failed ({' '.join(last.args)}):\n{tail}")
 
 
-def build_fmu(path, params=None, *, fmi_version: str = "2.0", **overrides) -> Path:
-    """Build the FMU of Crane(params, **overrides) at path (a .fmu file, replaced if it
-    exists) and return its Path: FMI 2.0 (default) or 3.0, Model Exchange and
-    Co-Simulation in one file. The parameters become the FMU's defaults; every one can
-    still be set in the host before initialisation.
+def check_initialisable(values: dict) -> None:
+    """ParameterError unless the crane of `values` (a full Params field dict) can start
+    where the FMU's start values put it: at rest, with zero inputs. Params accepts
+    parameters (m_load = 1e308) whose model overflows there, and an FMU built with them
+    could never initialise."""
+    from .errors import DomainError, ParameterError
 
-    Raises ParameterError for an invalid crane, ValueError for a path that is not a .fmu
-    file in an existing directory or an unknown fmi_version, FMUBuildError when the build
-    itself fails."""
-    _check_version(fmi_version)
+    try:
+        _core.Crane(**values).rhs([0.0] * 8, [0.0, 0.0])
+        return
+    except DomainError as e:
+        why = " ".join(str(e).split())
+    defaults = _core.Params().to_dict()
+    changed = [k for k, v in values.items() if v != defaults[k]]
+    # the ones that fail on their own are the ones to name
+    alone = []
+    for k in changed:
+        try:
+            _core.Crane(**{**defaults, k: values[k]}).rhs([0.0] * 8, [0.0, 0.0])
+        except DomainError:
+            alone.append(k)
+    named = alone or changed
+    shown = ", ".join(f"{k} = {values[k]!r}" for k in named)
+    err = ParameterError(
+        f"{shown}: the crane at rest with zero inputs (the FMU's start values) is outside "
+        f"the model's domain, so the FMU could not initialise: {why}"
+    )
+    err.field = named[0] if named else ""
+    err.value = values[named[0]] if named else float("nan")
+    raise err
+
+
+def _output_path(path) -> tuple:
+    """(the .fmu path, its directory), checked to be writable before the long compile."""
     out = Path(path)
     if out.suffix.lower() != ".fmu":
         raise ValueError(f"the FMU's file name must end in .fmu, got '{out}'")
@@ -549,7 +581,34 @@ def build_fmu(path, params=None, *, fmi_version: str = "2.0", **overrides) -> Pa
     parent = out.parent if str(out.parent) else Path(".")
     if not parent.is_dir():
         raise ValueError(f"the directory '{parent}' of '{out}' does not exist")
+    try:
+        fd, probe = tempfile.mkstemp(dir=parent, prefix=f".{out.stem}-probe-", suffix=".fmu")
+    except OSError as e:
+        raise ValueError(
+            f"'{out}' cannot be written: its directory '{parent}' is not writable "
+            f"({e.strerror or e})"
+        ) from None
+    os.close(fd)
+    os.unlink(probe)
+    return out, parent
+
+
+def build_fmu(path, params=None, *, fmi_version: str = "2.0", progress=None, **overrides) -> Path:
+    """Build the FMU of Crane(params, **overrides) at path (a .fmu file, replaced if it
+    exists) and return its Path: FMI 2.0 (default) or 3.0, Model Exchange and
+    Co-Simulation in one file. The parameters become the FMU's defaults; every one can
+    still be set in the host before initialisation. progress: a callable given one line
+    of text when the compiler starts (it takes 10-20 s), or None.
+
+    Raises ParameterError for an invalid crane (also one that cannot start at rest with
+    zero inputs, the FMU's start values), ValueError for a path that is not a writable
+    .fmu file in an existing directory or an unknown fmi_version, FMUBuildError when the
+    build itself fails. Everything but the compiler's own errors is checked before it
+    runs."""
+    _check_version(fmi_version)
     values = _resolve_params(params, overrides)
+    check_initialisable(values)
+    out, parent = _output_path(path)
 
     folder, suffix = fmi3_platform() if fmi_version == "3.0" else fmi2_platform()
     includes = [crane3d_include_dir(), eigen_include_dir(), fmi_include_dir()]
@@ -562,6 +621,8 @@ def build_fmu(path, params=None, *, fmi_version: str = "2.0", **overrides) -> Pa
         work = Path(tmp)
         (work / "crane3d_fmu_config.h").write_text(_config_header(values, guid))
         lib = work / f"{MODEL_IDENTIFIER}{suffix}"
+        if progress is not None:
+            progress(f"compiling {lib.name} (FMI {fmi_version}) with {cxx}")
         _compile(cxx, source_file(fmi_version), lib, [work, *includes], work)
         fd, staged = tempfile.mkstemp(dir=parent, prefix=f".{out.stem}-", suffix=".fmu")
         os.close(fd)

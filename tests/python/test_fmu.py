@@ -4,6 +4,7 @@ crane3d.simulate, the parameters and their defaults, directional derivatives aga
 finite differences of the FMU's own derivatives, and every error through the host's
 channel (the error status and the logger)."""
 
+import os
 import shutil
 import subprocess
 import sys
@@ -14,6 +15,7 @@ import numpy as np
 import pytest
 
 import crane3d
+import crane3d.fmu
 from crane3d.cli import main
 from crane3d.fmu import STATE_NAMES, FMUBuildError, build_fmu
 
@@ -383,6 +385,8 @@ def expect_error(call, log, *words):
         ({"friction": 7}, ["friction = 7"]),
         ({"alpha_x": 2.0}, ["angle_out_of_range", "alpha_x = 2"]),
         ({"alpha_x": 0.9, "alpha_y": 0.9}, ["rope_horizontal"]),
+        # inside the domain, but within crane3d.simulate's margin from the horizontal rope
+        ({"alpha_x": np.pi / 2 - 5e-4}, ["initial state", "horizontal_margin"]),
         ({"xdot_M": float("inf")}, ["xdot_M", "finite"]),
     ],
 )
@@ -518,6 +522,68 @@ def test_build_errors_name_the_missing_piece(tmp_path, monkeypatch, capsys):
     with pytest.raises(crane3d.ParameterError, match="m_cart"):
         build_fmu(out, m_cart=0.0)
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.fixture
+def no_compile(monkeypatch):
+    """Fails the test if the compiler is started: these errors must come before it."""
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("compiled before rejecting the input")
+
+    monkeypatch.setattr(crane3d.fmu, "_compile", refuse)
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="needs Linux's /proc")
+def test_unwritable_out_is_refused_before_compiling(no_compile, capsys):
+    with pytest.raises(ValueError, match=r"'/proc/crane3d-test\.fmu' cannot be written"):
+        build_fmu("/proc/crane3d-test.fmu")
+    assert main(["fmu", "--out", "/proc/crane3d-test.fmu"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "/proc/crane3d-test.fmu" in err and "not writable" in err
+    assert "crane3d-fmu-" not in err  # the path given, not a temporary one
+
+
+def test_parameters_the_fmu_cannot_start_with_are_refused_before_compiling(
+    no_compile, tmp_path, capsys
+):
+    # valid Params, but the model overflows at rest: the FMU could never initialise
+    out = tmp_path / "crane.fmu"
+    with pytest.raises(crane3d.ParameterError, match="m_load = 1e[+]308") as info:
+        build_fmu(out, m_load=1e308, c_x=50.0)
+    assert info.value.field == "m_load" and info.value.value == 1e308
+    assert main(["fmu", "--set", "m_load=1e308", "--set", "c_x=50", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--set m_load = 1e+308" in err and "c_x" not in err
+    assert "initialise" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_compiler_that_writes_no_library_is_named(tmp_path, monkeypatch, capsys):
+    echo = shutil.which("echo")
+    monkeypatch.setenv("CXX", echo)
+    out = tmp_path / "crane.fmu"
+    with pytest.raises(FMUBuildError, match="wrote no shared library crane3d") as info:
+        build_fmu(out)
+    assert echo in str(info.value) and "-std=c++17" in str(info.value)  # what echo printed
+    assert main(["fmu", "--out", str(out)]) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("crane3d fmu: compiling crane3d.so (FMI 2.0) with ")
+    assert len(err) == 2 and "wrote no shared library" in err[1] and echo in err[1]
+    assert "cannot write the output" not in err[1]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_progress_goes_to_stderr_and_quiet_silences_it(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("CXX", shutil.which("false"))
+    out = str(tmp_path / "crane.fmu")
+    assert main(["fmu", "--fmi-version", "3.0", "--out", out]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.startswith("crane3d fmu: compiling crane3d.so (FMI 3.0) with ")
+    assert main(["fmu", "--quiet", "--out", out]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("crane3d: error: compiling the FMU failed")
 
 
 def test_model_description_is_well_formed(fmu2_file):

@@ -281,15 +281,14 @@ void setReal(Instance& in, Vr vr, double v) {
   }
 }
 
-// The initial state, checked as crane3d::simulate checks x0 (domain, and for the
-// integrator the rope's margin from the horizontal).
+// The initial state, checked as crane3d::simulate checks x0 (domain, and the rope's
+// margin from the horizontal), in Model Exchange as in Co-Simulation: the host's
+// integrator meets the same singular angles there as the FMU's own.
 void checkInitialState(Instance& in) {
   evaluate(in, false);
-  if (in.cosim) {
-    const crane3d::SolverOptions o;
-    requireDomain(crane3d::detail::horizontalMargin(in.data, o.horizontal_margin),
-                  "the initial state");
-  }
+  const crane3d::SolverOptions o;
+  requireDomain(crane3d::detail::horizontalMargin(in.data, o.horizontal_margin),
+                "the initial state");
 }
 
 // ---- the operations both FMI versions expose -------------------------------------------------
