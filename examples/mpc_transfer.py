@@ -12,7 +12,8 @@ Three ways to move the load from (0, 0) to (1.0, 0.5) m with |u| <= 30 N:
               plant by crane3d.measure_transfer
 
 Prints a table (time until the cart stays within 1 cm, residual sway from then on, final
-error, per-step solve time) and writes a plot of positions and sway against time.
+error, per-step solve time) and writes a plot of positions and sway against time to
+PATH (default mpc_transfer.png in the current directory).
 
     python examples/mpc_transfer.py [--quick] [--plot PATH] [--T SECONDS]
 
@@ -22,6 +23,7 @@ error, per-step solve time) and writes a plot of positions and sway against time
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -103,8 +105,17 @@ def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="short run, no plot")
     ap.add_argument("--T", type=float, default=None, help="simulated time [s] (default 10)")
-    ap.add_argument("--plot", default="docs/images/mpc_transfer.png", help="plot file")
+    ap.add_argument(
+        "--plot",
+        default="mpc_transfer.png",
+        help="the plot's file, PNG (default mpc_transfer.png in the current directory)",
+    )
     a = ap.parse_args(argv)
+    if not a.quick:
+        # checked before the runs, not after them
+        folder = os.path.dirname(os.path.abspath(a.plot))
+        if not os.path.isdir(folder) or not os.access(folder, os.W_OK):
+            ap.error(f"--plot {a.plot}: the directory {folder} does not exist or is not writable")
     T = a.T if a.T is not None else (3.0 if a.quick else 10.0)
 
     nominal = crane3d.Crane()

@@ -33,6 +33,10 @@ MAX_TRANSFER_N = 10_000
 MAX_TRANSFER_T = 1.0e3
 MAX_SETTLE = 1.0e3
 MAX_SHAPED_T = 12.0  # --T min: how far the shapers' durations are searched [s]
+# The GIF is most of a default transfer's run time; 6 frames per second still show about
+# 8 per swing of the 0.5 m rope (period 1.4 s), and 80 dpi keeps the labels legible.
+ANIMATION_FPS = 6
+ANIMATION_DPI = 80
 
 CONFIG_KEYS = ("params", "x0", "T", "N", "U", "t_grid", "method", "rtol", "atol")
 METHODS = ("dop853", "dopri5", "bdf", "adams")
@@ -680,6 +684,11 @@ def cmd_transfer(args) -> int:
             f"|u| <= {u_max:g}, settling window {settle:g} s"
         )
         t0 = time.perf_counter()
+        _progress(
+            args,
+            f"simulating bang-coast-bang, ZV and ZVD over T + {settle:g} s and optimising "
+            f"{N} controls (L-BFGS-B)",
+        )
         try:
             cmp = compare_transfers(
                 crane, start, target, T, N, u_max, settle=settle, progress=not args.quiet
@@ -698,6 +707,7 @@ def cmd_transfer(args) -> int:
             from .plots import animate_transfer, plot_trajectory
 
             runs = {label: r.run for label, r in cmp.results.items()}
+            _progress(args, f"writing the plot to {out.dir / 'transfer.png'}")
             plot_trajectory(
                 runs,
                 out.stage("transfer.png"),
@@ -716,7 +726,13 @@ def cmd_transfer(args) -> int:
                         name = "transfer.mp4"
                     else:
                         print("no MP4 writer (ffmpeg) found: writing a GIF instead")
-                animate_transfer(pick, crane, out.stage(name))
+                frames = int(math.ceil((T + settle) * ANIMATION_FPS))
+                _progress(
+                    args,
+                    f"writing the animation to {out.dir / name} ({frames} frames, "
+                    f"{ANIMATION_FPS} per second; --no-animation skips it)",
+                )
+                animate_transfer(pick, crane, out.stage(name), fps=ANIMATION_FPS, dpi=ANIMATION_DPI)
         written = out.commit()
     except BaseException:
         out.abort()
@@ -725,6 +741,12 @@ def cmd_transfer(args) -> int:
         print(f"wrote {path}")
     print(f"total {time.perf_counter() - t0:.1f} s")
     return 0
+
+
+def _progress(args, what: str) -> None:
+    """What a long step is doing, on stderr (stdout keeps the results); --quiet drops it."""
+    if not args.quiet:
+        print(f"crane3d {args.command}: {what} ...", file=sys.stderr, flush=True)
 
 
 def _robust_table(rows) -> str:

@@ -88,10 +88,12 @@ def plot_trajectory(runs, path=None, title: str = "crane3d"):
     return fig
 
 
-def animate_transfer(results: dict, crane, path, fps: int = 10, duration=None):
+def animate_transfer(results: dict, crane, path, fps: int = 10, duration=None, dpi=None):
     """A 3D animation of the crane for each result (side by side): bridge, cart, rope and
     payload, with the payload's trail. GIF through Pillow (or MP4 when the path ends in
-    .mp4 and ffmpeg is present). results: {label: TransferResult}."""
+    .mp4 and ffmpeg is present). results: {label: TransferResult}; fps frames per second
+    of simulated time, duration [s] (default: the shortest run), dpi of the frames
+    (default: matplotlib's)."""
     plt = _pyplot()
     from matplotlib import animation
 
@@ -126,9 +128,9 @@ def animate_transfer(results: dict, crane, path, fps: int = 10, duration=None):
     anim = animation.FuncAnimation(fig, draw, frames=frames, blit=False)
     path = str(path)
     if path.endswith(".mp4") and animation.writers.is_available("ffmpeg"):
-        anim.save(path, writer=animation.FFMpegWriter(fps=fps))
+        anim.save(path, writer=animation.FFMpegWriter(fps=fps), dpi=dpi)
     else:
-        anim.save(path, writer=animation.PillowWriter(fps=fps))
+        anim.save(path, writer=animation.PillowWriter(fps=fps), dpi=dpi)
     plt.close(fig)
     return path
 

@@ -1,6 +1,7 @@
 """What the CLI and the result objects show a user: short reprs, units on plots and in
 table headers, progress on stderr, where outputs go by default."""
 
+import numpy as np
 import pytest
 
 import crane3d
@@ -26,3 +27,65 @@ def test_transfer_comparison_repr_is_short(zv):
     text = repr(cmp)
     assert len(text) < 200, text
     assert "2 transfers" in text and "'ZV shaped'" in text and "'again'" in text
+
+
+def _example(name):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "examples" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"example_{name}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_mpc_example_writes_where_it_is_told(tmp_path, monkeypatch, capsys):
+    from pathlib import Path
+
+    example = _example("mpc_transfer")
+    tracked = Path(example.__file__).resolve().parents[1] / "docs" / "images" / "mpc_transfer.png"
+    before = tracked.read_bytes() if tracked.exists() else None
+    run = tmp_path / "run"
+    run.mkdir()
+    monkeypatch.chdir(run)  # not the repository root: a relative docs/ path would not exist
+    example.main(["--T", "0.5"])
+    assert (run / "mpc_transfer.png").read_bytes()[:4] == b"\x89PNG"
+    example.main(["--T", "0.5", "--plot", str(tmp_path / "elsewhere.png")])
+    assert (tmp_path / "elsewhere.png").read_bytes()[:4] == b"\x89PNG"
+    assert sorted(p.name for p in run.iterdir()) == ["mpc_transfer.png"]
+    assert (tracked.read_bytes() if tracked.exists() else None) == before
+    with pytest.raises(SystemExit):
+        example.main(["--T", "0.5", "--plot", str(tmp_path / "missing" / "p.png")])
+    assert "does not exist" in capsys.readouterr().err
+
+
+def test_transfer_says_on_stderr_what_it_is_doing(tmp_path, monkeypatch, capsys):
+    import crane3d.plots
+    from crane3d.cli import ANIMATION_DPI, ANIMATION_FPS, main
+
+    calls = {}
+
+    def fake(name):
+        # the pictures' content is tested elsewhere; here only what is said about them
+        def write(*args, **kwargs):
+            calls[name] = kwargs
+            with open(args[1] if name == "plot" else args[2], "wb") as f:
+                f.write(b"x")
+
+        return write
+
+    monkeypatch.setattr(crane3d.plots, "plot_trajectory", fake("plot"))
+    monkeypatch.setattr(crane3d.plots, "animate_transfer", fake("animation"))
+    argv = ["transfer", "--T", "2", "--target", "0.3", "0.1", "--settle", "0.5"]
+    assert main([*argv, "--out", str(tmp_path)]) == 0
+    captured = capsys.readouterr()
+    steps = [ln for ln in captured.err.splitlines() if ln.startswith("crane3d transfer: ")]
+    assert "optimising 20 controls" in steps[0] and "simulating" in steps[0]
+    assert f"writing the plot to {tmp_path / 'transfer.png'}" in steps[1]
+    assert f"writing the animation to {tmp_path / 'transfer.gif'}" in steps[2]
+    assert f"({int(np.ceil(2.5 * ANIMATION_FPS))} frames" in steps[2]
+    assert calls["animation"] == {"fps": ANIMATION_FPS, "dpi": ANIMATION_DPI}
+    assert "writing the" not in captured.out  # the results stay on stdout, alone
+    assert main([*argv, "--quiet", "--out", str(tmp_path / "q")]) == 0
+    assert capsys.readouterr().err == ""
