@@ -1132,7 +1132,11 @@ def build_parser() -> argparse.ArgumentParser:
         default=501,
         help=f"output times, evenly spaced, 2..{MAX_SAMPLES} (default 501)",
     )
-    s.add_argument("--out", default="crane3d-out", help="output directory (default crane3d-out)")
+    s.add_argument(
+        "--out",
+        default="crane3d-out/simulate",
+        help="output directory (default crane3d-out/simulate)",
+    )
     s.add_argument(
         "--format",
         choices=["csv", "npz", "measurements"],
@@ -1257,7 +1261,11 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME=VALUE",
         help="override a crane parameter (repeatable), e.g. --set actuator=true",
     )
-    tr.add_argument("--out", default="crane3d-out", help="output directory (default crane3d-out)")
+    tr.add_argument(
+        "--out",
+        default="crane3d-out/transfer",
+        help="output directory (default crane3d-out/transfer)",
+    )
     tr.add_argument("--no-plot", action="store_true", help="write no pictures")
     tr.add_argument(
         "--animation",
@@ -1321,7 +1329,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-iterations", type=_int_arg, default=100, dest="max_iterations",
         help="function evaluations allowed per pass (default 100)",
     )  # fmt: skip
-    idp.add_argument("--out", default="crane3d-out", help="output directory (default crane3d-out)")
+    idp.add_argument(
+        "--out",
+        default="crane3d-out/identify",
+        help="output directory (default crane3d-out/identify)",
+    )
     idp.add_argument("--no-plot", action="store_true", help="do not write the PNG plot")
     idp.add_argument("--quiet", action="store_true", help="no progress lines")
     idp.set_defaults(func=cmd_identify)

@@ -16,7 +16,7 @@ operator does. The plant is the full model, advanced by the C++ discrete-time mo
 ``Crane.step`` with the action held over each sample (``dt``, 20 ms by default). The
 vector environment advances all its sub-environments with one batch call of
 ``Crane.step`` (rows on several threads, the GIL released). Needs the optional
-``gymnasium`` (``pip install crane3d[gym]``).
+``gymnasium`` (the ``gym`` extra: ``pip install '.[gym]'`` in a checkout).
 
 **Observation** (10,) float32: what the lab crane's encoders give a controller, plus the
 goal. [0:4] the measurement y = (x_M, y_M, beta_x, beta_y) [m, m, rad, rad]: the cart

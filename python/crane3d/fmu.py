@@ -6,7 +6,7 @@ tools, fmpy and every other FMI host.
 
 The FMU's shared library is compiled here, with the system C++ compiler, from the
 header-only core and ``fmu_src/crane3d_fmu.cpp``; the FMI headers are those the ``fmpy``
-package ships (``pip install crane3d[fmu]``). Variables:
+package ships (the ``fmu`` extra: ``pip install '.[fmu]'`` in a checkout). Variables:
 
 - inputs ``u_x``, ``u_y`` (forces [N], or normalised motor signals with ``actuator``);
 - outputs ``x_M``, ``y_M`` (cart position, also states) and ``beta_x``, ``beta_y`` (the
@@ -147,7 +147,7 @@ def fmi_include_dir() -> Path:
     except ImportError:
         raise FMUBuildError(
             "building an FMU needs the FMI headers of the fmpy package: "
-            "pip install 'crane3d[fmu]' (or pip install fmpy)"
+            "pip install fmpy (the fmu extra: pip install '.[fmu]' in a crane3d checkout)"
         ) from None
     d = Path(fmpy.__file__).resolve().parent / "c-code"
     for header in ("fmi2Functions.h", "fmi3Functions.h"):

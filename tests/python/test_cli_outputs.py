@@ -89,3 +89,24 @@ def test_transfer_says_on_stderr_what_it_is_doing(tmp_path, monkeypatch, capsys)
     assert "writing the" not in captured.out  # the results stay on stdout, alone
     assert main([*argv, "--quiet", "--out", str(tmp_path / "q")]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_each_subcommand_has_its_own_default_output_folder(tmp_path, monkeypatch, capsys):
+    from pathlib import Path
+
+    from crane3d.cli import build_parser, main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["simulate", "--T", "0.2", "--N", "2", "--samples", "5", "--no-plot"]) == 0
+    assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")) == [
+        "crane3d-out",
+        "crane3d-out/simulate",
+        "crane3d-out/simulate/trajectory.csv",
+    ]
+    parser = build_parser()
+    argv = {"simulate": [], "transfer": [], "identify": ["log.csv"]}
+    outs = {cmd: Path(parser.parse_args([cmd, *rest]).out) for cmd, rest in argv.items()}
+    assert all(out == Path("crane3d-out") / cmd for cmd, out in outs.items())
+    for cmd in argv:
+        assert main([cmd, "--help"]) == 0
+        assert f"default crane3d-out/{cmd}" in " ".join(capsys.readouterr().out.split())

@@ -517,7 +517,7 @@ def test_build_errors_name_the_missing_piece(tmp_path, monkeypatch, capsys):
     assert "compiling the FMU failed" in capsys.readouterr().err
     monkeypatch.delenv("CXX")
     monkeypatch.setitem(sys.modules, "fmpy", None)  # as if it were not installed
-    with pytest.raises(FMUBuildError, match=r"crane3d\[fmu\]"):
+    with pytest.raises(FMUBuildError, match=r"pip install fmpy .*'\.\[fmu\]'"):
         build_fmu(out)
     with pytest.raises(crane3d.ParameterError, match="m_cart"):
         build_fmu(out, m_cart=0.0)
