@@ -1122,7 +1122,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--method",
         choices=METHODS,
-        help="integration method (default dop853, the fastest here; bdf for stiff friction)",
+        help="integration method (default dop853, the fastest here; bdf for stiff friction; "
+        "crane3d.simulate in Python defaults to bdf)",
     )
     s.add_argument("--rtol", type=_float_arg, help="relative tolerance (default 1e-8)")
     s.add_argument("--atol", type=_float_arg, help="absolute tolerance (default 1e-10)")
@@ -1321,7 +1322,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--method",
         choices=METHODS,
         default="dop853",
-        help="integrator (default dop853; bdf, adams: CVODES forward sensitivities)",
+        help="integrator (default dop853, as crane3d.identify; bdf, adams: CVODES forward "
+        "sensitivities)",
     )
     idp.add_argument("--rtol", type=_float_arg, default=1e-8, help="relative tolerance")
     idp.add_argument("--atol", type=_float_arg, default=1e-10, help="absolute tolerance")

@@ -140,6 +140,10 @@ def simulate(
     """Integrate x' = F(x, u) from x0 over t_grid (N + 1 points) with U (N, 2) held
     constant on each interval; t_eval (non-decreasing, inside the grid) adds dense output.
 
+    method defaults to "bdf" (CVODES), the robust choice; the CLI's ``crane3d simulate``,
+    ``identify``, ``simulate_measurements`` and ``optimize_transfer`` default to "dop853",
+    several times faster on the lab crane (docs/integration.md says which to pick).
+
     Raises ValueError for bad grids, controls or options, DomainError for an x0 outside
     the domain, IntegrationDomainError when the state leaves it, SolverError when CVODES
     fails."""

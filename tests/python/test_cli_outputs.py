@@ -110,3 +110,34 @@ def test_each_subcommand_has_its_own_default_output_folder(tmp_path, monkeypatch
     for cmd in argv:
         assert main([cmd, "--help"]) == 0
         assert f"default crane3d-out/{cmd}" in " ".join(capsys.readouterr().out.split())
+
+
+def test_default_methods_are_stated_where_they_apply(capsys):
+    import inspect
+    import re
+    from pathlib import Path
+
+    import crane3d.casadi  # noqa: F401  (step_function is named in the README)
+    from crane3d.cli import main
+
+    readme = " ".join((Path(__file__).resolve().parents[2] / "README.md").read_text().split())
+    said = re.search(r"The default method depends on the surface: (.*?) chooses\.", readme)
+    assert said, "the README no longer says which surface defaults to which method"
+    parts = re.split(r" use `\"(\w+)\"`", said.group(1))
+    groups = list(zip(parts[0:-1:2], parts[1::2]))
+    assert {m for _, m in groups} == {"bdf", "dop853"}
+    checked = 0
+    for names, method in groups:
+        for name in re.findall(r"`([\w.]+)`", names):  # not `crane3d simulate`: the CLI
+            obj = crane3d
+            for part in name.split("."):
+                obj = getattr(obj, part)
+            default = inspect.signature(obj).parameters["method"].default
+            assert default == method, (name, default, method)
+            checked += 1
+    assert checked >= 10
+    assert 'method defaults to "bdf"' in crane3d.simulate.__doc__
+    assert inspect.signature(crane3d.simulate).parameters["method"].default == "bdf"
+    assert main(["simulate", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "default dop853" in text and "crane3d.simulate in Python defaults to bdf" in text
