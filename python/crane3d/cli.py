@@ -416,7 +416,8 @@ def _write_trajectory(path: Path, r, fmt: str):
 # ---- commands -----------------------------------------------------------------------------
 def _parse_noise(text) -> dict:
     """pos=0.5e-3,angle=0.1deg -> {'pos': 5e-4, 'angle': 0.001745...}: keys pos, vel,
-    angle or an output name; values in SI units, angles also in deg."""
+    angle or an output name; values in SI units (m, m/s, rad), angles also with a deg or
+    rad suffix."""
     from .identify import _GROUPS, OUTPUTS
 
     if text is None:
@@ -431,15 +432,16 @@ def _parse_noise(text) -> dict:
             known = ", ".join(list(_GROUPS) + list(OUTPUTS))
             raise _unknown("--noise key", key, known.split(", "))
         deg = value.endswith("deg")
-        number = value[:-3] if deg else value
+        rad = value.endswith("rad")
+        number = value[:-3] if deg or rad else value
         try:
             v = float(number)
         except ValueError:
             raise UsageError(f"--noise {key}: not a number: {value!r}") from None
-        if deg:
+        if deg or rad:
             if key not in ("angle", "beta_x", "beta_y"):
-                raise UsageError(f"--noise {key}: 'deg' applies to angles only")
-            v = math.radians(v)
+                raise UsageError(f"--noise {key}: '{value[-3:]}' applies to angles only")
+            v = math.radians(v) if deg else v
         if not (math.isfinite(v) and v >= 0):
             raise UsageError(f"--noise {key} must be finite and >= 0, got {value}")
         noise[key] = v
@@ -540,7 +542,9 @@ def cmd_simulate(args) -> int:
         if not args.no_plot:
             from .plots import plot_trajectory
 
-            plot_trajectory(r, out.stage("trajectory.png"), title="crane3d simulate")
+            plot_trajectory(
+                r, out.stage("trajectory.png"), title="crane3d simulate", u_unit=_u_unit(crane)
+            )
         written = out.commit()
     except BaseException:
         out.abort()
@@ -698,6 +702,7 @@ def cmd_transfer(args) -> int:
             raise RunError(_oneline(e)) from None
         print()
         print(cmp.table())
+        print(f"(max |u| in {_u_unit(crane)[1:-1]})")
         opt = cmp.results["optimal (L-BFGS-B)"]
         print(
             f"\noptimiser: {opt.iterations} iterations, {opt.function_evals} cost+gradient "
@@ -712,6 +717,7 @@ def cmd_transfer(args) -> int:
                 runs,
                 out.stage("transfer.png"),
                 title=f"transfer in T = {T:g} s, |u| <= {u_max:g}",
+                u_unit=_u_unit(crane),
             )
             if not args.no_animation:
                 pick = {
@@ -743,16 +749,22 @@ def cmd_transfer(args) -> int:
     return 0
 
 
+def _u_unit(crane) -> str:
+    """The controls' unit for table headers and plot axes: forces, or motor signals."""
+    return "[1]" if crane.params.actuator else "[N]"
+
+
 def _progress(args, what: str) -> None:
     """What a long step is doing, on stderr (stdout keeps the results); --quiet drops it."""
     if not args.quiet:
         print(f"crane3d {args.command}: {what} ...", file=sys.stderr, flush=True)
 
 
-def _robust_table(rows) -> str:
+def _robust_table(rows, u_unit: str = "[N]") -> str:
     head = (
         f"{'method':<20} {'worst sway [deg]':>16} {'mean sway [deg]':>15} "
-        f"{'worst error [mm]':>16} {'mean error [mm]':>15} {'max |u|':>8} {'plan [s]':>9}"
+        f"{'worst error [mm]':>16} {'mean error [mm]':>15} {'max |u| ' + u_unit:>12} "
+        f"{'plan [s]':>9}"
         f" {'failed':>6}"
     )
     lines = [head, "-" * len(head)]
@@ -761,7 +773,7 @@ def _robust_table(rows) -> str:
         lines.append(
             f"{name:<20} {rep.worst_sway:>16.3g} {rep.mean_sway:>15.3g} "
             f"{1e3 * rep.worst_error:>16.3g} {1e3 * rep.mean_error:>15.3g} "
-            f"{np.abs(plan.U).max():>8.3g} {plan.wall_time:>9.2f} {len(rep.failed):>6d}"
+            f"{np.abs(plan.U).max():>12.3g} {plan.wall_time:>9.2f} {len(rep.failed):>6d}"
         )
     return "\n".join(lines)
 
@@ -861,7 +873,7 @@ def _cmd_transfer_robust(args) -> int:
                     (name, p, robust.evaluate_plan(p, crane, points, settle)) for name, p in rows
                 ]
                 print()
-                print(_robust_table(reports))
+                print(_robust_table(reports, _u_unit(crane)))
                 if unc is not None:
                     best = rows[1][1]
                     print(
@@ -912,6 +924,7 @@ def _robust_plots(crane, unc, rows, out, settle, tolerance) -> None:
         {name: p.run for name, p in rows},
         out.stage("transfer.png"),
         title="transfers on the nominal crane",
+        u_unit=_u_unit(crane),
     )
 
 
@@ -987,6 +1000,7 @@ def _minimum_time(
             {n: m.plan.run for n, m in rows if m is not None},
             out.stage("transfer.png"),
             title="shortest transfers",
+            u_unit=_u_unit(crane),
         )
 
 
@@ -1117,7 +1131,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--set",
         action="append",
         metavar="NAME=VALUE",
-        help="override a crane parameter, e.g. --set m_load=2 (repeatable)",
+        help="override a crane parameter, in its SI unit (docs/model.md), e.g. --set m_load=2 "
+        "[kg] (repeatable)",
     )
     s.add_argument(
         "--method",
@@ -1125,8 +1140,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="integration method (default dop853, the fastest here; bdf for stiff friction; "
         "crane3d.simulate in Python defaults to bdf)",
     )
-    s.add_argument("--rtol", type=_float_arg, help="relative tolerance (default 1e-8)")
-    s.add_argument("--atol", type=_float_arg, help="absolute tolerance (default 1e-10)")
+    s.add_argument("--rtol", type=_float_arg, help="relative tolerance [1] (default 1e-8)")
+    s.add_argument(
+        "--atol",
+        type=_float_arg,
+        help="absolute tolerance, in each state's unit (m, rad, m/s, rad/s; default 1e-10)",
+    )
     s.add_argument(
         "--samples",
         type=_int_arg,
@@ -1149,8 +1168,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--noise",
         metavar="KEY=VALUE,...",
-        help="measurements: Gaussian noise, e.g. pos=0.5e-3,angle=0.1deg (keys pos, vel, "
-        "angle or an output name)",
+        help="measurements: Gaussian noise standard deviations in SI units (pos [m], vel "
+        "[m/s], angle [rad], or an output name), angles also with a deg or rad suffix, "
+        "e.g. pos=0.5e-3,angle=0.1deg",
     )
     s.add_argument("--seed", type=_int_arg, help="measurements: seed of the noise")
     s.add_argument(
@@ -1248,7 +1268,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--u-max",
         type=_float_arg,
         dest="u_max",
-        help="bound on |u| per axis (default 30 N, or 1.0 for actuator signals)",
+        help="bound on |u| per axis: forces [N], or normalised signals [1] with --set "
+        "actuator=true (default 30 N or 1.0)",
     )
     tr.add_argument(
         "--settle",
@@ -1260,7 +1281,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--set",
         action="append",
         metavar="NAME=VALUE",
-        help="override a crane parameter (repeatable), e.g. --set actuator=true",
+        help="override a crane parameter, in its SI unit (docs/model.md; repeatable), e.g. "
+        "--set actuator=true",
     )
     tr.add_argument(
         "--out",
@@ -1303,7 +1325,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--set",
         action="append",
         metavar="NAME=VALUE",
-        help="a starting / fixed parameter value (repeatable)",
+        help="a starting / fixed parameter value, in its SI unit (docs/model.md; repeatable)",
     )
     idp.add_argument(
         "--fit-x0",
@@ -1315,7 +1337,8 @@ def build_parser() -> argparse.ArgumentParser:
     idp.add_argument(
         "--noise",
         metavar="KEY=VALUE,...",
-        help="noise standard deviations for the weights, e.g. pos=0.5e-3,angle=0.1deg "
+        help="noise standard deviations for the weights in SI units (pos [m], vel [m/s], "
+        "angle [rad]; angles also with a deg or rad suffix), e.g. pos=0.5e-3,angle=0.1deg "
         "(default: estimated from the data)",
     )
     idp.add_argument(
@@ -1325,8 +1348,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="integrator (default dop853, as crane3d.identify; bdf, adams: CVODES forward "
         "sensitivities)",
     )
-    idp.add_argument("--rtol", type=_float_arg, default=1e-8, help="relative tolerance")
-    idp.add_argument("--atol", type=_float_arg, default=1e-10, help="absolute tolerance")
+    idp.add_argument(
+        "--rtol", type=_float_arg, default=1e-8, help="relative tolerance [1] (default 1e-8)"
+    )
+    idp.add_argument(
+        "--atol",
+        type=_float_arg,
+        default=1e-10,
+        help="absolute tolerance, in each state's unit (m, rad, m/s, rad/s; default 1e-10)",
+    )
     idp.add_argument(
         "--max-iterations", type=_int_arg, default=100, dest="max_iterations",
         help="function evaluations allowed per pass (default 100)",
@@ -1357,7 +1387,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--set",
         action="append",
         metavar="NAME=VALUE",
-        help="the FMU's default for a crane parameter, e.g. --set m_load=2 (repeatable)",
+        help="the FMU's default for a crane parameter, in its SI unit (docs/model.md), e.g. "
+        "--set m_load=2 [kg] (repeatable)",
     )
     fm.add_argument("--out", default="crane3d.fmu", help="the FMU file (default crane3d.fmu)")
     fm.add_argument(

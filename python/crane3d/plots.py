@@ -27,6 +27,7 @@ class CraneScene:
         ax.set_zlim(-rope * 1.3, 0.15)
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
+        ax.set_zlabel("z [m]")
         ax.set_title(title, fontsize=9)
         (self.target,) = ax.plot([], [], [], "x", color="k", ms=7)
         (self.bridge,) = ax.plot([], [], [], color="0.4", lw=3)
@@ -52,10 +53,11 @@ class CraneScene:
         return [self.bridge, self.rope_line, self.cart, self.load, self.trail, self.text]
 
 
-def plot_trajectory(runs, path=None, title: str = "crane3d"):
+def plot_trajectory(runs, path=None, title: str = "crane3d", u_unit: str = "[N]"):
     """Positions, rope angles and controls against time.
 
     runs: a SimulationResult, or a dict {label: SimulationResult} to overlay several.
+    u_unit: the controls' axis unit, "[N]" for forces, "[1]" for actuator signals.
     Uses the dense output (t_eval, x_eval) when present. Returns the figure; saves it as
     PNG when path is given."""
     plt = _pyplot()
@@ -75,7 +77,7 @@ def plot_trajectory(runs, path=None, title: str = "crane3d"):
         axes[2].step(r.t, u[:, 1], where="post", color=color, ls="--", label=f"{pre}u_y")
     axes[0].set_ylabel("cart position [m]")
     axes[1].set_ylabel("rope angle [deg]")
-    axes[2].set_ylabel("control")
+    axes[2].set_ylabel(f"control u {u_unit}")
     axes[2].set_xlabel("time [s]")
     for ax in axes:
         ax.grid(True, alpha=0.3)
@@ -180,7 +182,10 @@ def plot_sensitivity_curve(curve, path=None, title: str | None = None, tolerance
         ax.semilogy(curve.values, np.maximum(sway, 1e-4), color=f"C{i}", label=name)
     if tolerance is not None:
         ax.axhline(tolerance, color="k", ls=":", lw=1, label=f"{tolerance:g} deg")
-    unit = " [m]" if curve.param == "rope_length" else ""
+    from ._core import Params
+
+    units = {f["name"]: f["unit"] for f in Params.fields()}
+    unit = f" [{units[curve.param]}]" if units.get(curve.param) else ""
     ax.set_xlabel(f"{curve.param}{unit}")
     ax.set_ylabel("residual sway [deg]")
     ax.grid(True, which="both", alpha=0.3)

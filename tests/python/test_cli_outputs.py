@@ -141,3 +141,85 @@ def test_default_methods_are_stated_where_they_apply(capsys):
     assert main(["simulate", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
     assert "default dop853" in text and "crane3d.simulate in Python defaults to bdf" in text
+
+
+UNIT = r"\[(N|1|m|deg|s|kg|N s/m|m/s|mm|mm/s)\]"
+
+
+def _labels(fig):
+    for ax in fig.axes:
+        labels = [ax.get_xlabel(), ax.get_ylabel()]
+        if hasattr(ax, "get_zlabel"):
+            labels.append(ax.get_zlabel())
+        yield from (text for text in labels if text)
+
+
+def test_every_plot_axis_carries_its_unit(zv):
+    import re
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from crane3d.plots import CraneScene, plot_sensitivity_curve, plot_trajectory
+    from crane3d.robust import sensitivity_curve
+
+    fig = plot_trajectory({"zv": zv.run})
+    labels = list(_labels(fig))
+    assert len(labels) == 4 and all(re.search(UNIT, t) for t in labels), labels
+    assert "control u [N]" in labels
+    assert "control u [1]" in list(_labels(plot_trajectory(zv.run, u_unit="[1]")))
+    for param, unit in (("m_load", "[kg]"), ("c_x", "[N s/m]")):
+        base = zv.params[param]
+        curve = sensitivity_curve({"zv": zv}, param, [0.9 * base, 1.1 * base], settle=0.5)
+        labels = list(_labels(plot_sensitivity_curve(curve)))
+        assert labels[0] == f"{param} {unit}" and all(re.search(UNIT, t) for t in labels)
+    fig = plt.figure()
+    CraneScene(fig.add_subplot(projection="3d"), 0.0, 1.0, 0.5)
+    labels = list(_labels(fig))
+    assert len(labels) == 3 and all(re.search(UNIT, t) for t in labels), labels
+    plt.close("all")
+
+
+def test_cli_options_with_a_unit_say_it(capsys):
+
+    from crane3d.cli import build_parser
+
+    # the options that carry a physical quantity, and how each states its unit
+    expected = {
+        "simulate": {"--T": "[s]", "--u-max": "[N]", "--atol": "m, rad", "--noise": "[rad]",
+                     "--set": "SI unit", "--rtol": "[1]"},
+        "transfer": {"--T": "[s]", "--u-max": "[N]", "--start": "[m]", "--target": "[m]",
+                     "--settle": "[s]", "--sway-tol": "[deg]", "--error-tol": "[mm]",
+                     "--set": "SI unit"},
+        "identify": {"--noise": "[rad]", "--atol": "m, rad", "--set": "SI unit"},
+        "fmu": {"--set": "SI unit"},
+    }  # fmt: skip
+    sub = build_parser()._subparsers._group_actions[0].choices
+    for cmd, options in expected.items():
+        helps = {a.option_strings[0]: a.help for a in sub[cmd]._actions if a.option_strings}
+        for opt, unit in options.items():
+            assert unit in helps[opt], (cmd, opt, helps[opt])
+
+
+def test_noise_takes_si_values_and_angle_suffixes():
+    import math
+
+    from crane3d.cli import UsageError, _parse_noise
+
+    noise = _parse_noise("pos=0.5e-3,angle=0.1deg,beta_y=0.002rad,vel=1e-3")
+    assert noise == {"pos": 0.5e-3, "angle": math.pi * 0.1 / 180, "beta_y": 0.002, "vel": 1e-3}
+    with pytest.raises(UsageError, match="'rad' applies to angles only"):
+        _parse_noise("pos=0.1rad")
+
+
+def test_robust_table_headers_carry_units(zv):
+    from crane3d.cli import _robust_table
+    from crane3d.robust import evaluate_plan
+
+    crane = crane3d.Crane()
+    rep = evaluate_plan(zv, crane, settle=0.5)
+    head = _robust_table([("zv", zv, rep)]).splitlines()[0]
+    assert "max |u| [N]" in head and "[deg]" in head and "[mm]" in head and "plan [s]" in head
+    assert "max |u| [1]" in _robust_table([("zv", zv, rep)], "[1]")
