@@ -33,6 +33,10 @@ MAX_TRANSFER_N = 10_000
 MAX_TRANSFER_T = 1.0e3
 MAX_SETTLE = 1.0e3
 MAX_SHAPED_T = 12.0  # --T min: how far the shapers' durations are searched [s]
+# The GIF is most of a default transfer's run time; 6 frames per second still show about
+# 8 per swing of the 0.5 m rope (period 1.4 s), and 80 dpi keeps the labels legible.
+ANIMATION_FPS = 6
+ANIMATION_DPI = 80
 
 CONFIG_KEYS = ("params", "x0", "T", "N", "U", "t_grid", "method", "rtol", "atol")
 METHODS = ("dop853", "dopri5", "bdf", "adams")
@@ -458,7 +462,8 @@ def _write_trajectory(path: Path, r, fmt: str):
 # ---- commands -----------------------------------------------------------------------------
 def _parse_noise(text) -> dict:
     """pos=0.5e-3,angle=0.1deg -> {'pos': 5e-4, 'angle': 0.001745...}: keys pos, vel,
-    angle or an output name; values in SI units, angles also in deg."""
+    angle or an output name; values in SI units (m, m/s, rad), angles also with a deg or
+    rad suffix."""
     from .identify import _GROUPS, OUTPUTS
 
     if text is None:
@@ -473,26 +478,26 @@ def _parse_noise(text) -> dict:
             known = ", ".join(list(_GROUPS) + list(OUTPUTS))
             raise _unknown("--noise key", key, known.split(", "))
         deg = value.endswith("deg")
-        number = value[:-3] if deg else value
+        rad = value.endswith("rad")
+        number = value[:-3] if deg or rad else value
         try:
             v = float(number)
         except ValueError:
             raise UsageError(f"--noise {key}: not a number: {value!r}") from None
-        if deg:
+        if deg or rad:
             if key not in ("angle", "beta_x", "beta_y"):
-                raise UsageError(f"--noise {key}: 'deg' applies to angles only")
-            v = math.radians(v)
+                raise UsageError(f"--noise {key}: '{value[-3:]}' applies to angles only")
+            v = math.radians(v) if deg else v
         if not (math.isfinite(v) and v >= 0):
             raise UsageError(f"--noise {key} must be finite and >= 0, got {value}")
         noise[key] = v
     return noise
 
 
-def _simulate_measurements(args, prob, samples: int, out) -> tuple:
-    """The log a crane's sensors would write: controls resampled to the sample times and
-    held from each to the next, as a logging drive applies them; outputs with noise."""
-    from .identify import excitation, simulate_measurements
-    from .integrate import simulate
+def _measurement_inputs(args, prob, samples: int) -> tuple:
+    """The sample times, the controls held from each to the next, the noise and the
+    seed of --format measurements, all checked before anything is simulated."""
+    from .identify import excitation
 
     noise = _parse_noise(args.noise)
     t_grid = prob["t_grid"]
@@ -501,7 +506,16 @@ def _simulate_measurements(args, prob, samples: int, out) -> tuple:
         if args.config is not None and "U" in _load_config(args.config):
             raise UsageError("--excitation replaces the controls: do not also give U")
         u_max = 15.0 if args.u_max is None else _real("--u-max", args.u_max, lo=0.0)
-        _, u = excitation(T=t[-1] - t[0], dt=t[1] - t[0], u_max=u_max, kind=args.excitation)
+        T, dt = float(t[-1] - t[0]), float(t[1] - t[0])
+        try:
+            _, u = excitation(T=T, dt=dt, u_max=u_max, kind=args.excitation)
+        except ValueError as e:
+            raise UsageError(
+                f"--excitation {args.excitation} over --T {T:g} s with --samples {samples} "
+                f"(a sample every {dt:g} s) is not possible: {_oneline(e)}; it needs "
+                f"{'--T >= 1 s and ' if args.excitation == 'multisine' else ''}"
+                "a sample every 0.25 s or less (its band reaches 2 Hz)"
+            ) from None
         u = u[: len(t)]
     else:
         if args.u_max is not None:
@@ -509,6 +523,16 @@ def _simulate_measurements(args, prob, samples: int, out) -> tuple:
         k = np.clip(np.searchsorted(t_grid, t, side="right") - 1, 0, len(prob["U"]) - 1)
         u = prob["U"][k]
     seed = None if args.seed is None else _integer("--seed", args.seed, 0, 2**63 - 1)
+    return t, u, noise, seed
+
+
+def _simulate_measurements(prob, inputs, out) -> tuple:
+    """The log a crane's sensors would write: controls resampled to the sample times and
+    held from each to the next, as a logging drive applies them; outputs with noise."""
+    from .identify import simulate_measurements
+    from .integrate import simulate
+
+    t, u, noise, seed = inputs
     method = prob["method"]
     try:
         data = simulate_measurements(
@@ -535,6 +559,7 @@ def cmd_simulate(args) -> int:
                         ("--excitation", args.excitation), ("--u-max", args.u_max)):  # fmt: skip
             if v is not None:
                 raise UsageError(f"{flag} applies to --format measurements only")
+    inputs = _measurement_inputs(args, prob, samples) if args.format == "measurements" else None
     out = _Outputs(args.out)
     try:
         crane = prob["crane"]
@@ -542,7 +567,7 @@ def cmd_simulate(args) -> int:
         t_eval = np.linspace(t_grid[0], t_grid[-1], samples)
         t0 = time.perf_counter()
         if args.format == "measurements":
-            data, r = _simulate_measurements(args, prob, samples, out)
+            data, r = _simulate_measurements(prob, inputs, out)
         else:
             try:
                 r = simulate(
@@ -563,7 +588,9 @@ def cmd_simulate(args) -> int:
         if not args.no_plot:
             from .plots import plot_trajectory
 
-            plot_trajectory(r, out.stage("trajectory.png"), title="crane3d simulate")
+            plot_trajectory(
+                r, out.stage("trajectory.png"), title="crane3d simulate", u_unit=_u_unit(crane)
+            )
         written = out.commit()
     except BaseException:
         out.abort()
@@ -714,6 +741,11 @@ def cmd_transfer(args) -> int:
             f"|u| <= {u_max:g}, settling window {settle:g} s"
         )
         t0 = time.perf_counter()
+        _progress(
+            args,
+            f"simulating bang-coast-bang, ZV and ZVD over T + {settle:g} s and optimising "
+            f"{N} controls (SQP, then Gauss-Newton)",
+        )
         try:
             cmp = compare_transfers(
                 crane, start, target, T, N, u_max, settle=settle, progress=not args.quiet
@@ -723,19 +755,22 @@ def cmd_transfer(args) -> int:
             raise RunError(_oneline(e)) from None
         print()
         print(cmp.table())
+        print(f"(max |u| in {_u_unit(crane)[1:-1]})")
         opt = cmp.results["optimal (SQP)"]
         print(
-            f"\noptimiser: {opt.iterations} iterations, {opt.function_evals} cost+gradient "
-            f"evaluations, {opt.wall_time:.2f} s; {opt.message}"
+            f"\noptimiser: {opt.iterations} iterations, {opt.function_evals} evaluations of "
+            f"the terminal state and its sensitivities, {opt.wall_time:.2f} s; {opt.message}"
         )
         if not args.no_plot:
             from .plots import animate_transfer, plot_trajectory
 
             runs = {label: r.run for label, r in cmp.results.items()}
+            _progress(args, f"writing the plot to {out.dir / 'transfer.png'}")
             plot_trajectory(
                 runs,
                 out.stage("transfer.png"),
                 title=f"transfer in T = {T:g} s, |u| <= {u_max:g}",
+                u_unit=_u_unit(crane),
             )
             if not args.no_animation:
                 pick = {
@@ -749,7 +784,13 @@ def cmd_transfer(args) -> int:
                         name = "transfer.mp4"
                     else:
                         print("no MP4 writer (ffmpeg) found: writing a GIF instead")
-                animate_transfer(pick, crane, out.stage(name))
+                frames = int(math.ceil((T + settle) * ANIMATION_FPS))
+                _progress(
+                    args,
+                    f"writing the animation to {out.dir / name} ({frames} frames, "
+                    f"{ANIMATION_FPS} per second; --no-animation skips it)",
+                )
+                animate_transfer(pick, crane, out.stage(name), fps=ANIMATION_FPS, dpi=ANIMATION_DPI)
         written = out.commit()
     except BaseException:
         out.abort()
@@ -760,10 +801,22 @@ def cmd_transfer(args) -> int:
     return 0
 
 
-def _robust_table(rows) -> str:
+def _u_unit(crane) -> str:
+    """The controls' unit for table headers and plot axes: forces, or motor signals."""
+    return "[1]" if crane.params.actuator else "[N]"
+
+
+def _progress(args, what: str) -> None:
+    """What a long step is doing, on stderr (stdout keeps the results); --quiet drops it."""
+    if not args.quiet:
+        print(f"crane3d {args.command}: {what} ...", file=sys.stderr, flush=True)
+
+
+def _robust_table(rows, u_unit: str = "[N]") -> str:
     head = (
         f"{'method':<20} {'worst sway [deg]':>16} {'mean sway [deg]':>15} "
-        f"{'worst error [mm]':>16} {'mean error [mm]':>15} {'max |u|':>8} {'plan [s]':>9}"
+        f"{'worst error [mm]':>16} {'mean error [mm]':>15} {'max |u| ' + u_unit:>12} "
+        f"{'plan [s]':>9}"
         f" {'failed':>6}"
     )
     lines = [head, "-" * len(head)]
@@ -772,7 +825,7 @@ def _robust_table(rows) -> str:
         lines.append(
             f"{name:<20} {rep.worst_sway:>16.3g} {rep.mean_sway:>15.3g} "
             f"{1e3 * rep.worst_error:>16.3g} {1e3 * rep.mean_error:>15.3g} "
-            f"{np.abs(plan.U).max():>8.3g} {plan.wall_time:>9.2f} {len(rep.failed):>6d}"
+            f"{np.abs(plan.U).max():>12.3g} {plan.wall_time:>9.2f} {len(rep.failed):>6d}"
         )
     return "\n".join(lines)
 
@@ -872,7 +925,7 @@ def _cmd_transfer_robust(args) -> int:
                     (name, p, robust.evaluate_plan(p, crane, points, settle)) for name, p in rows
                 ]
                 print()
-                print(_robust_table(reports))
+                print(_robust_table(reports, _u_unit(crane)))
                 if unc is not None:
                     best = rows[1][1]
                     print(
@@ -923,6 +976,7 @@ def _robust_plots(crane, unc, rows, out, settle, tolerance) -> None:
         {name: p.run for name, p in rows},
         out.stage("transfer.png"),
         title="transfers on the nominal crane",
+        u_unit=_u_unit(crane),
     )
 
 
@@ -998,21 +1052,42 @@ def _minimum_time(
             {n: m.plan.run for n, m in rows if m is not None},
             out.stage("transfer.png"),
             title="shortest transfers",
+            u_unit=_u_unit(crane),
         )
 
 
 def cmd_fmu(args) -> int:
-    from .fmu import FMUBuildError, build_fmu, fmi2_platform, fmi3_platform
+    from .fmu import (
+        FMUBuildError,
+        _output_path,
+        build_fmu,
+        check_initialisable,
+        fmi2_platform,
+        fmi3_platform,
+    )
 
     params = _parse_set(args.set)
-    _make_crane({**_core.Params().to_dict(), **params})
+    crane = _make_crane({**_core.Params().to_dict(), **params})
+    try:
+        check_initialisable(crane.params.to_dict())
+    except ParameterError as e:
+        raise UsageError(f"--set {_oneline(e)}") from None
     out = args.out
     if not out.strip() or not out.lower().endswith(".fmu"):
         raise UsageError(f"--out must be a file name ending in .fmu, got {out!r}")
+    try:
+        _output_path(out)
+    except ValueError as e:
+        raise UsageError(f"--out: {_oneline(e)}") from None
+
+    def progress(line: str) -> None:
+        if not args.quiet:
+            print(f"crane3d fmu: {line} ...", file=sys.stderr, flush=True)
+
     t0 = time.perf_counter()
     try:
-        path = build_fmu(out, fmi_version=args.fmi_version, **params)
-    except ValueError as e:  # the path (the parameters were checked above)
+        path = build_fmu(out, fmi_version=args.fmi_version, progress=progress, **params)
+    except ValueError as e:  # checked above; a directory changed under the build
         raise UsageError(f"--out: {_oneline(e)}") from None
     except FMUBuildError as e:
         # the reason, and the compiler's first error line rather than all of its output
@@ -1114,22 +1189,32 @@ def build_parser() -> argparse.ArgumentParser:
         "--set",
         action="append",
         metavar="NAME=VALUE",
-        help="override a crane parameter, e.g. --set m_load=2 (repeatable)",
+        help="override a crane parameter, in its SI unit (docs/model.md), e.g. --set m_load=2 "
+        "[kg] (repeatable)",
     )
     s.add_argument(
         "--method",
         choices=METHODS,
-        help="integration method (default dop853, the fastest here; bdf for stiff friction)",
+        help="integration method (default dop853, the fastest here; bdf for stiff friction; "
+        "crane3d.simulate in Python defaults to bdf)",
     )
-    s.add_argument("--rtol", type=_float_arg, help="relative tolerance (default 1e-8)")
-    s.add_argument("--atol", type=_float_arg, help="absolute tolerance (default 1e-10)")
+    s.add_argument("--rtol", type=_float_arg, help="relative tolerance [1] (default 1e-8)")
+    s.add_argument(
+        "--atol",
+        type=_float_arg,
+        help="absolute tolerance, in each state's unit (m, rad, m/s, rad/s; default 1e-10)",
+    )
     s.add_argument(
         "--samples",
         type=_int_arg,
         default=501,
         help=f"output times, evenly spaced, 2..{MAX_SAMPLES} (default 501)",
     )
-    s.add_argument("--out", default="crane3d-out", help="output directory (default crane3d-out)")
+    s.add_argument(
+        "--out",
+        default="crane3d-out/simulate",
+        help="output directory (default crane3d-out/simulate)",
+    )
     s.add_argument(
         "--format",
         choices=["csv", "npz", "measurements"],
@@ -1141,8 +1226,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--noise",
         metavar="KEY=VALUE,...",
-        help="measurements: Gaussian noise, e.g. pos=0.5e-3,angle=0.1deg (keys pos, vel, "
-        "angle or an output name)",
+        help="measurements: Gaussian noise standard deviations in SI units (pos [m], vel "
+        "[m/s], angle [rad], or an output name), angles also with a deg or rad suffix, "
+        "e.g. pos=0.5e-3,angle=0.1deg",
     )
     s.add_argument("--seed", type=_int_arg, help="measurements: seed of the noise")
     s.add_argument(
@@ -1240,7 +1326,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--u-max",
         type=_float_arg,
         dest="u_max",
-        help="bound on |u| per axis (default 30 N, or 1.0 for actuator signals)",
+        help="bound on |u| per axis: forces [N], or normalised signals [1] with --set "
+        "actuator=true (default 30 N or 1.0)",
     )
     tr.add_argument(
         "--settle",
@@ -1252,9 +1339,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--set",
         action="append",
         metavar="NAME=VALUE",
-        help="override a crane parameter (repeatable), e.g. --set actuator=true",
+        help="override a crane parameter, in its SI unit (docs/model.md; repeatable), e.g. "
+        "--set actuator=true",
     )
-    tr.add_argument("--out", default="crane3d-out", help="output directory (default crane3d-out)")
+    tr.add_argument(
+        "--out",
+        default="crane3d-out/transfer",
+        help="output directory (default crane3d-out/transfer)",
+    )
     tr.add_argument(
         "--params",
         metavar="FILE",
@@ -1297,7 +1389,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--set",
         action="append",
         metavar="NAME=VALUE",
-        help="a starting / fixed parameter value (repeatable)",
+        help="a starting / fixed parameter value, in its SI unit (docs/model.md; repeatable)",
     )
     idp.add_argument(
         "--params",
@@ -1315,22 +1407,35 @@ def build_parser() -> argparse.ArgumentParser:
     idp.add_argument(
         "--noise",
         metavar="KEY=VALUE,...",
-        help="noise standard deviations for the weights, e.g. pos=0.5e-3,angle=0.1deg "
+        help="noise standard deviations for the weights in SI units (pos [m], vel [m/s], "
+        "angle [rad]; angles also with a deg or rad suffix), e.g. pos=0.5e-3,angle=0.1deg "
         "(default: estimated from the data)",
     )
     idp.add_argument(
         "--method",
         choices=METHODS,
         default="dop853",
-        help="integrator (default dop853; bdf, adams: CVODES forward sensitivities)",
+        help="integrator (default dop853, as crane3d.identify; bdf, adams: CVODES forward "
+        "sensitivities)",
     )
-    idp.add_argument("--rtol", type=_float_arg, default=1e-8, help="relative tolerance")
-    idp.add_argument("--atol", type=_float_arg, default=1e-10, help="absolute tolerance")
+    idp.add_argument(
+        "--rtol", type=_float_arg, default=1e-8, help="relative tolerance [1] (default 1e-8)"
+    )
+    idp.add_argument(
+        "--atol",
+        type=_float_arg,
+        default=1e-10,
+        help="absolute tolerance, in each state's unit (m, rad, m/s, rad/s; default 1e-10)",
+    )
     idp.add_argument(
         "--max-iterations", type=_int_arg, default=100, dest="max_iterations",
         help="function evaluations allowed per pass (default 100)",
     )  # fmt: skip
-    idp.add_argument("--out", default="crane3d-out", help="output directory (default crane3d-out)")
+    idp.add_argument(
+        "--out",
+        default="crane3d-out/identify",
+        help="output directory (default crane3d-out/identify)",
+    )
     idp.add_argument("--no-plot", action="store_true", help="do not write the PNG plot")
     idp.add_argument("--quiet", action="store_true", help="no progress lines")
     idp.set_defaults(func=cmd_identify)
@@ -1345,14 +1450,15 @@ def build_parser() -> argparse.ArgumentParser:
             "every crane parameter under its own name, with the defaults given by --set. "
             "The library is compiled from the C++ core with the system C++ compiler ($CXX "
             "or c++) and needs Eigen 3 and the FMI headers of the fmpy package "
-            "(pip install 'crane3d[fmu]'). See docs/fmu.md."
+            "(the fmu extra: pip install '.[fmu]' in a checkout). See docs/fmu.md."
         ),
     )
     fm.add_argument(
         "--set",
         action="append",
         metavar="NAME=VALUE",
-        help="the FMU's default for a crane parameter, e.g. --set m_load=2 (repeatable)",
+        help="the FMU's default for a crane parameter, in its SI unit (docs/model.md), e.g. "
+        "--set m_load=2 [kg] (repeatable)",
     )
     fm.add_argument("--out", default="crane3d.fmu", help="the FMU file (default crane3d.fmu)")
     fm.add_argument(
@@ -1361,6 +1467,7 @@ def build_parser() -> argparse.ArgumentParser:
         default="2.0",
         help="FMI version (default 2.0, which every FMI tool imports)",
     )
+    fm.add_argument("--quiet", action="store_true", help="no progress line on stderr")
     fm.set_defaults(func=cmd_fmu)
     return p
 
