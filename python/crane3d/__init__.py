@@ -57,8 +57,10 @@ from .integrate import (
 from .mpc import MPC, MPCStats
 from .names import INPUT_NAMES, SENSOR_NAMES, STATE_NAMES
 from .robust import (
+    ExecutorResultError,
     MinimumTimeResult,
     MonteCarloResult,
+    PlanningSettingError,
     RobustnessReport,
     ScenarioSet,
     SensitivityCurve,
@@ -135,6 +137,8 @@ __all__ = [
     "ScenarioSet",
     "SensitivityCurve",
     "UncertaintyError",
+    "PlanningSettingError",
+    "ExecutorResultError",
     "evaluate_plan",
     "evaluation_grid",
     "minimum_time_transfer",

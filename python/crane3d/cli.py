@@ -790,7 +790,9 @@ def _cmd_transfer_robust(args) -> int:
                 N = args.N if args.N is not None else max(2, int(round(T * 20)))
                 N = _integer("--N", N, 2, MAX_TRANSFER_N)
                 rows = []
-                nominal = optimize_transfer(crane, start, target, T, N, u_max, settle=settle)
+                nominal = optimize_transfer(
+                    crane, start, target, T, N, u_max, settle=settle, progress=not quiet
+                )
                 rows.append(("nominal optimum", nominal))
                 if unc is not None:
                     plan = optimize_transfer(
@@ -917,6 +919,7 @@ def _minimum_time(
                         samples=args.samples,
                         settle=settle,
                         T_max=MAX_SHAPED_T,
+                        progress=not quiet,
                     ),
                 )
             )

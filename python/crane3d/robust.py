@@ -25,7 +25,7 @@ import numpy as np
 
 from . import _core
 from ._core import Crane, Params
-from .errors import ParameterError
+from .errors import DomainError, ParameterError, SolverError
 
 __all__ = [
     "ScenarioSet",
@@ -41,6 +41,8 @@ __all__ = [
     "minimum_time_transfer",
     "shortest_shaped_transfer",
     "UncertaintyError",
+    "PlanningSettingError",
+    "ExecutorResultError",
 ]
 
 # Params fields that a set may vary: the real-valued ones (friction and actuator pick a
@@ -66,6 +68,56 @@ _EPIGRAPH_ITERATIONS = 60
 
 class UncertaintyError(ValueError):
     """An uncertainty set, a distribution or a sample count that cannot be used."""
+
+
+class PlanningSettingError(ValueError):
+    """A planner setting that cannot work: an iteration count that is not a positive
+    integer, a negative or non-finite weight, a search resolution or scan step that would
+    never end or not fit in memory, a horizon far beyond what the move needs.
+    Attributes: ``field`` (the argument's name), ``value`` (as given)."""
+
+    def __init__(self, message: str, field: str, value):
+        super().__init__(message)
+        self.field = field
+        self.value = value
+
+
+class ExecutorResultError(ValueError):
+    """An executor returned a chunk result that does not match the chunk submitted (too
+    few or too many cranes, or not the (sway, final state, messages) triple).
+    Attributes: ``chunk`` (its index), ``expected`` and ``received`` (crane counts; the
+    latter None when the result has no length)."""
+
+    def __init__(self, message: str, chunk: int, expected: int, received):
+        super().__init__(message)
+        self.chunk = chunk
+        self.expected = expected
+        self.received = received
+
+
+def _check_count(name: str, value, lo: int = 1) -> int:
+    """An iteration or evaluation count: an integer >= lo (bool, a float such as 2.5, or
+    a numeric string are refused: SciPy compares counts with ==, so a fractional budget
+    is never reached and the solver runs on for ever)."""
+    if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < lo:
+        raise PlanningSettingError(f"{name} must be an integer >= {lo}, got {value!r}", name, value)
+    return int(value)
+
+
+def _check_plan_settings(max_iter, effort_weight) -> tuple:
+    """optimize_transfer's robust settings, before its cost is built or anything runs."""
+    return _check_count("max_iter", max_iter), _check_weight("effort_weight", effort_weight)
+
+
+def _check_weight(name: str, value) -> float:
+    """A cost weight: a finite real >= 0."""
+    if (
+        not isinstance(value, (int, float, np.integer, np.floating))
+        or isinstance(value, bool)
+        or not (math.isfinite(value) and value >= 0)
+    ):
+        raise PlanningSettingError(f"{name} must be finite and >= 0, got {value!r}", name, value)
+    return float(value)
 
 
 def _base_params(crane) -> dict:
@@ -498,7 +550,8 @@ def monte_carlo(
     with 'spawn', so a script must call this under `if __name__ == "__main__":` (as for
     any ProcessPoolExecutor). Chunks of `chunk` cranes are one task each, every chunk one
     C++ call over threads. A task that raises ends the study with that error (the chunks
-    not started are cancelled; nothing partial is returned)."""
+    not started are cancelled; nothing partial is returned); so does a task whose result
+    does not hold one entry per crane submitted (ExecutorResultError, naming the chunk)."""
     from .transfer import TransferResult
 
     plan = U
@@ -537,12 +590,11 @@ def monte_carlo(
                 method,
                 1 if own else None,
             )
-            futures[fut] = lo
+            futures[fut] = (len(futures), lo, hi)
         done = 0
         for fut in concurrent.futures.as_completed(futures):
-            lo = futures[fut]
-            s, xf, msgs = fut.result()
-            hi = lo + len(s)
+            k, lo, hi = futures[fut]
+            s, xf, msgs = _check_chunk(fut.result(), k, lo, hi)
             sway[lo:hi] = s
             err[lo:hi] = np.hypot(*(xf - target).T)
             failures += [(lo + i, m) for i, m in enumerate(msgs) if m is not None]
@@ -560,6 +612,52 @@ def monte_carlo(
         print(file=sys.stderr, flush=True)
     failures.sort()
     return MonteCarloResult(names, samples, sway, err, failures, time.perf_counter() - t0)
+
+
+def _check_chunk(result, k: int, lo: int, hi: int):
+    """A chunk's (sway, final positions, messages) as _run_set returns them, one entry per
+    crane submitted: an executor that loses or adds results, or returns something else,
+    would otherwise leave NaN rows that look like neither a success nor a failure."""
+    n = hi - lo
+    where = f"chunk {k} (cranes {lo} to {hi - 1})"
+    if not isinstance(result, tuple) or len(result) != 3:
+        raise ExecutorResultError(
+            f"the executor returned {type(result).__name__} for {where}, not the "
+            f"(sway, final state, messages) triple of {n} cranes",
+            k,
+            n,
+            None,
+        )
+    s, xf, msgs = result
+    try:
+        s = np.asarray(s, dtype=float)
+        xf = np.asarray(xf, dtype=float)
+        msgs = list(msgs)
+    except (TypeError, ValueError):
+        raise ExecutorResultError(
+            f"the executor returned a malformed result for {where}", k, n, None
+        ) from None
+    got = len(s) if s.ndim == 1 else None
+    if got != n or xf.shape != (n, 2) or len(msgs) != n:
+        raise ExecutorResultError(
+            f"the executor returned {got if got is not None else 'no list of'} sway values, "
+            f"final states of shape {xf.shape} and {len(msgs)} messages for {where}: "
+            f"expected {n} of each",
+            k,
+            n,
+            got,
+        )
+    ran = np.array([m is None for m in msgs], dtype=bool)
+    bad = [m for m in msgs if m is not None and not isinstance(m, str)]
+    if bad or not np.all(np.isfinite(s[ran])) or not np.all(np.isfinite(xf[ran])):
+        raise ExecutorResultError(
+            f"the executor returned non-finite results for runs of {where} that did not "
+            f"fail, or messages that are not text",
+            k,
+            n,
+            n,
+        )
+    return s, xf, msgs
 
 
 def _progress(what: str, done: int, total: int, elapsed: float) -> None:
@@ -663,6 +761,7 @@ def robust_plan(
     from scipy.optimize import least_squares, minimize
     from threadpoolctl import threadpool_limits
 
+    max_iter, effort_weight = _check_plan_settings(max_iter, effort_weight)
     opts = _core.SolverOptions()
     opts.method = "dop853"
     opts.rtol = rtol
@@ -683,17 +782,31 @@ def robust_plan(
             f"(first: {failed[0][0]}); start from other controls"
         )
     penalty = [1e3 * (1.0 + np.mean(first))]
+    shown = [0]
+
+    def report(phase: str, J, bound=None) -> None:
+        # the epigraph's iterates carry their bound t >= every J_s: no extra evaluation
+        costs = (
+            f"worst J <= {bound:.6g}"
+            if J is None
+            else f"mean J = {np.mean(J):.6g}  worst J = {np.max(J):.6g}"
+        )
+        print(
+            f"  robust transfer ({phase}): evaluation {prob.evals:4d}  {costs}  "
+            f"({time.perf_counter() - t_start:.1f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    if progress:  # at once: one evaluation of a large set can take seconds
+        report("start", first)
 
     def fun(z):
         r = prob.residuals(z, penalty[0])
-        if progress and prob.evals % 10 == 0:
-            J = prob.scenario_costs(z)
-            print(
-                f"  robust transfer: evaluation {prob.evals:4d}  mean J = {np.mean(J):.6g}  "
-                f"worst J = {np.max(J):.6g}  ({time.perf_counter() - t_start:.1f} s)",
-                file=sys.stderr,
-                flush=True,
-            )
+        # every 10th new point; prob.evals counts distinct points, fun may see one twice
+        if progress and prob.evals // 10 > shown[0]:
+            shown[0] = prob.evals // 10
+            report("Gauss-Newton", prob.scenario_costs(z))
         return r
 
     # the Jacobians are small (8 S x 2 N): threaded BLAS only contends with the ensemble's
@@ -719,8 +832,12 @@ def robust_plan(
         z = res.x
         message = str(res.message)
         iterations = int(res.nfev)
+        if progress:
+            report("Gauss-Newton done", prob.scenario_costs(z))
         if objective == "worst":
-            z, msg, nit = _epigraph(prob, z, effort_weight, t_grid, max_iter, minimize)
+            z, msg, nit = _epigraph(
+                prob, z, effort_weight, t_grid, max_iter, minimize, report if progress else None
+            )
             message += f"; epigraph (SLSQP): {msg}"
             iterations += nit
     J = prob.scenario_costs(z)
@@ -750,7 +867,7 @@ def robust_plan(
     }
 
 
-def _epigraph(prob: _EnsembleLSQ, z, effort_weight, t_grid, max_iter, minimize):
+def _epigraph(prob: _EnsembleLSQ, z, effort_weight, t_grid, max_iter, minimize, report=None):
     n = z.size
     w = prob.effort**2
 
@@ -775,6 +892,7 @@ def _epigraph(prob: _EnsembleLSQ, z, effort_weight, t_grid, max_iter, minimize):
         constraints=[{"type": "ineq", "fun": cons, "jac": cons_jac}],
         bounds=[(-1.0, 1.0)] * n + [(0.0, None)],
         options={"maxiter": min(_EPIGRAPH_ITERATIONS, max_iter), "ftol": 1e-10},
+        callback=None if report is None else lambda v: report("epigraph", None, v[n]),
     )
     zz = np.clip(res.x[:n], -1.0, 1.0)
     # keep the refinement only if it lowered the worst scenario (SLSQP may stop anywhere)
@@ -789,7 +907,9 @@ class MinimumTimeResult:
     """The shortest duration found: plan (a TransferResult at T) meets the tolerances on
     every point of `report` (the evaluation set: the nominal crane, or an evaluation_grid
     of the uncertainty); history lists every (T, met, worst sway [deg], worst error [m])
-    tried, in order; `bracket` is (longest T that failed, T)."""
+    tried, in order; `bracket` is (longest T that failed, T); `failures` lists (T,
+    message) for the trials whose planning or measurement failed in the solver (counted
+    as not met, with inf in history)."""
 
     T: float
     plan: object
@@ -797,6 +917,7 @@ class MinimumTimeResult:
     history: list
     bracket: tuple
     wall_time: float = 0.0
+    failures: list = field(default_factory=list)
 
 
 def _points(crane, uncertainty, samples):
@@ -818,6 +939,8 @@ def _bisect(met, T_lo, T_hi, resolution, progress, what):
     """Shortest T in (T_lo, T_hi] with met(T), T_hi known to meet and T_lo not."""
     while T_hi - T_lo > resolution:
         T = 0.5 * (T_lo + T_hi)
+        if not T_lo < T < T_hi:  # adjacent doubles: no T left between them
+            break
         if met(T):
             T_hi = T
         else:
@@ -832,12 +955,15 @@ class _Trials:
     measured on the evaluation points; a request no admissible control meets counts as
     not met. Keeps every plan (for warm starts and the answer) and the history."""
 
-    def __init__(self, crane, points, settle, sway_tol, error_tol, per_second, progress=False):
+    def __init__(
+        self, crane, points, settle, sway_tol, error_tol, per_second, progress=False,
+        what="minimum time",
+    ):  # fmt: skip
         self.crane, self.points, self.settle = crane, points, settle
         self.tol = (sway_tol, error_tol)
         self.per_second = per_second
-        self.progress = progress
-        self.history, self.plans = [], {}
+        self.progress, self.what = progress, what
+        self.history, self.plans, self.failures = [], {}, []
 
     def met(self, T: float, make) -> bool:
         from .transfer import TransferInfeasibleError
@@ -848,25 +974,56 @@ class _Trials:
         except TransferInfeasibleError:
             self.history.append((T, False, math.inf, math.inf))
             return False
-        rep = evaluate_plan(plan, self.crane, self.points, self.settle)
+        except (SolverError, DomainError) as e:
+            return self._failed(T, e)
+        try:
+            rep = evaluate_plan(plan, self.crane, self.points, self.settle)
+        except (SolverError, DomainError) as e:
+            return self._failed(T, e)
         ok = rep.meets(*self.tol)
         self.history.append((T, ok, rep.worst_sway, rep.worst_error))
         self.plans[T] = plan
         if self.progress:
             print(
-                f"  minimum time: T = {T:.3f} s  worst sway {rep.worst_sway:.3g} deg, "
+                f"  {self.what}: T = {T:.3f} s  worst sway {rep.worst_sway:.3g} deg, "
                 f"worst error {1e3 * rep.worst_error:.3g} mm -> {'met' if ok else 'not met'}",
                 file=sys.stderr,
                 flush=True,
             )
         return ok
 
+    def _failed(self, T: float, e: Exception) -> bool:
+        # a solver that gives up at one T says nothing about the others: that T is not met
+        msg = " ".join(str(e).split())
+        self.history.append((T, False, math.inf, math.inf))
+        self.failures.append((T, msg))
+        if self.progress:
+            print(
+                f"  {self.what}: T = {T:.3f} s  failed ({msg}) -> not met",
+                file=sys.stderr,
+                flush=True,
+            )
+        return False
+
     def result(self, T_lo, T_hi, t0) -> MinimumTimeResult:
         plan = self.plans[T_hi]
         rep = evaluate_plan(plan, self.crane, self.points, self.settle)
         return MinimumTimeResult(
-            T_hi, plan, rep, self.history, (T_lo, T_hi), wall_time=time.perf_counter() - t0
+            T_hi,
+            plan,
+            rep,
+            self.history,
+            (T_lo, T_hi),
+            wall_time=time.perf_counter() - t0,
+            failures=self.failures,
         )
+
+    def note(self) -> str:
+        """The last solver failure, for the message of a search that met nothing."""
+        if not self.failures:
+            return ""
+        T, msg = self.failures[-1]
+        return f"; {len(self.failures)} trials failed in the solver (last, T = {T:g} s: {msg})"
 
 
 def _check_search(crane, start, target, u_max, per_second, settle, **positive):
@@ -888,8 +1045,111 @@ def _check_search(crane, start, target, u_max, per_second, settle, **positive):
 
 def _check_tolerances(**values):
     for name, v in values.items():
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-            raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+        if not (
+            isinstance(v, (int, float, np.integer, np.floating))
+            and not isinstance(v, bool)
+            and math.isfinite(v)
+            and v > 0
+        ):
+            raise PlanningSettingError(f"{name} must be finite and > 0, got {v!r}", name, v)
+
+
+# The finest search resolution, relative to the longest duration searched: a bisection
+# takes log2(T_max / resolution) trials, each a full plan; 1e-6 is 20 halvings, already
+# far below what N = per_second * T control intervals can resolve.
+_MIN_RELATIVE_RESOLUTION = 1e-6
+# The most durations a shaped-move scan may try (each one a plan and an evaluation).
+_MAX_SCAN_POINTS = 1000
+# The most control intervals of a trial plan (as the CLI's --N bound).
+_MAX_TRIAL_INTERVALS = 10_000
+# How far beyond what the move needs a search may start or reach: T_guess and T_max are
+# limited to this many times (twice the time full force takes to cover the move along
+# its slower axis, plus four pendulum periods). A rest-to-rest move needs about one
+# period more than the full-force time; on the lab crane (1 m, 0.5 m at 30 N) the limit
+# is about 130 s, where the minimum-time search starting at 500 s ran for 150 s.
+_HORIZON_FACTOR = 10.0
+
+
+def _check_resolution(resolution, T_max: float) -> float:
+    floor = _MIN_RELATIVE_RESOLUTION * T_max
+    if resolution < floor:
+        raise PlanningSettingError(
+            f"resolution = {resolution!r} s is below {floor:.3g} s "
+            f"({_MIN_RELATIVE_RESOLUTION:g} of T_max = {T_max:g} s): a bisection could not "
+            f"resolve it",
+            "resolution",
+            resolution,
+        )
+    return float(resolution)
+
+
+def _check_horizon(crane, start, target, u_max, per_second, **durations) -> None:
+    """Durations (T_guess, T_max, ...) within _HORIZON_FACTOR of what the move needs, and
+    control grids of at most _MAX_TRIAL_INTERVALS intervals: a search from an absurd
+    horizon plans dozens of long moves before it comes near the answer."""
+    _check_horizon_to_move(crane, start, target, u_max, **durations)
+    for name, T in durations.items():
+        if per_second * T > _MAX_TRIAL_INTERVALS:
+            raise PlanningSettingError(
+                f"{name} = {T:g} s at per_second = {per_second} makes "
+                f"{per_second * T:.0f} control intervals, more than {_MAX_TRIAL_INTERVALS}",
+                name,
+                T,
+            )
+
+
+def _check_horizon_to_move(crane, start, target, u_max, **durations) -> None:
+    from .integrate import simulate
+    from .transfer import _bounds
+
+    longest = max(durations.values())
+    p = crane.params
+    period = 2.0 * math.pi * math.sqrt(p.rope_length / p.g)
+    # reach time needed for `longest` to be within the limit; shorter ones need no run
+    need = 0.5 * (longest / _HORIZON_FACTOR - 4.0 * period)
+    if need <= 0:
+        return
+    u = _bounds(crane, u_max)
+    d = np.asarray(target, float) - np.asarray(start, float)
+    reach = 0.0
+    for axis in range(2):
+        if d[axis] == 0:
+            continue
+        t = _full_force_time(crane, axis, abs(d[axis]), u[axis], need, period, simulate)
+        if t is None:  # full force needs longer than `need`: the horizon is not absurd
+            return
+        reach = max(reach, t)
+    limit = _HORIZON_FACTOR * (2.0 * reach + 4.0 * period)
+    for name, T in durations.items():
+        if T > limit:
+            raise PlanningSettingError(
+                f"{name} = {T:g} s is more than {_HORIZON_FACTOR:g} times what the move "
+                f"needs (full force covers it in {reach:.3g} s, the pendulum period is "
+                f"{period:.3g} s): give {name} <= {limit:.3g} s",
+                name,
+                T,
+            )
+
+
+def _full_force_time(crane, axis, dist, u, horizon, period, simulate):
+    """When full force along `axis` from rest first covers dist [m], at a resolution of a
+    quarter period; None if not within horizon, or if the run leaves the model first."""
+    H = period
+    while True:
+        H = min(H, horizon)
+        k = max(1, int(math.ceil(4.0 * H / period)))
+        U = np.zeros((k, 2))
+        U[:, axis] = u
+        try:
+            x = simulate(crane, np.zeros(8), np.linspace(0.0, H, k + 1), U).x
+        except (SolverError, DomainError):
+            return None
+        hit = np.nonzero(np.abs(x[:, axis]) >= dist)[0]
+        if hit.size:
+            return H * hit[0] / k
+        if H >= horizon:
+            return None
+        H *= 2.0
 
 
 def minimum_time_transfer(
@@ -917,9 +1177,13 @@ def minimum_time_transfer(
     A bracketing search on T: from T_guess, T shrinks (or grows) by 15% until the
     tolerances flip, then bisection down to `resolution` [s]; every plan is warm-started
     from the plan of the nearest T tried so far, stretched to its T. A T at which no
-    admissible control reaches the target counts as not met. Raises
+    admissible control reaches the target counts as not met, and so does one whose plan or
+    measurement fails in the solver (listed in `failures`). Raises
     TransferInfeasibleError if not even T_max meets the tolerances. N = per_second * T
-    control intervals."""
+    control intervals. Before any planning, PlanningSettingError refuses a resolution
+    below 1e-6 T_max, more than 10,000 intervals, and a T_guess or T_max more than 10
+    times what the move needs (twice the full-force time along its slower axis plus four
+    pendulum periods)."""
     from .transfer import TransferInfeasibleError, optimize_transfer
 
     _check_search(crane, start, target, u_max, per_second, settle, sway_tol=sway_tol,
@@ -929,6 +1193,8 @@ def minimum_time_transfer(
         raise ValueError(f"T_guess = {T_guess:g} s is beyond T_max = {T_max:g} s")
     if objective not in ("mean", "worst"):
         raise ValueError(f"objective must be 'mean' or 'worst', got {objective!r}")
+    _check_resolution(resolution, T_max)
+    _check_horizon(crane, start, target, u_max, per_second, T_guess=T_guess, T_max=T_max)
     points = _points(crane, uncertainty, samples)
     t0 = time.perf_counter()
     trials = _Trials(crane, points, settle, sway_tol, error_tol, per_second, progress)
@@ -980,7 +1246,7 @@ def minimum_time_transfer(
                 raise TransferInfeasibleError(
                     f"no T <= T_max = {T_max:g} s meets {sway_tol:g} deg and "
                     f"{1e3 * error_tol:g} mm over the set (last: {history[-1][2]:.3g} deg, "
-                    f"{1e3 * history[-1][3]:.3g} mm)"
+                    f"{1e3 * history[-1][3]:.3g} mm){trials.note()}"
                 )
     T_lo, T_hi = _bisect(met, T_lo, T_hi, resolution, progress, "minimum time")
     return trials.result(T_lo, T_hi, t0)
@@ -1002,6 +1268,7 @@ def shortest_shaped_transfer(
     resolution: float = 0.05,
     per_second: int = 20,
     settle: float = 5.0,
+    progress: bool = False,
 ) -> MinimumTimeResult:
     """The shortest T at which the `shaper`-shaped move (baseline_transfer: None, 'zv',
     'zvd' or 'ei', tuned to the nominal rope) meets the tolerances over the evaluation set,
@@ -1009,7 +1276,8 @@ def shortest_shaped_transfer(
     with T, so T is scanned on a `scan` [s] grid from T_min up and only the first crossing
     is refined by bisection. If T_min already meets, the answer is T_min and bracket[0] is
     None (nothing shorter was tried). Raises TransferInfeasibleError if nothing up to T_max
-    meets."""
+    meets, PlanningSettingError for a scan of more than 1000 durations or a resolution
+    below 1e-6 T_max. progress=True prints every T tried to stderr."""
     from .transfer import TransferInfeasibleError, baseline_transfer
 
     _check_search(crane, start, target, u_max, per_second, settle, sway_tol=sway_tol,
@@ -1017,8 +1285,26 @@ def shortest_shaped_transfer(
                   scan=scan)  # fmt: skip
     if T_min >= T_max:
         raise ValueError(f"T_min = {T_min:g} s must be below T_max = {T_max:g} s")
+    steps = (T_max - T_min) / scan  # inf for a subnormal scan: compared before rounding
+    if not steps < _MAX_SCAN_POINTS:
+        raise PlanningSettingError(
+            f"scan = {scan!r} s over [{T_min:g}, {T_max:g}] s is {steps + 1:.3g} durations, "
+            f"more than {_MAX_SCAN_POINTS}: use a coarser scan",
+            "scan",
+            scan,
+        )
+    scans = math.floor(steps + 1e-9) + 1
+    _check_resolution(resolution, T_max)
+    if per_second * T_max > _MAX_TRIAL_INTERVALS:
+        raise PlanningSettingError(
+            f"T_max = {T_max:g} s at per_second = {per_second} makes "
+            f"{per_second * T_max:.0f} control intervals, more than {_MAX_TRIAL_INTERVALS}",
+            "T_max",
+            T_max,
+        )
+    what = f"shortest {shaper or 'unshaped'} move"
     trials = _Trials(crane, _points(crane, uncertainty, samples), settle, sway_tol, error_tol,
-                     per_second)  # fmt: skip
+                     per_second, progress, what)  # fmt: skip
     t0 = time.perf_counter()
 
     def met(T: float) -> bool:
@@ -1030,7 +1316,7 @@ def shortest_shaped_transfer(
         )
 
     T_lo = None
-    for T in np.arange(T_min, T_max + 1e-9, scan):
+    for T in T_min + scan * np.arange(scans):
         if met(float(T)):
             T_hi = float(T)
             break
@@ -1038,8 +1324,8 @@ def shortest_shaped_transfer(
     else:
         raise TransferInfeasibleError(
             f"the {shaper or 'unshaped'} move meets {sway_tol:g} deg and {1e3 * error_tol:g} mm "
-            f"at no T in [{T_min:g}, {T_max:g}] s"
+            f"at no T in [{T_min:g}, {T_max:g}] s{trials.note()}"
         )
     if T_lo is not None:
-        T_lo, T_hi = _bisect(met, T_lo, T_hi, resolution, False, "")
+        T_lo, T_hi = _bisect(met, T_lo, T_hi, resolution, progress, what)
     return trials.result(T_lo, T_hi, t0)

@@ -371,8 +371,9 @@ def optimize_transfer(
         raise ValueError(f"objective must be 'mean' or 'worst', got {objective!r}")
     scenarios = None
     if uncertainty is not None:
-        from .robust import scenario_set
+        from .robust import _check_plan_settings, scenario_set
 
+        _check_plan_settings(max_iter, effort_weight)
         scenarios = scenario_set(crane, uncertainty, samples)  # named errors before any work
     elif samples is not None or objective != "mean":
         which = "samples" if samples is not None else "objective"
