@@ -13,8 +13,10 @@ import difflib
 import json
 import math
 import os
+import signal
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -1298,6 +1300,25 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class _Stopped(BaseException):
+    """SIGTERM or SIGHUP, raised where the program is, so that it unwinds as it does for
+    Ctrl-C (KeyboardInterrupt) and the half-written outputs are removed."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _stop(signum, frame):
+    # once: a second signal during the cleanup would cut it short
+    for s in _STOP_SIGNALS:
+        signal.signal(s, signal.SIG_IGN)
+    raise _Stopped(signum)
+
+
+_STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+
 def _fail(message: str, code: int) -> int:
     print(f"crane3d: error: {_oneline(message)}", file=sys.stderr)
     return code
@@ -1317,8 +1338,13 @@ def main(argv=None) -> int:
             "a command is required: simulate, transfer, identify or fmu (see 'crane3d --help')",
             2,
         )
+    # handlers can only be set from the main thread (main() may run in another)
+    own = threading.current_thread() is threading.main_thread()
+    previous = {s: signal.signal(s, _stop) for s in _STOP_SIGNALS} if own else {}
     try:
         return args.func(args)
+    except _Stopped as e:
+        return _fail(f"stopped by {signal.Signals(e.signum).name}", 128 + e.signum)
     except UsageError as e:
         return _fail(str(e), 2)
     except RunError as e:
@@ -1331,6 +1357,9 @@ def main(argv=None) -> int:
         return _fail("out of memory", 1)
     except KeyboardInterrupt:
         return _fail("interrupted", 130)
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
 
 
 if __name__ == "__main__":

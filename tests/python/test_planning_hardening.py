@@ -5,6 +5,10 @@ stopped by a signal."""
 
 import concurrent.futures
 import math
+import signal
+import subprocess
+import sys
+import threading
 
 import numpy as np
 import pytest
@@ -270,3 +274,70 @@ def test_cli_robust_transfer_reports_progress_unless_quiet(tmp_path, capsys):
     assert "robust transfer (start)" in err and "  transfer: iteration" in err
     assert main([*_robust_argv(tmp_path / "b"), "--quiet"]) == 0
     assert capsys.readouterr().err == ""
+
+
+def _leftovers(root):
+    return sorted(str(p.relative_to(root)) for p in root.rglob("*"))
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGHUP"), reason="POSIX signals")
+def test_cli_robust_transfer_stopped_by_sigterm_leaves_nothing(tmp_path):
+    # the output folder is made when the run starts: it must go with the temporaries
+    out = tmp_path / "new" / "out"
+    argv = [a for a in _robust_argv(out) if a != "--no-plot"]  # plots: more work after
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "crane3d", *argv],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tmp_path,
+    )
+    # a slow machine only makes the wait longer; a hung run is killed, failing the test
+    watchdog = threading.Timer(300, proc.kill)
+    watchdog.start()
+    try:
+        seen = []
+        for line in proc.stderr:
+            seen.append(line)
+            if "robust transfer (" in line:  # planning over the scenarios
+                proc.send_signal(signal.SIGTERM)
+                break
+        err = "".join(seen) + proc.stderr.read()
+        code = proc.wait()
+    finally:
+        watchdog.cancel()
+        proc.kill()
+    assert code == 128 + signal.SIGTERM, err
+    assert err.rstrip().endswith("crane3d: error: stopped by SIGTERM") and "Traceback" not in err
+    assert _leftovers(tmp_path) == []
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGHUP"), reason="POSIX signals")
+@pytest.mark.parametrize("name", ["SIGHUP", "SIGTERM"])
+def test_cli_stopped_after_staging_an_output_removes_it(tmp_path, name):
+    # the signal arrives right after robust_controls.csv was staged, deterministically
+    script = f"""
+import os, signal, sys
+import crane3d.cli as cli
+
+write = cli._write_controls
+
+def write_then_stop(path, plan):
+    write(path, plan)
+    assert path.exists()
+    os.kill(os.getpid(), signal.{name})
+
+cli._write_controls = write_then_stop
+sys.exit(cli.main(sys.argv[1:]))
+"""
+    out = tmp_path / "out"
+    r = subprocess.run(
+        [sys.executable, "-c", script, *_robust_argv(out), "--quiet"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=300,
+    )
+    assert r.returncode == 128 + getattr(signal, name), r.stderr
+    assert r.stderr == f"crane3d: error: stopped by {name}\n"
+    assert _leftovers(tmp_path) == []
