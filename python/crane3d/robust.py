@@ -1066,8 +1066,11 @@ _MAX_TRIAL_INTERVALS = 10_000
 # limited to this many times (twice the time full force takes to cover the move along
 # its slower axis, plus four pendulum periods). A rest-to-rest move needs about one
 # period more than the full-force time; on the lab crane (1 m, 0.5 m at 30 N) the limit
-# is about 130 s, where the minimum-time search starting at 500 s ran for 150 s.
+# is about 140 s, where the minimum-time search starting at 500 s ran for 150 s.
 _HORIZON_FACTOR = 10.0
+# Durations up to the default T_max are always allowed, however small the move: 400
+# intervals at the default density, a plan of seconds.
+_HORIZON_FLOOR = 20.0
 
 
 def _check_resolution(resolution, T_max: float) -> float:
@@ -1086,7 +1089,8 @@ def _check_resolution(resolution, T_max: float) -> float:
 def _check_horizon(crane, start, target, u_max, per_second, **durations) -> None:
     """Durations (T_guess, T_max, ...) within _HORIZON_FACTOR of what the move needs, and
     control grids of at most _MAX_TRIAL_INTERVALS intervals: a search from an absurd
-    horizon plans dozens of long moves before it comes near the answer."""
+    horizon plans dozens of long moves before it comes near the answer. Up to
+    _HORIZON_FLOOR is always within."""
     _check_horizon_to_move(crane, start, target, u_max, **durations)
     for name, T in durations.items():
         if per_second * T > _MAX_TRIAL_INTERVALS:
@@ -1103,6 +1107,8 @@ def _check_horizon_to_move(crane, start, target, u_max, **durations) -> None:
     from .transfer import _bounds
 
     longest = max(durations.values())
+    if longest <= _HORIZON_FLOOR:
+        return
     p = crane.params
     period = 2.0 * math.pi * math.sqrt(p.rope_length / p.g)
     # reach time needed for `longest` to be within the limit; shorter ones need no run
@@ -1119,7 +1125,7 @@ def _check_horizon_to_move(crane, start, target, u_max, **durations) -> None:
         if t is None:  # full force needs longer than `need`: the horizon is not absurd
             return
         reach = max(reach, t)
-    limit = _HORIZON_FACTOR * (2.0 * reach + 4.0 * period)
+    limit = max(_HORIZON_FLOOR, _HORIZON_FACTOR * (2.0 * reach + 4.0 * period))
     for name, T in durations.items():
         if T > limit:
             raise PlanningSettingError(
@@ -1183,7 +1189,7 @@ def minimum_time_transfer(
     control intervals. Before any planning, PlanningSettingError refuses a resolution
     below 1e-6 T_max, more than 10,000 intervals, and a T_guess or T_max more than 10
     times what the move needs (twice the full-force time along its slower axis plus four
-    pendulum periods)."""
+    pendulum periods; 20 s is always allowed)."""
     from .transfer import TransferInfeasibleError, optimize_transfer
 
     _check_search(crane, start, target, u_max, per_second, settle, sway_tol=sway_tol,

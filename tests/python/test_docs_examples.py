@@ -18,6 +18,7 @@ def blocks(page: str) -> list:
 def test_docs_examples_run(page, capsys):
     code = blocks(page)
     assert code, f"docs/{page} has no python examples"
-    namespace = {"__name__": "__docs__"}
+    # as a script runs them: blocks guarded by `if __name__ == "__main__":` run too
+    namespace = {"__name__": "__main__"}
     for i, block in enumerate(code):
         exec(compile(block, f"docs/{page} python block {i + 1}", "exec"), namespace)

@@ -155,6 +155,17 @@ def test_an_absurd_horizon_is_refused_before_any_planning(monkeypatch):
         crane3d.minimum_time_transfer(c, T_guess=100.0, T_max=100.0)
 
 
+def test_the_default_horizon_is_allowed_for_a_tiny_move(monkeypatch):
+    # a 1 mm move on a 1 cm rope (period 0.2 s) needs far less than T_max = 20 s, the
+    # default: the search may still go there
+    monkeypatch.setattr(crane3d.transfer, "optimize_transfer", _no_work)
+    c = crane3d.Crane(crane3d.Params(rope_length=0.01))
+    with pytest.raises(_Sentinel):
+        crane3d.minimum_time_transfer(c, target=(1e-3, 0.0), T_guess=1.0)
+    with pytest.raises(crane3d.PlanningSettingError, match="T_max = 21 s"):
+        crane3d.minimum_time_transfer(c, target=(1e-3, 0.0), T_guess=1.0, T_max=21.0)
+
+
 def test_too_many_control_intervals_are_refused(monkeypatch):
     monkeypatch.setattr(crane3d.transfer, "optimize_transfer", _no_work)
     monkeypatch.setattr(crane3d.transfer, "baseline_transfer", _no_work)
@@ -341,3 +352,21 @@ sys.exit(cli.main(sys.argv[1:]))
     assert r.returncode == 128 + getattr(signal, name), r.stderr
     assert r.stderr == f"crane3d: error: stopped by {name}\n"
     assert _leftovers(tmp_path) == []
+
+
+# ---- the documentation ---------------------------------------------------------------------
+def test_docs_start_clusters_only_under_the_main_guard():
+    # Dask's and spawn's worker processes import the script again: a cluster started at
+    # its top level starts again in every worker ("Nanny failed to start")
+    import re
+    from pathlib import Path
+
+    page = Path(__file__).resolve().parents[2] / "docs" / "robust.md"
+    blocks = re.findall(r"```python\n(.*?)```", page.read_text(), flags=re.S)
+    starting = [b for b in blocks if "LocalCluster(" in b]
+    assert starting
+    for block in starting:
+        guard = block.index('if __name__ == "__main__":\n')
+        body = block[guard:].splitlines()[1:]
+        assert block.index("LocalCluster(n_workers") > guard
+        assert all(line.startswith("    ") for line in body if line.strip())
