@@ -1312,7 +1312,8 @@ class _Stopped(BaseException):
 def _stop(signum, frame):
     # once: a second signal during the cleanup would cut it short
     for s in _STOP_SIGNALS:
-        signal.signal(s, signal.SIG_IGN)
+        if signal.getsignal(s) is _stop:
+            signal.signal(s, signal.SIG_IGN)
     raise _Stopped(signum)
 
 
@@ -1338,9 +1339,13 @@ def main(argv=None) -> int:
             "a command is required: simulate, transfer, identify or fmu (see 'crane3d --help')",
             2,
         )
-    # handlers can only be set from the main thread (main() may run in another)
-    own = threading.current_thread() is threading.main_thread()
-    previous = {s: signal.signal(s, _stop) for s in _STOP_SIGNALS} if own else {}
+    # handlers can only be set from the main thread (main() may run in another); a signal
+    # already ignored (nohup) or handled by an embedding program is left to it
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for s in _STOP_SIGNALS:
+            if signal.getsignal(s) is signal.SIG_DFL:
+                previous[s] = signal.signal(s, _stop)
     try:
         return args.func(args)
     except _Stopped as e:

@@ -324,12 +324,15 @@ def test_cli_robust_transfer_stopped_by_sigterm_leaves_nothing(tmp_path):
 
 
 @pytest.mark.skipif(not hasattr(signal, "SIGHUP"), reason="POSIX signals")
-@pytest.mark.parametrize("name", ["SIGHUP", "SIGTERM"])
-def test_cli_stopped_after_staging_an_output_removes_it(tmp_path, name):
-    # the signal arrives right after robust_controls.csv was staged, deterministically
+@pytest.mark.parametrize("name, ignored", [("SIGHUP", False), ("SIGTERM", False), ("SIGHUP", True)])
+def test_cli_stopped_after_staging_an_output_removes_it(tmp_path, name, ignored):
+    # the signal arrives right after robust_controls.csv was staged, deterministically;
+    # under nohup (SIGHUP ignored) the run goes on and writes its outputs
     script = f"""
 import os, signal, sys
 import crane3d.cli as cli
+if {ignored}:
+    signal.signal(signal.{name}, signal.SIG_IGN)
 
 write = cli._write_controls
 
@@ -349,6 +352,10 @@ sys.exit(cli.main(sys.argv[1:]))
         cwd=tmp_path,
         timeout=300,
     )
+    if ignored:
+        assert r.returncode == 0, r.stderr
+        assert _leftovers(tmp_path) == ["out", "out/robust_controls.csv"]
+        return
     assert r.returncode == 128 + getattr(signal, name), r.stderr
     assert r.stderr == f"crane3d: error: stopped by {name}\n"
     assert _leftovers(tmp_path) == []
