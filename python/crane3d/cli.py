@@ -13,8 +13,10 @@ import difflib
 import json
 import math
 import os
+import signal
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -895,7 +897,9 @@ def _cmd_transfer_robust(args) -> int:
                 N = args.N if args.N is not None else max(2, int(round(T * 20)))
                 N = _integer("--N", N, 2, MAX_TRANSFER_N)
                 rows = []
-                nominal = optimize_transfer(crane, start, target, T, N, u_max, settle=settle)
+                nominal = optimize_transfer(
+                    crane, start, target, T, N, u_max, settle=settle, progress=not quiet
+                )
                 rows.append(("nominal optimum", nominal))
                 if unc is not None:
                     plan = optimize_transfer(
@@ -1023,6 +1027,7 @@ def _minimum_time(
                         samples=args.samples,
                         settle=settle,
                         T_max=MAX_SHAPED_T,
+                        progress=not quiet,
                     ),
                 )
             )
@@ -1472,6 +1477,26 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class _Stopped(BaseException):
+    """SIGTERM or SIGHUP, raised where the program is, so that it unwinds as it does for
+    Ctrl-C (KeyboardInterrupt) and the half-written outputs are removed."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _stop(signum, frame):
+    # once: a second signal during the cleanup would cut it short
+    for s in _STOP_SIGNALS:
+        if signal.getsignal(s) is _stop:
+            signal.signal(s, signal.SIG_IGN)
+    raise _Stopped(signum)
+
+
+_STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+
 def _fail(message: str, code: int) -> int:
     print(f"crane3d: error: {_oneline(message)}", file=sys.stderr)
     return code
@@ -1491,8 +1516,17 @@ def main(argv=None) -> int:
             "a command is required: simulate, transfer, identify or fmu (see 'crane3d --help')",
             2,
         )
+    # handlers can only be set from the main thread (main() may run in another); a signal
+    # already ignored (nohup) or handled by an embedding program is left to it
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for s in _STOP_SIGNALS:
+            if signal.getsignal(s) is signal.SIG_DFL:
+                previous[s] = signal.signal(s, _stop)
     try:
         return args.func(args)
+    except _Stopped as e:
+        return _fail(f"stopped by {signal.Signals(e.signum).name}", 128 + e.signum)
     except UsageError as e:
         return _fail(str(e), 2)
     except RunError as e:
@@ -1505,6 +1539,9 @@ def main(argv=None) -> int:
         return _fail("out of memory", 1)
     except KeyboardInterrupt:
         return _fail("interrupted", 130)
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
 
 
 if __name__ == "__main__":

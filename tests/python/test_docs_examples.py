@@ -21,7 +21,8 @@ def blocks(page: str) -> list:
 def test_docs_examples_run(page, capsys):
     code = blocks(page)
     assert code, f"docs/{page} has no python examples"
-    namespace = {"__name__": "__docs__"}
+    # as a script runs them: blocks guarded by `if __name__ == "__main__":` run too
+    namespace = {"__name__": "__main__"}
     for i, block in enumerate(code):
         if page in SELF_CONTAINED:
             namespace = {"__name__": "__docs__"}
