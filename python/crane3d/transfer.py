@@ -155,21 +155,18 @@ def _check_settings(T, N, settle) -> None:
 
 
 def _check_effort(max_iter, tol, effort_weight) -> None:
-    """The optimiser's settings: a non-integer evaluation bound never matches SciPy's
-    counter (it ran forever), a negative one returned the start as the optimum."""
-    if not isinstance(max_iter, (int, np.integer)) or isinstance(max_iter, bool):
-        raise TypeError(f"max_iter must be an integer >= 1, got {max_iter!r}")
-    if max_iter < 1:
-        raise TransferInfeasibleError(f"max_iter must be an integer >= 1, got {max_iter!r}")
-    for name, v in (("tol", tol), ("effort_weight", effort_weight)):
-        if not _is_real(v):
-            raise TypeError(f"{name} must be a real number, got {type(v).__name__}")
-    if not (np.isfinite(tol) and 0 < tol < 1):
-        raise TransferInfeasibleError(f"tol must be in (0, 1), got {tol!r}")
-    if not (np.isfinite(effort_weight) and effort_weight >= 0):
-        raise TransferInfeasibleError(
-            f"effort_weight must be finite and >= 0, got {effort_weight!r}"
-        )
+    """The optimiser's settings, nominal and robust alike: a non-integer evaluation bound
+    never matches SciPy's counter (it ran forever), a negative one returned the start as
+    the optimum."""
+    from .robust import PlanningSettingError, _check_plan_settings
+
+    _check_plan_settings(max_iter, effort_weight)
+    if (
+        not isinstance(tol, (int, float, np.integer, np.floating))
+        or isinstance(tol, bool)
+        or not (np.isfinite(tol) and 0 < tol < 1)
+    ):
+        raise PlanningSettingError(f"tol must be a real number in (0, 1), got {tol!r}", "tol", tol)
 
 
 def _check_request(crane: Crane, start, target, T: float, N: int, u_max: np.ndarray):
@@ -414,9 +411,8 @@ def optimize_transfer(
         raise ValueError(f"objective must be 'mean' or 'worst', got {objective!r}")
     scenarios = None
     if uncertainty is not None:
-        from .robust import _check_plan_settings, scenario_set
+        from .robust import scenario_set
 
-        _check_plan_settings(max_iter, effort_weight)
         scenarios = scenario_set(crane, uncertainty, samples)  # named errors before any work
     elif samples is not None or objective != "mean":
         which = "samples" if samples is not None else "objective"

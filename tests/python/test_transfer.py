@@ -81,3 +81,21 @@ def test_infeasible_requests_are_explained():
         crane3d.optimize_transfer(crane, N=1)
     with pytest.raises(crane3d.TransferInfeasibleError, match="shorter than the shaper"):
         crane3d.baseline_transfer(crane, target=(0.001, 0.0), T=1.0, N=10, shaper="zvd")
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"max_iter": 2.5},  # a non-integer bound never matched SciPy's counter: it ran forever
+        {"max_iter": -5},  # returned the start as the optimum
+        {"max_iter": 0},
+        {"max_iter": True},
+        {"tol": 0.0},
+        {"tol": float("nan")},
+        {"effort_weight": -1.0},
+    ],
+)
+def test_optimiser_settings_are_named_errors_before_any_work(kw):
+    crane = crane3d.Crane()
+    with pytest.raises(crane3d.PlanningSettingError, match=next(iter(kw))):
+        crane3d.optimize_transfer(crane, **kw)
