@@ -3,7 +3,7 @@ find_package(pybind11 2.12 CONFIG REQUIRED)
 
 pybind11_add_module(_core MODULE
   module.cpp expose_errors.cpp expose_params.cpp expose_model.cpp expose_integration.cpp
-  expose_mpc.cpp)
+  expose_mpc.cpp expose_ekf.cpp)
 target_link_libraries(_core PRIVATE crane3d::cvodes crane3d_warnings)
 # the one version string: project(VERSION) in the top-level CMakeLists.txt
 target_compile_definitions(_core PRIVATE CRANE3D_VERSION="${PROJECT_VERSION}")

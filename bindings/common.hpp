@@ -107,6 +107,7 @@ void exposeParams(py::module_& m);
 void exposeModel(py::module_& m);
 void exposeIntegration(py::module_& m);
 void exposeMpc(py::module_& m);
+void exposeEkf(py::module_& m);
 
 // Params from kwargs on top of p (shared by Crane's constructor and the pickles).
 Params paramsFromKwargs(Params p, const py::kwargs& kw);

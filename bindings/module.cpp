@@ -15,4 +15,5 @@ PYBIND11_MODULE(_core, m) {
   bind::exposeModel(m);
   bind::exposeIntegration(m);
   bind::exposeMpc(m);
+  bind::exposeEkf(m);
 }

@@ -22,6 +22,7 @@ from ._core import (
     state_from_sensor,
 )
 from .closed_loop import ClosedLoopResult, simulate_closed_loop
+from .ekf import Ekf
 from .errors import (
     ControllerError,
     ControllerSettingError,
@@ -144,6 +145,7 @@ __all__ = [
     "shortest_shaped_transfer",
     "MPC",
     "MPCStats",
+    "Ekf",
     "ControllerSettingError",
     "InvalidMeasurementError",
     "ClosedLoopResult",

@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['Crane', 'FrozenParams', 'Mpc', 'Params', 'QuadraticCost', 'SolverOptions', 'Stepper', 'cost_gradient', 'ensemble_cost', 'ensemble_final_jacobian', 'ensemble_simulate', 'evaluate_cost', 'get_num_threads', 'measurement_cost_gradient', 'measurement_residuals', 'sensor_from_state', 'sensor_jacobian', 'set_num_threads', 'simulate', 'state_from_sensor', 'transfer_scenario']
+__all__: list[str] = ['Crane', 'Ekf', 'FrozenParams', 'Mpc', 'Params', 'QuadraticCost', 'SolverOptions', 'Stepper', 'cost_gradient', 'ensemble_cost', 'ensemble_final_jacobian', 'ensemble_simulate', 'evaluate_cost', 'get_num_threads', 'measurement_cost_gradient', 'measurement_residuals', 'sensor_from_state', 'sensor_jacobian', 'set_num_threads', 'simulate', 'state_from_sensor', 'transfer_scenario']
 class Params:
     """
     Physical parameters of the crane (SI units). Params(**overrides) starts from the
@@ -587,7 +587,7 @@ class Mpc:
     """
     def __call__(self, t: typing.SupportsFloat | typing.SupportsIndex, y: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[2, 1]"]:
         ...
-    def __init__(self, crane: Crane, dt: typing.SupportsFloat | typing.SupportsIndex, horizon: typing.SupportsInt | typing.SupportsIndex, target: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], u_min: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[2, 1]"], u_max: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[2, 1]"], q: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], r: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[2, 1]"], q_terminal: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"] | None, max_rope_angle: typing.SupportsFloat | typing.SupportsIndex, rope_angle_weight: typing.SupportsFloat | typing.SupportsIndex, max_iterations: typing.SupportsInt | typing.SupportsIndex, max_rollouts: typing.SupportsInt | typing.SupportsIndex, tolerance: typing.SupportsFloat | typing.SupportsIndex, method: str, rtol: typing.SupportsFloat | typing.SupportsIndex, atol: typing.SupportsFloat | typing.SupportsIndex, process_std: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], measurement_std: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 1]"], initial_std: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"]) -> None:
+    def __init__(self, crane: Crane, dt: typing.SupportsFloat | typing.SupportsIndex, horizon: typing.SupportsInt | typing.SupportsIndex, target: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], u_min: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[2, 1]"], u_max: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[2, 1]"], q: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], r: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[2, 1]"], q_terminal: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"] | None, max_rope_angle: typing.SupportsFloat | typing.SupportsIndex, rope_angle_weight: typing.SupportsFloat | typing.SupportsIndex, max_iterations: typing.SupportsInt | typing.SupportsIndex, max_rollouts: typing.SupportsInt | typing.SupportsIndex, tolerance: typing.SupportsFloat | typing.SupportsIndex, method: str, rtol: typing.SupportsFloat | typing.SupportsIndex, atol: typing.SupportsFloat | typing.SupportsIndex, process_std: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], measurement_std: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 1]"], initial_std: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], history_capacity: typing.SupportsInt | typing.SupportsIndex = 12000) -> None:
         ...
     def cost(self, t: typing.SupportsFloat | typing.SupportsIndex, x0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], U: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 2]"]) -> float:
         ...
@@ -600,6 +600,9 @@ class Mpc:
     def set_target(self, target: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"]) -> None:
         ...
     def solve_from_state(self, t: typing.SupportsFloat | typing.SupportsIndex, x: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[2, 1]"]:
+        ...
+    @property
+    def calls(self) -> int:
         ...
     @property
     def covariance(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 8]"]:
@@ -615,6 +618,35 @@ class Mpc:
         ...
     @property
     def terminal_weight(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 8]"]:
+        ...
+class Ekf:
+    """
+    Extended Kalman filter (see crane3d.Ekf for the documented API)
+    """
+    def __init__(self, crane: Crane, dt: typing.SupportsFloat | typing.SupportsIndex, process_std: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], measurement_std: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 1]"], initial_std: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], method: str, rtol: typing.SupportsFloat | typing.SupportsIndex, atol: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    def predict(self, u: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[2, 1]"]) -> None:
+        ...
+    def reset(self) -> None:
+        ...
+    def step(self, y: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 1]"], u_prev: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[2, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 1]"]:
+        ...
+    def update(self, y: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[4, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 1]"]:
+        ...
+    @property
+    def covariance(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 8]"]:
+        ...
+    @property
+    def dt(self) -> float:
+        ...
+    @property
+    def initialized(self) -> bool:
+        ...
+    @property
+    def resets(self) -> int:
+        ...
+    @property
+    def state(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 1]"]:
         ...
 def cost_gradient(crane: Crane, x0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"], t_grid: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], U: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]", "flags.c_contiguous"], cost: QuadraticCost, options: SolverOptions) -> tuple[float, typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 2]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 1]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[16, 1]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 8]"], dict, dict]:
     ...
