@@ -1,7 +1,8 @@
 """Closed-loop simulation: a sampled controller on the crane's encoder measurements.
 
 Every dt the controller is called as ``u = controller(t, y)`` on what the lab crane
-measures, y = (x_M, y_M, beta_x, beta_y) (``crane3d.sensor_from_state``, eq. (4)), and the
+measures, y = (x_M, y_M, beta_x, beta_y) (``crane3d.sensor_from_state``, eq. (4)), or on
+the true state or an extended Kalman filter's estimate of it (``feedback=``), and the
 plant is advanced by the C++ discrete-time model ``Crane.step`` with u held over the
 sample: a digital controller with a zero-order hold. The same loop in C++ is
 ``crane3d::simulateClosedLoop`` (include/crane3d/closed_loop.hpp).
@@ -27,9 +28,12 @@ __all__ = ["ClosedLoopResult", "ControllerError", "measure", "simulate_closed_lo
 class ClosedLoopResult:
     """t: sample times (K + 1,); x: states at them (K + 1, 8); u: the controls applied
     (K, 2); y: the measurements the controller was given (K, 4), noise and delay
-    included; solve_times: wall time of each controller call (K,) [s]; held_controls:
-    how many bad controls were replaced by the last good one (``on_bad_control="hold"``),
-    held_steps: at which samples."""
+    included (with ``feedback="state"`` what the encoders read, with "estimate" what the
+    filter was given); solve_times: wall time of each controller call (K,) [s], the
+    filter's step included; held_controls: how many bad controls were replaced by the
+    last good one (``on_bad_control="hold"``), held_steps: at which samples; estimates:
+    with ``feedback="estimate"`` the filter's estimates the controller was given (K, 8),
+    else None."""
 
     t: np.ndarray
     x: np.ndarray
@@ -38,6 +42,7 @@ class ClosedLoopResult:
     solve_times: np.ndarray
     held_controls: int = 0
     held_steps: list = field(default_factory=list)
+    estimates: np.ndarray | None = None
 
 
 def measure(x) -> np.ndarray:
@@ -121,6 +126,30 @@ def _control(out) -> np.ndarray | str:
     return u
 
 
+def _feedback(feedback, estimator, std, plant, dt):
+    """The filter of feedback="estimate" (None for the others), after the checks."""
+    if not isinstance(feedback, str) or feedback not in ("measurement", "state", "estimate"):
+        raise ValueError(f"feedback must be 'measurement', 'state' or 'estimate', got {feedback!r}")
+    if feedback != "estimate":
+        if estimator is not None:
+            raise ValueError(f"estimator is used only with feedback='estimate', not {feedback!r}")
+        if feedback == "state" and std is not None and np.any(std > 0):
+            raise ValueError(
+                "measurement_noise has no effect with feedback='state' (the controller gets "
+                "the true state); use feedback='estimate' for a filter on noisy measurements"
+            )
+        return None
+    from .ekf import Ekf
+
+    if estimator is None:
+        return Ekf(plant, dt)
+    if not isinstance(estimator, Ekf):
+        raise TypeError(f"estimator must be a crane3d.Ekf, got {type(estimator).__name__}")
+    if estimator.dt != dt:
+        raise ValueError(f"estimator has dt = {estimator.dt!r}, the loop samples at dt = {dt!r}")
+    return estimator
+
+
 def simulate_closed_loop(
     plant: Crane,
     x0,
@@ -134,6 +163,8 @@ def simulate_closed_loop(
     rtol: float = 1e-8,
     atol: float = 1e-10,
     on_bad_control: str = "raise",
+    feedback: str = "measurement",
+    estimator=None,
 ) -> ClosedLoopResult:
     """Run ``controller`` in closed loop with ``plant`` for K = floor(T / dt) samples.
 
@@ -157,10 +188,21 @@ def simulate_closed_loop(
     ControllerError with the step, time and value) or "hold" (the last good control is
     applied instead, zero force before the first one; counted in ``held_controls``).
 
-    Raises TypeError/ValueError for bad dt, T, noise, delay or option, DomainError for an
-    x0 outside the domain; an exception raised by the controller propagates with a note
-    naming the step; a SolverError or IntegrationDomainError of the plant (the state left
-    the domain) propagates with ``step`` set and the step named in its message.
+    feedback: what the controller is called with as its second argument.
+    "measurement" (default): y above. "state": the true state x_{k-d} (8,), what a
+    state-feedback design (an LQR) assumes; the state has no sensor noise, so
+    measurement_noise is refused. "estimate": the estimate (8,) of an extended Kalman
+    filter run on the noisy, delayed measurements, ``x_hat = estimator.step(y, u_prev)``
+    with u_prev the control applied over the previous sample; ``estimator`` is a
+    ``crane3d.Ekf`` with sampling dt (its model need not be the plant), by default
+    ``crane3d.Ekf(plant, dt)``, and is reset before the run. The filter does not know the
+    delay. The estimates are in ``result.estimates``; ``solve_times`` include the filter.
+
+    Raises TypeError/ValueError for bad dt, T, noise, delay, feedback or option,
+    DomainError for an x0 outside the domain; an exception raised by the controller (or
+    the filter) propagates with a note naming the step; a SolverError or
+    IntegrationDomainError of the plant (the state left the domain) propagates with
+    ``step`` set and the step named in its message.
     """
     if not isinstance(plant, Crane):
         raise TypeError(f"plant must be a crane3d.Crane, got {type(plant).__name__}")
@@ -175,6 +217,7 @@ def simulate_closed_loop(
         raise ValueError(f"delay_steps must be >= 0, got {delay_steps}")
     if on_bad_control not in ("raise", "hold"):
         raise ValueError(f"on_bad_control must be 'raise' or 'hold', got {on_bad_control!r}")
+    ekf = _feedback(feedback, estimator, std, plant, dt)
     x = np.asarray(x0, dtype=np.float64)
     if x.shape != (8,):
         raise ValueError(f"x0 must have shape (8,), got {x.shape}")
@@ -194,6 +237,9 @@ def simulate_closed_loop(
     solve = np.empty(K)
     u_last = np.zeros(2)
     held: list = []
+    estimates = np.empty((K, 8)) if ekf is not None else None
+    if ekf is not None:
+        ekf.reset()
     xs[0] = x
     for k in range(K):
         tk = float(t[k])
@@ -202,8 +248,19 @@ def simulate_closed_loop(
             y = y + std * rng.standard_normal(4)
         taken[k] = y
         seen[k] = taken[max(k - delay_steps, 0)]
-        yk = seen[k].copy()  # the controller may keep or modify what it is given
         start = time.perf_counter()
+        if feedback == "measurement":
+            yk = seen[k].copy()  # the controller may keep or modify what it is given
+        elif feedback == "state":
+            yk = xs[max(k - delay_steps, 0)].copy()
+        else:
+            try:
+                estimates[k] = ekf.step(seen[k], u_last)
+            except Exception as e:
+                if hasattr(e, "add_note"):
+                    e.add_note(f"raised by the estimator at closed-loop step {k} (t = {tk!r})")
+                raise
+            yk = estimates[k].copy()
         try:
             out = controller(tk, yk)
         except Exception as e:
@@ -231,5 +288,12 @@ def simulate_closed_loop(
             e.args = (f"closed-loop step {k} (t = {tk!r}, u = {u.tolist()}): {e}",)
             raise
     return ClosedLoopResult(
-        t=t, x=xs, u=us, y=seen, solve_times=solve, held_controls=len(held), held_steps=held
+        t=t,
+        x=xs,
+        u=us,
+        y=seen,
+        solve_times=solve,
+        held_controls=len(held),
+        held_steps=held,
+        estimates=estimates,
     )
