@@ -66,6 +66,11 @@ _MAX_ABS_U = 1e6
 # A log this short cannot separate signal from noise (the noise estimate alone needs
 # third differences), whatever is fitted.
 _MIN_SAMPLES = 10
+# The longest sample interval a fit accepts [s]: the lab pendulum swings with a period of
+# 1.4 s, so a log sampled more coarsely cannot show the swing, and the integration work
+# grows with the span in seconds (a log in milliseconds, 12 samples "10 s" apart, would
+# be integrated over hours).
+_MAX_SAMPLE_INTERVAL = 1.0
 # Residuals this many times the noise level mean the model does not explain the data.
 _MISFIT_RATIO = 3.0
 # Integration work. The start may take up to _START_STEPS_PER_SAMPLE steps per sample
@@ -224,7 +229,8 @@ class Measurements:
         _check_range(u, "u", ("u_x", "u_y"), (_MAX_ABS_U,) * 2, _range_reason)
         limits = [math.pi / 2 if n.startswith("beta") else _MAX_ABS[n] for n in outputs]
         _check_range(y, "y", outputs, limits, _range_reason)
-        dt = np.diff(t)
+        with np.errstate(over="ignore"):  # an infinite interval is still increasing
+            dt = np.diff(t)
         if not (dt > 0).all():
             k = int(np.argmax(~(dt > 0))) + 1
             raise MeasurementError(
@@ -331,20 +337,32 @@ def _load_npz(path: Path) -> Measurements:
             if k not in _KNOWN_COLUMNS:
                 continue
             try:
-                cols[k] = np.asarray(z[k]).ravel()
+                a = np.asarray(z[k])
             except ValueError as e:
+                what = (
+                    "holds Python objects, not numbers"
+                    if "pickle" in str(e)
+                    else "cannot be read, its header is damaged"
+                )
                 raise MeasurementError(
-                    f"{path}: array {k} holds Python objects, not numbers ({_one_line(e)})",
-                    column=k,
+                    f"{path}: array {k} {what} ({_one_line(e)})", column=k
                 ) from None
             except Exception as e:  # truncated or corrupt member: zlib, zipfile, EOF
-                if isinstance(e, MemoryError):
+                if isinstance(e, MemoryError) and not _small_member(z, k):
                     raise
                 raise MeasurementError(
                     f"{path}: array {k} cannot be read, the archive is damaged or truncated "
                     f"({type(e).__name__}: {_one_line(e)})",
                     column=k,
                 ) from None
+            # a column is a vector; (K, 1) or (1, K) is one too, but (2, K) is not one
+            # column, and raveling it would silently interleave samples
+            if sum(d > 1 for d in a.shape) > 1:
+                raise MeasurementError(
+                    f"{path}: array {k} has shape {a.shape}, not one column of samples",
+                    column=k,
+                )
+            cols[k] = a.ravel()
     for k, v in cols.items():
         if v.dtype.kind not in "biuf":
             raise MeasurementError(
@@ -354,6 +372,15 @@ def _load_npz(path: Path) -> Measurements:
     if len(set(lengths.values())) > 1:
         raise MeasurementError(f"{path}: arrays of different lengths {lengths}")
     return _with_source(lambda: _from_columns(cols, str(path)), path)
+
+
+def _small_member(z, k: str) -> bool:
+    """Whether the archive's member for array k is small: a MemoryError reading it then
+    comes from a damaged header that declares far more data than the file holds."""
+    try:
+        return z.zip.getinfo(k + ".npy").file_size < 2**30
+    except (AttributeError, KeyError):
+        return False
 
 
 def _one_line(e: BaseException) -> str:
@@ -455,7 +482,7 @@ def load_measurements(path) -> Measurements:
             )
         for n, i in wanted.items():
             try:
-                data[n][k] = float(row[i])
+                data[n][k] = _cell_number(row[i])
             except ValueError:
                 raise MeasurementError(
                     f"{path}, line {line}, column {n}: not a number: {row[i]!r}",
@@ -466,6 +493,14 @@ def load_measurements(path) -> Measurements:
     if len(rows) < 3:
         raise MeasurementError(f"{path}: fewer than two samples")
     return _with_source(lambda: _from_columns(data, str(path)), path)
+
+
+def _cell_number(cell: str) -> float:
+    """A CSV cell as a number. Python's float() also reads '1_0' as 10 and other scripts'
+    digits ('\u0661' as 1): in a log those are corrupt cells, not numbers."""
+    if "_" in cell or not cell.isascii():
+        raise ValueError(cell)
+    return float(cell)
 
 
 def _noise_std(noise, outputs) -> dict:
@@ -794,6 +829,21 @@ def _start_steps(data: Measurements) -> int:
     return int(max(_MIN_STEPS, _START_STEPS_PER_SAMPLE * len(data), _START_STEPS_PER_SECOND * span))
 
 
+def _check_sampling(data: Measurements) -> None:
+    with np.errstate(over="ignore"):  # t = (-1e308, 1e308): an infinite interval
+        dt = np.diff(data.t)
+    k = int(np.argmax(dt))
+    if not dt[k] <= _MAX_SAMPLE_INTERVAL:
+        raise MeasurementError(
+            f"t[{k + 1}] - t[{k}] = {dt[k]:g} s: the sample interval must be at most "
+            f"{_MAX_SAMPLE_INTERVAL:g} s to show the load's swing (the lab pendulum's period "
+            "is 1.4 s); is t in milliseconds, or does the log have a gap (split it there)?",
+            column="t",
+            row=k + 1,
+            value=float(data.t[k + 1]),
+        )
+
+
 def _check_informative(data, names, labels, std, x0, x0_idx):
     """Rejects, before any integration, logs that cannot determine any fitted unknown."""
     n_theta = len(labels)
@@ -888,6 +938,7 @@ def identify(
     t_start = time.perf_counter()
     if not isinstance(data, Measurements):
         raise TypeError(f"data must be crane3d.Measurements, got {type(data).__name__}")
+    _check_sampling(data)
     names = _name_tuple(fit, "fit")
     known = Crane.param_names
     for n in names:
