@@ -76,8 +76,9 @@ sub-environments set it (``domain_error`` only those that failed; the rest all).
 
 **Settings**: real scalars (Python or NumPy; not bools, strings or complex), finite,
 ``dt`` in [1 us, 1 s], ``time_limit`` >= dt and at most 1e9 samples, ``workspace`` and
-``rail_margin`` within a kilometre: others raise TypeError or ValueError naming the
-argument, at construction.
+``rail_margin`` within a kilometre, ``effort_weight``, ``rail_penalty`` and
+``domain_penalty`` at most 1e9: others raise TypeError or ValueError naming the argument,
+at construction.
 """
 
 from __future__ import annotations
@@ -96,7 +97,7 @@ from gymnasium.vector.utils import batch_space
 
 from ._core import Crane, sensor_from_state
 from .closed_loop import _noise_std
-from .errors import DomainError
+from .errors import DomainError, SolverError
 from .transfer import default_u_max
 
 __all__ = ["CraneTransferEnv", "CraneTransferVectorEnv", "ENV_ID"]
@@ -119,6 +120,9 @@ _DT_RANGE = (1e-6, 1.0)
 _MAX_STEPS = 10**9
 _MAX_COORD = 1e3
 _MAX_NOISE = (1.0, 0.5)
+# Weights and penalties beyond this would only overflow the reward (effort_weight = 1e308
+# made it -inf): a billion times the distance term is far past any useful shaping.
+_MAX_WEIGHT = 1e9
 
 
 def _real(name: str, v) -> float:
@@ -221,12 +225,12 @@ class _Task:
                         f"{_MAX_NOISE[j]:g} {unit}, got {measurement_noise!r}"
                     )
             self.noise_list = self.noise.tolist()
-        self.effort_weight = _setting("effort_weight", effort_weight, 0.0)
+        self.effort_weight = _setting("effort_weight", effort_weight, 0.0, _MAX_WEIGHT)
         rail_margin = _setting("rail_margin", rail_margin, 0.0, _MAX_COORD)
         self.rails = ws + np.array([-rail_margin, rail_margin])
         self.rails_list = self.rails.tolist()
-        self.rail_penalty = _setting("rail_penalty", rail_penalty, 0.0)
-        self.domain_penalty = _setting("domain_penalty", domain_penalty, 0.0)
+        self.rail_penalty = _setting("rail_penalty", rail_penalty, 0.0, _MAX_WEIGHT)
+        self.domain_penalty = _setting("domain_penalty", domain_penalty, 0.0, _MAX_WEIGHT)
         tol = dict(_DEFAULT_TOLERANCES)
         if tolerances is not None and not isinstance(tolerances, dict):
             raise TypeError(f"tolerances must be a dict or None, got {tolerances!r}")
@@ -235,11 +239,30 @@ class _Task:
                 raise ValueError(f"unknown tolerance {k!r}; known: {', '.join(tol)}")
             tol[k] = _setting(f"tolerance {k!r}", v, 0.0, lo_open=True)
         self.tolerances = tol
+        if not isinstance(method, str):
+            raise TypeError(f"method must be a string, got {method!r}")
+        # named here: the stepper's own refusal of a string would list its overloads
+        rtol = _setting("rtol", rtol, 0.0, lo_open=True)
+        atol = _setting("atol", atol, 0.0, lo_open=True)
         self.step_options = dict(method=method, rtol=rtol, atol=atol)
         self.rope = self.crane.params.rope_length
         # dt and the options checked here, once (a bad method or tolerance fails now, not
         # in the first step); the stepper takes (x, u) only
         self.step = self.crane.stepper(self.dt, **self.step_options)
+        # Tolerances that pass the stepper's checks can still defeat every step (atol =
+        # 1e-300: the error test drives the step size to 0 at t = 0). One step from the
+        # workspace's centre with a moderate force shows it now, naming the settings,
+        # instead of a SolverError out of the first env.step.
+        f = 0.5 * min(self.u_max, float(default_u_max(self.crane)))
+        try:
+            self.step(_start_state(ws.mean(axis=1)), np.array([f, f]))
+        except SolverError as e:
+            raise ValueError(
+                f"method {method!r} with rtol = {rtol!r}, atol = {atol!r} cannot take one "
+                f"step of dt = {dt!r} from rest: {e}"
+            ) from None
+        except DomainError:
+            pass  # a crane whose domain ends that soon: every episode says so itself
 
         # Bounds that hold by construction: the cart within a metre of the rails (an
         # episode ends on leaving them, and a sample moves it far less), the angles

@@ -1,0 +1,613 @@
+"""Bounded, derandomized fuzzing of the user-facing surfaces: identification logs
+(``Measurements``, ``load_measurements``, ``identify``), the Gymnasium environments and
+the MPC, fed what a careless user or a corrupt file gives them. Every outcome must be a
+correct result or one of the documented, named errors: never a crash, a hang, a bare
+NumPy/SciPy traceback, a non-finite number reported as a result, or a silently altered
+value. ``derandomize=True`` makes every run (and CI) draw the same examples."""
+
+import csv
+import io
+import math
+import re
+import zipfile
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import crane3d
+from crane3d import (
+    IdentificationError,
+    MeasurementError,
+    Measurements,
+    identify,
+    load_measurements,
+)
+from crane3d.envs import CraneTransferEnv, CraneTransferVectorEnv
+from crane3d.identify import OUTPUTS as OUTPUT_NAMES
+
+
+def bounded(n: int):
+    """n examples, the same ones every run; no deadline (2 shared cores), no database."""
+    return settings(
+        max_examples=n,
+        deadline=None,
+        database=None,
+        derandomize=True,
+        suppress_health_check=[
+            HealthCheck.too_slow,
+            HealthCheck.data_too_large,
+            HealthCheck.filter_too_much,
+        ],
+    )
+
+
+OUTPUTS = OUTPUT_NAMES
+HALF_PI = math.pi / 2
+# The documented limits a log must respect (identification.md).
+LIMITS = {"x_M": 1e4, "y_M": 1e4, "xdot_M": 1e3, "ydot_M": 1e3, "beta_x": HALF_PI}
+LIMITS["beta_y"] = HALF_PI
+EXTREMES = [
+    0.0,
+    -0.0,
+    5e-324,
+    1e-300,
+    0.5,
+    -1.0,
+    np.nextafter(HALF_PI, 0),
+    HALF_PI,
+    1e3,
+    1e4,
+    1e6,
+    1e15,
+    1e308,
+    -1e308,
+    math.inf,
+    -math.inf,
+    math.nan,
+]
+
+
+def cell_value():
+    return st.one_of(st.floats(-2.0, 2.0), st.sampled_from(EXTREMES), st.floats())
+
+
+# ----------------------------------------------------------------------------------------
+# identification logs: Measurements from arrays
+
+
+@st.composite
+def times(draw, K):
+    kind = draw(st.sampled_from(["regular", "random", "sorted", "duplicates", "extreme"]))
+    if kind == "regular":
+        dt = draw(st.sampled_from([1e-9, 1e-3, 0.01, 0.5, 1.0, 10.0, 1e6]))
+        return np.arange(K) * dt + draw(st.sampled_from([0.0, -5.0, 1.7e9]))
+    if kind == "extreme":
+        return np.array(draw(st.lists(cell_value(), min_size=K, max_size=K)))
+    t = np.array(draw(st.lists(st.floats(-10.0, 10.0), min_size=K, max_size=K)))
+    if kind == "sorted":
+        t = np.sort(t)
+    elif kind == "duplicates" and K > 1:
+        t = np.sort(t)
+        t[K // 2] = t[K // 2 - 1]
+    return t
+
+
+def as_dtype(draw, a: np.ndarray):
+    """a presented as a user might: another dtype, a list, a string array."""
+    kind = draw(st.sampled_from(["f8", "f8", "f4", "i8", "bool", "list", "complex", "str"]))
+    if kind == "list":
+        return a.tolist()
+    if kind == "str":
+        return a.astype(str)
+    with np.errstate(all="ignore"):
+        if kind == "i8":
+            return np.nan_to_num(a, posinf=0, neginf=0).clip(-1e18, 1e18).astype(np.int64)
+        return a.astype({"f8": np.float64, "f4": np.float32, "bool": bool}.get(kind, complex))
+
+
+@given(data=st.data())
+@bounded(150)
+def test_measurements_from_generated_arrays(data):
+    K = data.draw(st.integers(0, 12))
+    outputs = data.draw(
+        st.one_of(
+            st.lists(st.sampled_from(OUTPUTS + ("z_M", "x_m", "")), max_size=4),
+            st.sampled_from(OUTPUTS),
+        )
+    )
+    m_out = 1 if isinstance(outputs, str) else len(outputs)
+    t = data.draw(times(K))
+    u = np.array(data.draw(st.lists(cell_value(), min_size=2 * K, max_size=2 * K))).reshape(K, 2)
+    y_shape = data.draw(st.sampled_from([(K, m_out), (K, m_out + 1), (K,), (m_out, K)]))
+    y = np.array(
+        data.draw(st.lists(cell_value(), min_size=math.prod(y_shape), max_size=math.prod(y_shape)))
+    ).reshape(y_shape)
+    given = [as_dtype(data.draw, a) if data.draw(st.booleans()) else a for a in (t, u, y)]
+    try:
+        m = Measurements(*given, outputs)
+    except (MeasurementError, TypeError):
+        return
+    # accepted: the float64 values given, unchanged, and a log the fit can use
+    expected = [np.asarray(a, dtype=np.float64) for a in given]
+    assert np.array_equal(m.t, expected[0])
+    assert np.array_equal(m.u, expected[1])
+    assert np.array_equal(m.y.ravel(), expected[2].ravel())
+    assert m.t.ndim == 1 and len(m) >= 2
+    assert m.u.shape == (len(m), 2) and m.y.shape == (len(m), len(m.outputs))
+    assert np.all(np.isfinite(m.t)) and np.all(np.diff(m.t) > 0)
+    assert np.all(np.isfinite(m.u)) and np.all(np.abs(m.u) < 1e6)
+    for j, n in enumerate(m.outputs):
+        assert n in OUTPUTS
+        assert np.all(np.abs(m.y[:, j]) < LIMITS[n])
+
+
+# ----------------------------------------------------------------------------------------
+# identification logs: CSV and NPZ files
+
+_DECIMAL = re.compile(
+    r"\s*[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?\s*|\s*[+-]?(nan|inf|infinity)\s*", re.IGNORECASE
+)
+GARBAGE = ["", " ", "nan", "-inf", "1e999", "1e-400", "0x10", "1_0", "\u0661", "\uff11"]
+GARBAGE += ["abc", " 1 ", "+1", "1,5", "1;2", "--1", "1e", ".", "\u00a01"]
+ENCODINGS = ["utf-8", "utf-8-sig", "utf-16", "ascii", "latin-1", "cp1252"]
+
+
+def cell_text(draw, value: float) -> str:
+    fmt = draw(st.sampled_from(["repr", "g", "e", "f", "garbage"]))
+    if fmt == "garbage":
+        return draw(st.sampled_from(GARBAGE))
+    if fmt == "repr":
+        return repr(float(value))
+    return format(value, {"g": ".6g", "e": ".17e", "f": ".3f"}[fmt])
+
+
+@st.composite
+def csv_table(draw):
+    """(header, rows of cell strings): random column sets, order and cells."""
+    extra = ["time", "T", "", "x_M ", "note", "U_X"]
+    must = [c for c in ("t", "u_x", "u_y") if draw(st.integers(0, 9)) > 0]
+    cols = must + draw(st.lists(st.sampled_from(OUTPUTS + tuple(extra)), max_size=4))
+    cols = draw(st.permutations(cols))
+    K = draw(st.integers(0, 8))
+    monotone = draw(st.booleans())
+    rows = []
+    for k in range(K):
+        row = []
+        for c in cols:
+            if c == "t" and monotone:
+                v = 0.02 * k
+            else:
+                v = draw(st.one_of(st.floats(-1.0, 1.0), st.sampled_from(EXTREMES)))
+            row.append(cell_text(draw, v))
+        rows.append(row)
+    return list(cols), rows
+
+
+def write_csv(draw, header, rows) -> bytes:
+    out = io.StringIO()
+    terminator = draw(st.sampled_from(["\n", "\r\n", "\r"]))
+    w = csv.writer(out, lineterminator=terminator)
+    if draw(st.booleans()):
+        out.write("# a comment line" + terminator)
+    if draw(st.booleans()):
+        w.writerow(["# " + header[0], *header[1:]] if header else ["#"])
+    else:
+        w.writerow(header)
+    w.writerows(rows)
+    text = out.getvalue()
+    enc = draw(st.sampled_from(ENCODINGS + ["utf-16-le", "utf-32"]))
+    try:
+        raw = text.encode(enc)
+    except UnicodeEncodeError:
+        raw = text.encode("utf-8")
+    return raw + draw(st.sampled_from([b"", b"\x1a", b"\xff", b"\x00"]))
+
+
+@pytest.fixture(scope="module")
+def scratch(tmp_path_factory):
+    return tmp_path_factory.mktemp("fuzz")
+
+
+def loaded_or_named_error(path):
+    """load_measurements' outcome: a Measurements, or None after a MeasurementError that
+    names the file."""
+    try:
+        return load_measurements(path)
+    except MeasurementError as e:
+        assert str(path) in str(e)
+        return None
+
+
+@given(table=csv_table(), data=st.data())
+@bounded(200)
+def test_load_measurements_on_generated_csv(scratch, table, data):
+    header, rows = table
+    path = scratch / "log.csv"
+    path.write_bytes(write_csv(data.draw, header, rows))
+    m = loaded_or_named_error(path)
+    if m is None:
+        return
+    # accepted: exactly the numbers the cells spell in decimal notation, in file order
+    names = [h.strip() for h in header]
+    kept = [r for r in rows if any(c.strip() for c in r)]
+    for n, col in [("t", m.t), ("u_x", m.u[:, 0]), ("u_y", m.u[:, 1])] + [
+        (n, m.output(n)) for n in m.outputs
+    ]:
+        cells = [r[names.index(n)] for r in kept]
+        assert all(_DECIMAL.fullmatch(c) for c in cells), cells
+        assert np.array_equal(col, [float(c) for c in cells])
+
+
+@st.composite
+def valid_log(draw):
+    K = draw(st.integers(2, 12))
+    outputs = draw(st.lists(st.sampled_from(OUTPUTS), min_size=1, max_size=6, unique=True))
+    dt = draw(st.sampled_from([1e-3, 0.01, 0.02, 1 / 3]))
+    t = np.arange(K) * dt + draw(st.sampled_from([0.0, 1.7e9, -3.0]))
+    u = np.array(draw(st.lists(st.floats(-100, 100), min_size=2 * K, max_size=2 * K)))
+    y = np.array(
+        draw(st.lists(st.floats(-1.5, 1.5), min_size=K * len(outputs), max_size=K * len(outputs)))
+    )
+    return Measurements(t, u.reshape(K, 2), y.reshape(K, len(outputs)), tuple(outputs))
+
+
+@given(m=valid_log(), data=st.data())
+@bounded(100)
+def test_valid_logs_round_trip_through_every_accepted_encoding(scratch, m, data):
+    """Acceptance, not only refusal: a valid log written in any accepted encoding, line
+    ending, header style and number format reads back exactly."""
+    header = ["t", "u_x", "u_y", *m.outputs]
+    table = np.column_stack([m.t, m.u, m.y])
+    rows = [[repr(float(v)) for v in row] for row in table]
+    if data.draw(st.booleans()):
+        order = data.draw(st.permutations(range(len(header))))
+        header = [header[i] for i in order]
+        rows = [[r[i] for i in order] for r in rows]
+    out = io.StringIO()
+    end = data.draw(st.sampled_from(["\n", "\r\n", "\r"]))
+    comment = data.draw(st.booleans())
+    csv.writer(out, lineterminator=end).writerows(
+        [["# " + header[0], *header[1:]] if comment else header, *rows]
+    )
+    enc = data.draw(st.sampled_from(ENCODINGS))
+    path = scratch / "valid.csv"
+    path.write_bytes(out.getvalue().encode(enc))
+    back = load_measurements(path)
+    assert set(back.outputs) == set(m.outputs)
+    assert np.array_equal(back.t, m.t) and np.array_equal(back.u, m.u)
+    for n in m.outputs:
+        assert np.array_equal(back.output(n), m.output(n))
+    # and through .npz
+    back = load_measurements(m.to_npz(scratch / "valid.npz"))
+    assert np.array_equal(back.t, m.t) and np.array_equal(
+        back.y, m.y[:, [m.outputs.index(n) for n in back.outputs]]
+    )
+
+
+@given(
+    raw=st.one_of(
+        st.binary(max_size=300),
+        st.tuples(
+            st.sampled_from(
+                [b"PK\x03\x04", b"\x93NUMPY", b"\xff\xfe", b"\xfe\xff", b"\xef\xbb\xbf", b"#"]
+            ),
+            st.binary(max_size=200),
+        ).map(b"".join),
+        st.tuples(st.just(b"t,u_x,u_y,x_M\n"), st.binary(max_size=200)).map(b"".join),
+    ),
+    suffix=st.sampled_from([".csv", ".npz", ".txt", ".NPZ", ""]),
+)
+@bounded(200)
+def test_load_measurements_on_random_bytes(scratch, raw, suffix):
+    path = scratch / f"bytes{suffix}"
+    path.write_bytes(raw)
+    m = loaded_or_named_error(path)
+    assert m is None or (len(m) >= 2 and np.all(np.isfinite(m.y)))
+
+
+@st.composite
+def npz_bytes(draw):
+    """(archive bytes, the arrays written, whether the bytes were then damaged)."""
+    names = draw(st.lists(st.sampled_from(("t", "u_x", "u_y") + OUTPUTS + ("other",)), unique=True))
+    K = draw(st.integers(0, 6))
+    arrays = {}
+    for n in names:
+        kind = draw(st.sampled_from(["f8", "f8", "f8", "f2", "i4", "u8", "c16", "U", "2d", "0d"]))
+        shape = {"2d": (2, K), "0d": ()}.get(kind, (K + draw(st.sampled_from([0, 0, 0, 1])),))
+        size = math.prod(shape)
+        if n == "t" and kind == "f8" and draw(st.booleans()):
+            v = np.arange(size) * 0.01
+        else:
+            v = np.array(draw(st.lists(cell_value(), min_size=size, max_size=size)))
+        with np.errstate(all="ignore"):
+            dtype = {"f2": np.float16, "i4": np.int32, "u8": np.uint64, "c16": complex}
+            if kind == "U":
+                v = v.astype(str)
+            elif kind in dtype:
+                v = np.nan_to_num(v).clip(0, 100).astype(dtype[kind])
+        arrays[n] = v.reshape(shape)
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    raw = buf.getvalue()
+    damage = draw(st.sampled_from(["none", "none", "truncate", "flip"]))
+    if damage == "truncate":
+        raw = raw[: draw(st.integers(0, len(raw) - 1))]
+    elif damage == "flip":
+        i = draw(st.integers(0, len(raw) - 1))
+        raw = raw[:i] + bytes([raw[i] ^ draw(st.integers(1, 255))]) + raw[i + 1 :]
+    return raw, arrays, damage != "none"
+
+
+@given(archive=npz_bytes())
+@bounded(200)
+def test_load_measurements_on_generated_npz(scratch, archive):
+    raw, arrays, damaged = archive
+    path = scratch / "log.npz"
+    path.write_bytes(raw)
+    m = loaded_or_named_error(path)
+    if m is None or damaged:
+        return
+    assert np.array_equal(m.t, np.asarray(arrays["t"], dtype=np.float64).ravel())
+    assert np.array_equal(m.u[:, 0], np.asarray(arrays["u_x"], dtype=np.float64).ravel())
+    for n in m.outputs:
+        assert np.array_equal(m.output(n), np.asarray(arrays[n], dtype=np.float64).ravel())
+
+
+def test_a_damaged_npz_header_declaring_terabytes_is_a_measurement_error(scratch):
+    # a 200-byte member whose header claims 1e11 float64s: np.load's MemoryError is the
+    # file's damage, not the machine's limit
+    header = "{'descr': '<f8', 'fortran_order': False, 'shape': (100000000000,), }"
+    member = b"\x93NUMPY\x01\x00" + len(header + "\n").to_bytes(2, "little")
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        z.writestr("t.npy", member + header.encode() + b"\n")
+    path = scratch / "huge.npz"
+    path.write_bytes(buf.getvalue())
+    with pytest.raises(MeasurementError, match="damaged"):
+        load_measurements(path)
+
+
+# ----------------------------------------------------------------------------------------
+# identify on tiny generated logs
+
+FIT_BOUNDS = {"m_load": (0.0, math.inf), "c_x": (0.0, math.inf), "fc_x": (0.0, math.inf)}
+FIT_BOUNDS["rope_length"] = (0.0, math.inf)
+
+
+@st.composite
+def tiny_log(draw):
+    crane = crane3d.Crane()
+    K = draw(st.integers(8, 24))
+    dt = draw(st.sampled_from([0.01, 0.05, 0.1, 0.1, 2.0, 1e3]))
+    t = np.arange(K) * dt
+    outputs = tuple(draw(st.lists(st.sampled_from(OUTPUTS), min_size=1, max_size=3, unique=True)))
+    shape = draw(st.sampled_from(["step", "zero", "random", "extreme"]))
+    if shape == "step":
+        u = np.zeros((K, 2))
+        u[: K // 2, 0] = draw(st.sampled_from([2.0, 10.0, 30.0]))
+    elif shape == "zero":
+        u = np.zeros((K, 2))
+    else:
+        lim = 30.0 if shape == "random" else 9e5
+        u = np.array(draw(st.lists(st.floats(-lim, lim), min_size=2 * K, max_size=2 * K)))
+        u = u.reshape(K, 2)
+    if dt <= 0.1 and shape != "extreme":
+        m = crane3d.simulate_measurements(crane, t, u, outputs=outputs)
+        y = m.y
+    else:
+        y = np.zeros((K, len(outputs)))
+    rng = np.random.default_rng(draw(st.integers(0, 3)))
+    y = y + rng.normal(0.0, draw(st.sampled_from([0.0, 1e-4, 1e-2])), y.shape)
+    if draw(st.booleans()):
+        y = y * draw(st.sampled_from([-1.0, 3.0, 1e-6]))  # the wrong sign, scale or units
+    y[:, [n.startswith("beta") for n in outputs]] = np.clip(
+        y[:, [n.startswith("beta") for n in outputs]], -1.5, 1.5
+    )
+    return Measurements(t, u, y, outputs)
+
+
+@given(log=tiny_log(), data=st.data())
+@bounded(40)
+def test_identify_on_tiny_logs(log, data):
+    name = data.draw(st.sampled_from(sorted(FIT_BOUNDS)))
+    bounds = data.draw(
+        st.one_of(
+            st.none(),
+            st.just({name: (1e-3, 1e3)}),
+            st.just({name: (math.nan, 1.0)}),
+            st.just({name: (2.0, 1.0)}),
+            st.just({"m_cart": (1.0, 2.0)}),
+        )
+    )
+    noise = data.draw(
+        st.one_of(
+            st.none(),
+            st.just({"pos": 1e-3, "angle": 1e-3, "vel": 1e-2}),
+            st.just({"pos": 0.0}),
+            st.just({"pos": math.nan}),
+            st.just({"pos": 1e-30}),
+            st.just({"x_M": "1e-3"}),
+        )
+    )
+    kwargs = dict(
+        fit=name,
+        bounds=bounds,
+        noise=noise,
+        max_iterations=data.draw(st.integers(1, 3)),
+        method=data.draw(st.sampled_from(["dop853", "dopri5"])),
+        fit_x0=data.draw(st.sampled_from([None, False, [0]])),
+    )
+    try:
+        r = identify(crane3d.Crane(), log, **kwargs)
+    except (MeasurementError, IdentificationError, ValueError, TypeError):
+        return
+    assert math.isfinite(r.cost)
+    assert r.y_fit.shape == log.y.shape
+    if r.success:
+        lo, hi = (bounds or {}).get(name, FIT_BOUNDS[name])
+        est = r.estimates[name]
+        assert math.isfinite(est) and lo <= est <= hi
+        assert math.isfinite(r.std_errors[name])
+        assert np.all(np.isfinite(r.y_fit)) and np.all(np.isfinite(r.x0))
+        assert not r.problems
+
+
+def test_identify_refuses_a_log_sampled_in_milliseconds():
+    # 12 samples "10 s" apart: the bound on the integration work grew with the span in
+    # seconds and the fit ran for hours; now it is refused before any integration
+    t = np.arange(12) * 10.0
+    u = np.tile([5.0, 0.0], (12, 1))
+    y = np.linspace(0.0, 0.1, 12).reshape(-1, 1) + 1e-3 * np.sin(np.arange(12)).reshape(-1, 1)
+    with pytest.raises(MeasurementError, match="milliseconds") as e:
+        identify(crane3d.Crane(), Measurements(t, u, y, "x_M"), fit="m_load")
+    assert e.value.column == "t" and e.value.row == 1
+    # an interval that overflows to inf: a named error too, not an OverflowError
+    t = np.arange(12) * 0.1
+    t[0], t[-1] = -1e308, 1e308
+    with pytest.raises(MeasurementError, match="sample interval"):
+        identify(crane3d.Crane(), Measurements(t, u, y, "x_M"), fit="m_load")
+
+
+# ----------------------------------------------------------------------------------------
+# the Gymnasium environment
+
+NAMED = (TypeError, ValueError)
+
+
+def setting(good, bad):
+    return st.one_of(st.sampled_from(good), st.sampled_from(bad))
+
+
+@st.composite
+def env_settings(draw):
+    kw = {}
+    options = {
+        "dt": setting([0.02, 0.05, 1e-3, 1.0], [0.0, -1.0, 2.0, math.nan, "0.02", True, 1j]),
+        "time_limit": setting([0.1, 1.0, 10.0], [0.0, math.inf, 1e30, None]),
+        "u_max": setting([None, 30.0, 1.0, 500.0, 1e6], [0.0, -5.0, math.inf]),
+        "workspace": setting(
+            [((0.0, 1.0), (0.0, 0.8)), ((-1e3, 1e3), (-1e3, 1e3)), ((0.0, 1e-9), (0.0, 1e-9))],
+            [((1.0, 0.0), (0.0, 1.0)), ((0, 1),), ((0.0, 1e4), (0.0, 1.0)), "abc", None],
+        ),
+        "measurement_noise": setting(
+            [None, (0.01, 0.01), {"pos": 1.0, "angle": 0.5}, {"beta_x": 0.1}, [0.0, 0.0]],
+            [(0.1,), {"vel": 0.1}, {"pos": -1.0}, (2.0, 0.0), {"pos": math.nan}, "x", 0.1],
+        ),
+        "effort_weight": setting([0.0, 0.01, 1e9], [-1.0, 1e308, math.inf]),
+        "rail_margin": setting([0.0, 0.2, 1e3], [-0.1, 1e4]),
+        "rail_penalty": setting([0.0, 10.0, 1e9], [1e300, -1.0]),
+        "domain_penalty": setting([0.0, 100.0, 1e9], [1e308, math.nan]),
+        "tolerances": setting(
+            [None, {"position": 1.0, "sway": 1.0, "speed": 1.0, "rope_rate": 1.0}],
+            [{"position": 0.0}, {"angle": 0.1}, [1.0]],
+        ),
+        "method": setting(["dopri5", "dop853"], ["euler", 3]),
+        "atol": setting([1e-8, 1e-12], [0.0, 1e-300, "1e-8"]),
+        "rtol": setting([1e-6, 1e-3], [math.nan, -1.0]),
+    }
+    for name, strategy in options.items():
+        # mostly one setting off the defaults at a time, sometimes several
+        if draw(st.integers(0, 3)) == 0:
+            kw[name] = draw(strategy)
+    return kw
+
+
+@st.composite
+def policy(draw, n_steps, shape=(2,)):
+    kind = draw(st.sampled_from(["random", "bang", "corners", "beyond", "zero"]))
+    rng = np.random.default_rng(draw(st.integers(0, 2**16)))
+    size = (n_steps, *shape)
+    if kind == "random":
+        return rng.uniform(-1, 1, size)
+    if kind == "bang":
+        period = draw(st.integers(1, 20))
+        sign = np.where((np.arange(n_steps) // period) % 2 == 0, 1.0, -1.0)
+        return sign.reshape(-1, *[1] * len(shape)) * np.ones(size)
+    if kind == "corners":
+        return rng.choice([-1.0, 1.0], size)
+    if kind == "beyond":
+        return rng.choice([-1e6, -1.5, 1.0, 7.0, 1e30], size)  # clipped into the box
+    return np.zeros(size)
+
+
+def check_step(env, obs, reward, terminated, truncated, info):
+    assert obs.dtype == np.float32 and obs.shape == env.observation_space.shape
+    assert np.all(np.isfinite(obs)) and env.observation_space.contains(obs), obs
+    assert np.all(np.isfinite(reward))
+    assert np.all(np.isfinite(info["state"]))
+
+
+@given(kw=env_settings(), data=st.data())
+@bounded(120)
+def test_environment_with_random_settings_and_policies(kw, data):
+    try:
+        env = CraneTransferEnv(**kw)
+    except NAMED:
+        return
+    n = 40
+    actions = data.draw(policy(n))
+    obs, info = env.reset(seed=data.draw(st.integers(0, 100)))
+    assert env.observation_space.contains(obs)
+    for a in actions:
+        obs, reward, terminated, truncated, info = env.step(a.astype(np.float32))
+        check_step(env, obs, reward, terminated, truncated, info)
+        assert isinstance(terminated, bool) and isinstance(truncated, bool)
+        if terminated or truncated:
+            obs, info = env.reset()
+            assert env.observation_space.contains(obs)
+
+
+@given(
+    kw=env_settings().filter(lambda kw: "workspace" not in kw and "dt" not in kw),
+    seed=st.integers(0, 1000),
+    num_envs=st.integers(1, 3),
+    data=st.data(),
+)
+@bounded(25)
+def test_vector_env_agrees_with_sync_vector_env(kw, seed, num_envs, data):
+    try:
+        CraneTransferEnv(**kw)
+    except NAMED:
+        with pytest.raises(NAMED):
+            CraneTransferVectorEnv(num_envs, **kw)
+        return
+    kw = dict(kw, time_limit=min(kw.get("time_limit", 10.0), 0.3))  # episodes end here
+    vec = CraneTransferVectorEnv(num_envs, **kw)
+    ref = gym.vector.SyncVectorEnv([lambda: CraneTransferEnv(**kw) for _ in range(num_envs)])
+    actions = data.draw(policy(30, (num_envs, 2)))
+    o1, _ = vec.reset(seed=seed)
+    o2, _ = ref.reset(seed=seed)
+    assert np.array_equal(o1, o2)
+    for a in actions:
+        a = a.astype(np.float32)
+        o1, r1, te1, tr1, i1 = vec.step(a)
+        o2, r2, te2, tr2, i2 = ref.step(a)
+        check_step(vec, o1, r1, te1, tr1, i1)
+        assert np.array_equal(o1, o2)
+        assert np.array_equal(r1, r2)
+        assert np.array_equal(te1, te2) and np.array_equal(tr1, tr2)
+        assert np.array_equal(i1["state"], i2["state"])
+
+
+def test_weights_that_would_overflow_the_reward_are_refused():
+    with pytest.raises(ValueError, match="effort_weight"):
+        CraneTransferEnv(effort_weight=1e308)
+    for name in ("rail_penalty", "domain_penalty"):
+        with pytest.raises(ValueError, match=name):
+            CraneTransferEnv(**{name: 1e300})
+
+
+def test_tolerances_that_defeat_every_step_are_refused_at_construction():
+    # atol = 1e-300 passes the stepper's checks, but its error test then drives the step
+    # size to 0 at t = 0: every env.step raised SolverError
+    with pytest.raises(ValueError, match="atol"):
+        CraneTransferEnv(atol=1e-300)
+    with pytest.raises(ValueError, match="atol"):
+        CraneTransferVectorEnv(2, atol=1e-300)
+    with pytest.raises(TypeError, match="rtol"):
+        CraneTransferEnv(rtol="1e-6")
+    with pytest.raises(TypeError, match="method"):
+        CraneTransferEnv(method=3)
