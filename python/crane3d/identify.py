@@ -66,6 +66,8 @@ _MAX_ABS_U = 1e6
 # A log this short cannot separate signal from noise (the noise estimate alone needs
 # third differences), whatever is fitted.
 _MIN_SAMPLES = 10
+# Finite parameter bounds beyond this magnitude are no bounds at all (math.inf says so).
+_MAX_BOUND = 1e30
 # The longest sample interval a fit accepts [s]: the lab pendulum swings with a period of
 # 1.4 s, so a log sampled more coarsely cannot show the swing, and the integration work
 # grows with the span in seconds (a log in milliseconds, 12 samples "10 s" apart, would
@@ -521,7 +523,10 @@ def _noise_std(noise, outputs) -> dict:
             )
         if isinstance(v, bool) or not isinstance(v, numbers.Real):
             raise TypeError(f"noise: {key} must be a number, got {v!r}")
-        v = float(v)
+        try:
+            v = float(v)
+        except OverflowError:  # an int beyond the float range
+            v = math.inf
         if not (math.isfinite(v) and v >= 0):
             raise ValueError(f"noise: {key} must be finite and >= 0, got {v}")
         hi = 1e3 * _NOMINAL_STD[names[0]]
@@ -537,6 +542,13 @@ def _noise_std(noise, outputs) -> dict:
 
 
 def _options(method, rtol, atol):
+    # named here: the core's refusal of method=None lists pybind11 overloads, and
+    # float("x") does not say which argument it was
+    if not isinstance(method, str):
+        raise TypeError(f"method must be a string, got {method!r}")
+    for name, v in (("rtol", rtol), ("atol", atol)):
+        if isinstance(v, bool) or not isinstance(v, numbers.Real):
+            raise TypeError(f"{name} must be a number, got {v!r}")
     return solver_options(method, rtol, atol)
 
 
@@ -715,7 +727,17 @@ def _param_bounds(names, start, bounds) -> tuple:
     lo, hi = [], []
     for n in names:
         if n in bounds:
-            a, b = (float(v) for v in bounds[n])
+            try:
+                a, b = (float(v) for v in bounds[n])
+            except (TypeError, ValueError, OverflowError):
+                raise ValueError(f"bounds for {n}: need two numbers, got {bounds[n]!r}") from None
+            if any(math.isfinite(v) and abs(v) > _MAX_BOUND for v in (a, b)):
+                # SciPy's trust region scales its steps by the distance to the bounds: at
+                # 1e308 that overflows, and the fit failed inside least_squares
+                raise ValueError(
+                    f"bounds for {n}: ({a:g}, {b:g}) reaches beyond +-{_MAX_BOUND:g}, no "
+                    "physical value; use math.inf for no bound"
+                )
             if not (a < b) or math.isnan(a) or math.isnan(b):
                 raise ValueError(f"bounds for {n}: need low < high, got ({a}, {b})")
             if constraint[n] == "> 0" and a <= 0:
@@ -926,8 +948,9 @@ def identify(
     means nothing there), a standard error exceeds its estimate, or the solver stopped
     without converging. Check ``success`` before using ``crane``.
 
-    Raises MeasurementError (unusable data), TypeError / ValueError (unknown or repeated
-    parameter names, bounds for names not fitted, an implausible noise level, bad options),
+    Raises MeasurementError (unusable data, a sample interval above 1 s), TypeError /
+    ValueError (unknown or repeated parameter names, bounds for names not fitted, an
+    implausible noise level, bad options),
     InsufficientDataError (before any integration: too few samples for the unknowns, no
     output varying beyond its noise, zero controls from rest), IdentifiabilityError (the
     data cannot determine some fitted parameters: says which), IdentificationError (the
@@ -959,7 +982,12 @@ def identify(
         # position offset fixed at a noisy sample biases the friction estimates: fit it (it
         # is nearly free, F does not depend on the positions)
         fit_x0 = [i for i, n in ((0, "x_M"), (1, "y_M")) if n in data.outputs] if x0 is None else []
-    x0 = _default_x0(data) if x0 is None else np.asarray(x0, dtype=np.float64)
+    if progress is not None and not callable(progress):
+        raise TypeError(f"progress must be callable or None, got {progress!r}")
+    try:
+        x0 = _default_x0(data) if x0 is None else np.asarray(x0, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"x0 must be 8 finite numbers, got {x0!r}") from None
     if x0.shape != (8,) or not np.isfinite(x0).all():
         raise ValueError(f"x0 must be 8 finite numbers, got {x0!r}")
     if fit_x0 is True:
@@ -967,7 +995,15 @@ def identify(
     elif fit_x0 is False:
         x0_idx = []
     else:
-        x0_idx = sorted({int(i) for i in fit_x0})
+        entries = list(fit_x0) if np.ndim(fit_x0) == 1 else None
+        if entries is None or not all(
+            isinstance(i, (numbers.Integral, np.integer)) and not isinstance(i, (bool, np.bool_))
+            for i in entries
+        ):
+            raise ValueError(
+                f"fit_x0 must be None, True, False or a list of state indices 0..7, got {fit_x0!r}"
+            )
+        x0_idx = sorted({int(i) for i in entries})
         if any(not 0 <= i < 8 for i in x0_idx):
             raise ValueError(f"fit_x0: state indices must be in 0..7, got {fit_x0}")
     fit_x0 = bool(x0_idx)
@@ -1040,7 +1076,10 @@ def identify(
         budget["left"] -= steps
         jac = None
         if jacobian:
-            jac = np.hstack([dr_dp, dr_dx0[:, x0_idx]]) if x0_idx else dr_dp
+            # the core returns all 16 parameter columns for an empty list: with fit=()
+            # none of them is an unknown
+            dp = dr_dp[:, : len(names)]
+            jac = np.hstack([dp, dr_dx0[:, x0_idx]]) if x0_idx else dp
         cache.clear()
         cache[key] = (r, J, jac)
         return cache[key]

@@ -14,7 +14,7 @@ import zipfile
 import gymnasium as gym
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 import crane3d
@@ -287,6 +287,26 @@ def test_valid_logs_round_trip_through_every_accepted_encoding(scratch, m, data)
     )
 
 
+@given(m=valid_log(), bad=st.sampled_from(GARBAGE), data=st.data())
+@bounded(80)
+def test_one_corrupt_cell_is_refused_unless_it_spells_a_number(scratch, m, bad, data):
+    header = ["t", "u_x", "u_y", *m.outputs]
+    rows = [[repr(float(v)) for v in row] for row in np.column_stack([m.t, m.u, m.y])]
+    k = data.draw(st.integers(0, len(rows) - 1))
+    j = data.draw(st.integers(1, len(header) - 1))  # t stays increasing
+    rows[k][j] = bad
+    out = io.StringIO()
+    csv.writer(out).writerows([header, *rows])
+    path = scratch / "corrupt.csv"
+    path.write_text(out.getvalue(), encoding="utf-8")
+    m2 = loaded_or_named_error(path)
+    if not _DECIMAL.fullmatch(bad) or not math.isfinite(float(bad)):
+        assert m2 is None, f"{bad!r} was read as a number"
+    elif m2 is not None:  # a decimal, possibly out of the column's range
+        got = m2.u[k, j - 1] if j < 3 else m2.output(header[j])[k]
+        assert got == float(bad)
+
+
 @given(
     raw=st.one_of(
         st.binary(max_size=300),
@@ -379,78 +399,76 @@ FIT_BOUNDS["rope_length"] = (0.0, math.inf)
 
 @st.composite
 def tiny_log(draw):
+    """A short log, mostly one the model explains (simulated, a little noise), sometimes
+    coarse, unexcited, rescaled or driven far beyond any crane. Chosen by a seeded
+    generator: hypothesis' derandomized choices cluster on a few branches, this keeps the
+    stated proportions."""
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
     crane = crane3d.Crane()
-    K = draw(st.integers(8, 24))
-    dt = draw(st.sampled_from([0.01, 0.05, 0.1, 0.1, 2.0, 1e3]))
+    K = int(rng.choice([30, 40, 25, 12, 6], p=[0.3, 0.3, 0.2, 0.1, 0.1]))
+    dt = float(rng.choice([0.02, 0.05, 0.1, 2.0, 1e3], p=[0.3, 0.3, 0.24, 0.08, 0.08]))
     t = np.arange(K) * dt
-    outputs = tuple(draw(st.lists(st.sampled_from(OUTPUTS), min_size=1, max_size=3, unique=True)))
-    shape = draw(st.sampled_from(["step", "zero", "random", "extreme"]))
+    outputs = tuple(rng.choice(OUTPUTS, size=int(rng.integers(1, 4)), replace=False).tolist())
+    shape = rng.choice(["step", "random", "zero", "extreme"], p=[0.4, 0.4, 0.1, 0.1])
+    u = np.zeros((K, 2))
     if shape == "step":
-        u = np.zeros((K, 2))
-        u[: K // 2, 0] = draw(st.sampled_from([2.0, 10.0, 30.0]))
-    elif shape == "zero":
-        u = np.zeros((K, 2))
-    else:
-        lim = 30.0 if shape == "random" else 9e5
-        u = np.array(draw(st.lists(st.floats(-lim, lim), min_size=2 * K, max_size=2 * K)))
-        u = u.reshape(K, 2)
+        u[: K // 2, int(rng.integers(2))] = rng.choice([5.0, 10.0, 30.0])
+    elif shape in ("random", "extreme"):
+        u = rng.uniform(-1, 1, (K, 2)) * (30.0 if shape == "random" else 9e5)
+    y = np.zeros((K, len(outputs)))
     if dt <= 0.1 and shape != "extreme":
-        m = crane3d.simulate_measurements(crane, t, u, outputs=outputs)
-        y = m.y
-    else:
-        y = np.zeros((K, len(outputs)))
-    rng = np.random.default_rng(draw(st.integers(0, 3)))
-    y = y + rng.normal(0.0, draw(st.sampled_from([0.0, 1e-4, 1e-2])), y.shape)
-    if draw(st.booleans()):
-        y = y * draw(st.sampled_from([-1.0, 3.0, 1e-6]))  # the wrong sign, scale or units
-    y[:, [n.startswith("beta") for n in outputs]] = np.clip(
-        y[:, [n.startswith("beta") for n in outputs]], -1.5, 1.5
-    )
+        y = crane3d.simulate_measurements(crane, t, u, outputs=outputs).y
+    y = y + rng.normal(0.0, rng.choice([0.0, 1e-4, 1e-3]), y.shape)
+    if rng.random() < 0.15:
+        y = y * rng.choice([-1.0, 3.0, 1e-6])  # the wrong sign, scale or units
+    beta = [n.startswith("beta") for n in outputs]
+    y[:, beta] = np.clip(y[:, beta], -1.5, 1.5)
     return Measurements(t, u, y, outputs)
 
 
 @given(log=tiny_log(), data=st.data())
-@bounded(40)
+@bounded(60)
 def test_identify_on_tiny_logs(log, data):
     name = data.draw(st.sampled_from(sorted(FIT_BOUNDS)))
-    bounds = data.draw(
-        st.one_of(
-            st.none(),
-            st.just({name: (1e-3, 1e3)}),
-            st.just({name: (math.nan, 1.0)}),
-            st.just({name: (2.0, 1.0)}),
-            st.just({"m_cart": (1.0, 2.0)}),
-        )
-    )
-    noise = data.draw(
-        st.one_of(
-            st.none(),
-            st.just({"pos": 1e-3, "angle": 1e-3, "vel": 1e-2}),
-            st.just({"pos": 0.0}),
-            st.just({"pos": math.nan}),
-            st.just({"pos": 1e-30}),
-            st.just({"x_M": "1e-3"}),
-        )
-    )
-    kwargs = dict(
-        fit=name,
-        bounds=bounds,
-        noise=noise,
-        max_iterations=data.draw(st.integers(1, 3)),
-        method=data.draw(st.sampled_from(["dop853", "dopri5"])),
-        fit_x0=data.draw(st.sampled_from([None, False, [0]])),
-    )
+    # valid options mostly, so that fits run; one or more bad ones a third of the time
+    options = {
+        "bounds": (
+            [None, None, {name: (1e-3, 1e3)}],
+            [{name: (math.nan, 1.0)}, {name: (2.0, 1.0)}, {"m_cart": (1.0, 2.0)}]
+            + [{name: (1e-3, 1e308)}, {name: ("a", 1.0)}],
+        ),
+        "noise": (
+            [None, None, {"pos": 1e-3, "angle": 1e-3, "vel": 1e-2}],
+            [{"pos": 0.0}, {"pos": math.nan}, {"pos": 1e-30}, {"x_M": "1e-3"}],
+        ),
+        "fit_x0": ([None, False, [0], True], [[0.5], [True], 3, ["a"], [9]]),
+        "x0": ([None, None, np.zeros(8)], [[0.0] * 7, "abcdefgh", [0, 0, 2, 0, 0, 0, 0, 0]]),
+        "progress": ([None, print], [5]),
+        "rtol": ([1e-8, 1e-6], ["1e-8", 0.0]),
+        "method": (["dop853", "dopri5"], ["euler", None]),
+    }
+    bad = data.draw(st.integers(0, 2)) == 0
+    kwargs = {"fit": name, "max_iterations": data.draw(st.integers(1, 8))}
+    for key, (good, wrong) in options.items():
+        pool = good + wrong if bad and data.draw(st.booleans()) else good
+        kwargs[key] = data.draw(st.sampled_from(pool))
+    bounds = kwargs["bounds"]
+    if data.draw(st.integers(0, 4)) == 0:
+        kwargs.update(fit=(), bounds=None, fit_x0=data.draw(st.sampled_from([True, [0], [0, 2]])))
     try:
         r = identify(crane3d.Crane(), log, **kwargs)
-    except (MeasurementError, IdentificationError, ValueError, TypeError):
+    except (MeasurementError, IdentificationError, ValueError, TypeError) as e:
+        event(type(e).__name__ + " " + str(getattr(e, "reason", str(e)[:40])))
         return
+    event(f"result, success={r.success}")
     assert math.isfinite(r.cost)
     assert r.y_fit.shape == log.y.shape
     if r.success:
-        lo, hi = (bounds or {}).get(name, FIT_BOUNDS[name])
-        est = r.estimates[name]
-        assert math.isfinite(est) and lo <= est <= hi
-        assert math.isfinite(r.std_errors[name])
+        if kwargs["fit"]:
+            lo, hi = (bounds or {}).get(name, FIT_BOUNDS[name])
+            est = r.estimates[name]
+            assert math.isfinite(est) and lo <= est <= hi
+            assert math.isfinite(r.std_errors[name])
         assert np.all(np.isfinite(r.y_fit)) and np.all(np.isfinite(r.x0))
         assert not r.problems
 
@@ -469,6 +487,47 @@ def test_identify_refuses_a_log_sampled_in_milliseconds():
     t[0], t[-1] = -1e308, 1e308
     with pytest.raises(MeasurementError, match="sample interval"):
         identify(crane3d.Crane(), Measurements(t, u, y, "x_M"), fit="m_load")
+    # 1e6 s apart: this one ran for minutes before
+    with pytest.raises(MeasurementError, match="sample interval"):
+        identify(crane3d.Crane(), Measurements(np.arange(12) * 1e6, u, y, "x_M"), fit="m_load")
+
+
+def test_identify_fits_the_initial_state_alone():
+    # fit=() with fit_x0: the core returned all 16 parameter columns for the empty list,
+    # the rank check divided by their zero norms and NumPy's SVD failed
+    crane = crane3d.Crane()
+    t, u = crane3d.excitation(T=1.0, dt=0.02)
+    x0 = [0.1, 0.2, 0.05, 0, 0, 0, 0, 0]
+    log = crane3d.simulate_measurements(
+        crane, t, u, x0=x0, outputs=("x_M", "y_M", "beta_x", "beta_y"), noise={"pos": 1e-3}
+    )
+    r = identify(crane, log, fit=(), fit_x0=[0, 1, 2], noise={"pos": 1e-3, "angle": 1e-3})
+    assert r.estimates == {} and set(r.x0_std_errors) == {"x0[0]", "x0[1]", "x0[2]"}
+    for i in range(3):
+        assert abs(r.x0[i] - x0[i]) < 5 * r.x0_std_errors[f"x0[{i}]"] + 1e-6
+    assert np.array_equal(r.x0[3:], np.zeros(5))
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, match",
+    [
+        (dict(fit_x0=[0.5]), ValueError, "fit_x0"),
+        (dict(fit_x0=3), ValueError, "fit_x0"),
+        (dict(x0="abcdefgh"), ValueError, "x0"),
+        (dict(progress=5), TypeError, "progress"),
+        (dict(method=None), TypeError, "method"),
+        (dict(rtol="x"), TypeError, "rtol"),
+        (dict(bounds={"m_load": (0.5, 1e308)}), ValueError, "math.inf"),
+        (dict(bounds={"m_load": ("a", 2.0)}), ValueError, "m_load"),
+        (dict(noise={"pos": 10**400}), ValueError, "pos"),
+    ],
+)
+def test_identify_options_are_named_errors(kwargs, error, match):
+    crane = crane3d.Crane()
+    t, u = crane3d.excitation(T=1.0, dt=0.02)
+    log = crane3d.simulate_measurements(crane, t, u, outputs=("x_M",), noise={"pos": 1e-3})
+    with pytest.raises(error, match=match):
+        identify(crane, log, **dict(dict(fit="m_load", max_iterations=2), **kwargs))
 
 
 # ----------------------------------------------------------------------------------------
@@ -478,7 +537,7 @@ NAMED = (TypeError, ValueError)
 
 
 def setting(good, bad):
-    return st.one_of(st.sampled_from(good), st.sampled_from(bad))
+    return good, bad
 
 
 @st.composite
@@ -508,10 +567,13 @@ def env_settings(draw):
         "atol": setting([1e-8, 1e-12], [0.0, 1e-300, "1e-8"]),
         "rtol": setting([1e-6, 1e-3], [math.nan, -1.0]),
     }
-    for name, strategy in options.items():
-        # mostly one setting off the defaults at a time, sometimes several
-        if draw(st.integers(0, 3)) == 0:
-            kw[name] = draw(strategy)
+    # a seeded generator keeps the proportions (derandomized draws cluster): each setting
+    # off its default one time in five, a bad value a third of those times
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    for name, (good, bad) in options.items():
+        if rng.random() < 0.2:
+            pool = bad if rng.random() < 1 / 3 else good
+            kw[name] = pool[int(rng.integers(len(pool)))]
     return kw
 
 
@@ -541,12 +603,14 @@ def check_step(env, obs, reward, terminated, truncated, info):
 
 
 @given(kw=env_settings(), data=st.data())
-@bounded(120)
+@bounded(150)
 def test_environment_with_random_settings_and_policies(kw, data):
     try:
         env = CraneTransferEnv(**kw)
-    except NAMED:
+    except NAMED as e:
+        event(f"refused: {str(e).split()[0]}")
         return
+    event("runs")
     n = 40
     actions = data.draw(policy(n))
     obs, info = env.reset(seed=data.draw(st.integers(0, 100)))
@@ -561,7 +625,7 @@ def test_environment_with_random_settings_and_policies(kw, data):
 
 
 @given(
-    kw=env_settings().filter(lambda kw: "workspace" not in kw and "dt" not in kw),
+    kw=env_settings(),
     seed=st.integers(0, 1000),
     num_envs=st.integers(1, 3),
     data=st.data(),
@@ -574,7 +638,8 @@ def test_vector_env_agrees_with_sync_vector_env(kw, seed, num_envs, data):
         with pytest.raises(NAMED):
             CraneTransferVectorEnv(num_envs, **kw)
         return
-    kw = dict(kw, time_limit=min(kw.get("time_limit", 10.0), 0.3))  # episodes end here
+    # episodes end within the 30 steps, so that autoresets are compared too
+    kw = dict(kw, time_limit=max(min(kw.get("time_limit", 10.0), 0.3), kw.get("dt", 0.02)))
     vec = CraneTransferVectorEnv(num_envs, **kw)
     ref = gym.vector.SyncVectorEnv([lambda: CraneTransferEnv(**kw) for _ in range(num_envs)])
     actions = data.draw(policy(30, (num_envs, 2)))
