@@ -262,7 +262,9 @@ class Measurements:
     def select(self, outputs) -> Measurements:
         """The same run with a subset of the outputs."""
         outputs = _name_tuple(outputs, "outputs")
-        return Measurements(self.t, self.u, np.stack([self.output(n) for n in outputs], 1), outputs)
+        # no outputs: the constructor's named error, not np.stack's "need at least one array"
+        y = np.stack([self.output(n) for n in outputs], 1) if outputs else np.zeros((len(self), 0))
+        return Measurements(self.t, self.u, y, outputs)
 
     def to_csv(self, path) -> Path:
         """Writes the CSV that ``load_measurements`` reads (header t,u_x,u_y,<outputs>)."""

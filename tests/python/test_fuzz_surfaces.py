@@ -142,6 +142,16 @@ def test_measurements_from_generated_arrays(data):
     for j, n in enumerate(m.outputs):
         assert n in OUTPUTS
         assert np.all(np.abs(m.y[:, j]) < LIMITS[n])
+    subset = data.draw(st.lists(st.sampled_from(OUTPUTS), max_size=3))
+    try:
+        part = m.select(subset)
+    except MeasurementError:
+        assert not subset or len(set(subset)) < len(subset)
+    except KeyError as e:
+        assert any(n not in m.outputs for n in subset), e
+    else:
+        assert part.outputs == tuple(subset)
+        assert np.array_equal(part.y, m.y[:, [m.outputs.index(n) for n in subset]])
 
 
 # ----------------------------------------------------------------------------------------
