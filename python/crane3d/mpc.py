@@ -12,6 +12,7 @@ intervals of dt ahead from the estimate. Everything runs in C++ with the GIL rel
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,10 +49,32 @@ class MPCStats:
     integrator_steps: np.ndarray
 
 
+def _real(v, name: str) -> float:
+    """v as a float, if it is a real number: float("a") or float(1j) would name neither
+    the argument nor what it must be, and float(True) would pass."""
+    if isinstance(v, np.ndarray) and v.ndim == 0:
+        v = v[()]
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real):
+        raise TypeError(f"{name} must be a real number, got {v!r}")
+    return float(v)
+
+
+def _reals(v, name: str) -> np.ndarray:
+    """v as a float64 array, if it holds real numbers (not strings, complex, bools or a
+    ragged nesting)."""
+    try:
+        a = np.asarray(v)
+    except (TypeError, ValueError):
+        a = None
+    if a is None or a.dtype.kind not in "iuf":
+        raise TypeError(f"{name} must be real numbers, got {v!r}")
+    return a.astype(np.float64)
+
+
 def _vec(v, size: int, name: str, default=None) -> np.ndarray:
     if v is None:
         v = default
-    a = np.asarray(v, dtype=float)
+    a = _reals(v, name)
     if a.ndim == 0:
         a = np.full(size, float(a))
     if a.shape != (size,):
@@ -62,7 +85,7 @@ def _vec(v, size: int, name: str, default=None) -> np.ndarray:
 
 
 def _target_state(target) -> np.ndarray:
-    t = np.asarray(target, dtype=float)
+    t = _reals(target, "target")
     if t.shape == (2,):
         x = np.zeros(8)
         x[:2] = t
@@ -93,7 +116,8 @@ class MPC:
     returned last. `stats` holds the statistics of the latest `history_capacity` calls (a
     ring allocated once, so a loop that runs for hours does no heap work for it),
     `reset()` starts over.
-    Raises ControllerSettingError for a setting that cannot work and
+    Raises ControllerSettingError for a setting that cannot work, TypeError naming the
+    argument for one that is not a real number (a string, complex, a bool) and
     InvalidMeasurementError for a NaN, Inf or out-of-range measurement."""
 
     def __init__(
@@ -155,8 +179,21 @@ class MPC:
             u_min = -u_max
         else:
             u_min = _vec(u_min, 2, "u_min")
+        if not isinstance(method, str):
+            raise TypeError(f"method must be a string, got {method!r}")
+        dt = _real(dt, "dt")
+        scalars = {
+            name: _real(v, name)
+            for name, v in (
+                ("max_rope_angle_deg", max_rope_angle_deg),
+                ("rope_angle_weight", rope_angle_weight),
+                ("tolerance", tolerance),
+                ("rtol", rtol),
+                ("atol", atol),
+            )
+        }
         self.crane = crane
-        self.dt = float(dt)
+        self.dt = dt
         self.horizon = int(horizon)
         self.u_min, self.u_max = u_min, u_max
         self._core = _core.Mpc(
@@ -169,14 +206,14 @@ class MPC:
             _vec(q, 8, "q", [2000, 2000, 1e4, 1e4, 1, 1, 50, 50]),
             _vec(r, 2, "r", 1e-3),
             None if q_terminal is None else _vec(q_terminal, 8, "q_terminal"),
-            float(max_rope_angle_deg) * _DEG,
-            float(rope_angle_weight),
+            scalars["max_rope_angle_deg"] * _DEG,
+            scalars["rope_angle_weight"],
             int(max_iterations),
             int(max_rollouts),
-            float(tolerance),
-            str(method),
-            float(rtol),
-            float(atol),
+            scalars["tolerance"],
+            method,
+            scalars["rtol"],
+            scalars["atol"],
             _vec(process_std, 8, "process_std", [1e-4] * 4 + [5e-3, 5e-3, 1e-2, 1e-2]),
             _vec(measurement_std, 4, "measurement_std", [5e-4, 5e-4, 0.1 * _DEG, 0.1 * _DEG]),
             _vec(initial_std, 8, "initial_std", [1e-3, 1e-3, 2e-3, 2e-3, 0.1, 0.1, 0.2, 0.2]),
@@ -187,17 +224,17 @@ class MPC:
             self.set_reference(reference, u_reference)
 
     def __call__(self, t: float, y) -> np.ndarray:
-        y = np.asarray(y, dtype=float)
+        y = _reals(y, "y")
         if y.shape != (4,):
             raise ValueError(f"y must have shape (4,) (x_M, y_M, beta_x, beta_y), got {y.shape}")
-        return self._core(float(t), y)
+        return self._core(_real(t, "t"), y)
 
     def solve_from_state(self, t: float, x) -> np.ndarray:
         """The solve alone from a known state x (8,), bypassing the filter."""
-        x = np.asarray(x, dtype=float)
+        x = _reals(x, "x")
         if x.shape != (8,):
             raise ValueError(f"x must have shape (8,), got {x.shape}")
-        return self._core.solve_from_state(float(t), x)
+        return self._core.solve_from_state(_real(t, "t"), x)
 
     def set_target(self, target) -> None:
         self._core.set_target(_target_state(target))
@@ -229,7 +266,7 @@ class MPC:
             x_ref[-1, 2:] = 0.0
             u_ref = np.vstack([plan.U[k], np.zeros((1, 2))])
         else:
-            x_ref = np.asarray(reference, dtype=float)
+            x_ref = _reals(reference, "reference")
             if x_ref.ndim != 2 or x_ref.shape[1] != 8 or len(x_ref) < 1:
                 raise ControllerSettingError(
                     f"reference must be an (M, 8) array of states, got shape {x_ref.shape}"
@@ -237,7 +274,7 @@ class MPC:
             if u_reference is None:
                 u_ref = np.zeros((len(x_ref), 2))
             else:
-                u_ref = np.asarray(u_reference, dtype=float)
+                u_ref = _reals(u_reference, "u_reference")
                 if u_ref.shape != (len(x_ref), 2):
                     raise ControllerSettingError(
                         f"u_reference must have shape ({len(x_ref)}, 2), got {u_ref.shape}"
@@ -250,7 +287,7 @@ class MPC:
 
     def cost(self, t: float, x0, U) -> float:
         """The objective the solve minimises, for controls U (horizon, 2) from x0 at t."""
-        return self._core.cost(float(t), np.asarray(x0, dtype=float), np.asarray(U, dtype=float))
+        return self._core.cost(_real(t, "t"), _reals(x0, "x0"), _reals(U, "U"))
 
     @property
     def stats(self) -> MPCStats:

@@ -686,3 +686,136 @@ def test_tolerances_that_defeat_every_step_are_refused_at_construction():
         CraneTransferEnv(rtol="1e-6")
     with pytest.raises(TypeError, match="method"):
         CraneTransferEnv(method=3)
+
+
+# ----------------------------------------------------------------------------------------
+# the MPC
+
+MPC_ERRORS = (crane3d.ControllerSettingError, crane3d.InvalidMeasurementError, crane3d.DomainError)
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        (dict(dt="0.05"), "dt"),
+        (dict(dt=None), "dt"),
+        (dict(dt=1j), "dt"),
+        (dict(dt=True), "dt"),
+        (dict(u_max="a"), "u_max"),
+        (dict(u_max=1j), "u_max"),
+        (dict(u_min=["a", "b"]), "u_min"),
+        (dict(target="ab"), "target"),
+        (dict(target=[[0.0, 0.0], [0.0]]), "target"),
+        (dict(q="x"), "q"),
+        (dict(r=[1j, 1.0]), "r"),
+        (dict(q_terminal="x"), "q_terminal"),
+        (dict(max_rope_angle_deg="10"), "max_rope_angle_deg"),
+        (dict(tolerance=None), "tolerance"),
+        (dict(method=None), "method"),
+        (dict(method=5), "method"),
+        (dict(rtol="1e-6"), "rtol"),
+        (dict(process_std=[None] * 8), "process_std"),
+    ],
+)
+def test_mpc_settings_that_are_not_numbers_are_named(kwargs, name):
+    # refused in Python, before the core: float("a") or pybind11's overload list named
+    # neither the argument nor what it must be
+    with pytest.raises(TypeError, match=name):
+        crane3d.MPC(crane3d.Crane(), **dict(dict(dt=0.05, horizon=3), **kwargs))
+
+
+NEW_CORE = hasattr(crane3d._core.Mpc, "calls")
+
+
+@st.composite
+def mpc_settings(draw):
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+
+    def pick(good, bad, p_bad=0.1):
+        pool = bad if rng.random() < p_bad else good
+        return pool[int(rng.integers(len(pool)))]
+
+    kw = dict(
+        dt=pick([0.02, 0.05, 0.1, 0.5], [0.0, -0.05, math.nan, math.inf, 1e300]),
+        horizon=int(pick([1, 2, 4, 8], [0, -1])),
+        target=pick(
+            [(0.0, 0.0), (0.5, 0.2), (-2.0, 1.5), [0.3, 0.1, 0.05, 0, 0, 0, 0, 0]],
+            [(math.nan, 0.0), (1e7, 0.0), [0, 0, 2.0, 0, 0, 0, 0, 0], (1.0, 2.0, 3.0)],
+        ),
+        u_max=pick([None, 30.0, (10.0, 20.0), 1e-3, 1e6], [0.0, -1.0, math.nan]),
+        q=pick([None, 1.0, [0, 1, 0, 1, 0, 1, 0, 1], 1e12], [-1.0, math.nan]),
+        r=pick([None, 1e-3, 1.0, 1e6], [0.0, -1.0]),
+        max_iterations=int(pick([1, 2, 3], [0])),
+        max_rollouts=int(pick([1, 2, 3], [0])),
+        method=pick(["dop853", "dopri5"], ["euler"]),
+        history_capacity=int(pick([0, 1, 5], [-1])),
+    )
+    if rng.random() < 0.3:
+        hi = np.broadcast_to(30.0 if kw["u_max"] is None else kw["u_max"], (2,))
+        kw["u_min"] = pick([-np.asarray(hi) / 2, np.zeros(2), np.asarray(hi)], [np.asarray(hi) + 1])
+    return kw
+
+
+def measurement(rng):
+    kind = rng.choice(["good", "good", "good", "far", "angle", "nan", "inf", "shape"])
+    y = np.concatenate([rng.uniform(-1, 1, 2), rng.uniform(-0.2, 0.2, 2)])
+    if kind == "far":
+        y[int(rng.integers(2))] = rng.choice([1e7, -1e300])
+    elif kind == "angle":
+        y[2 + int(rng.integers(2))] = rng.choice([HALF_PI, 2.0, -3.0])
+    elif kind in ("nan", "inf"):
+        y[int(rng.integers(4))] = math.nan if kind == "nan" else -math.inf
+    elif kind == "shape":
+        return y[:3]
+    return y
+
+
+def reference(rng):
+    M = int(rng.integers(0, 4))
+    x = np.zeros((M, 8))
+    x[:, :2] = rng.uniform(-1, 1, (M, 2))
+    u = rng.choice([None, "match", "wrong"])
+    kind = rng.choice(["good", "good", "nan", "huge", "angle", "ragged"])
+    if M and kind == "nan":
+        x[int(rng.integers(M)), int(rng.integers(8))] = math.nan
+    elif M and kind == "huge":
+        x[0, 0] = 1e300
+    elif M and kind == "angle":
+        x[-1, 2] = 2.0
+    elif kind == "ragged":
+        return [[0.0] * 8, [0.0] * 7], None
+    u_ref = None if u is None else np.zeros((M if u == "match" else M + 1, 2))
+    return x, u_ref
+
+
+def assert_control(mpc, u):
+    assert u.shape == (2,) and np.all(np.isfinite(u))
+    assert np.all(mpc.u_min <= u) and np.all(u <= mpc.u_max)
+
+
+@pytest.mark.skipif(not NEW_CORE, reason="needs the core with Mpc.calls")
+@given(kw=mpc_settings(), seed=st.integers(0, 2**32 - 1))
+@bounded(40)
+def test_mpc_with_random_settings_measurements_and_references(kw, seed):
+    try:
+        mpc = crane3d.MPC(crane3d.Crane(), **kw)
+    except (*MPC_ERRORS, TypeError):
+        return
+    rng = np.random.default_rng(seed)
+    t = 0.0
+    for _ in range(6):
+        if rng.random() < 0.25:
+            x_ref, u_ref = reference(rng)
+            try:
+                mpc.set_reference(x_ref, u_ref)
+            except (*MPC_ERRORS, TypeError):
+                pass
+        y = measurement(rng)
+        try:
+            u = mpc(t, y)
+        except (*MPC_ERRORS, ValueError):
+            # refused: the controller keeps working on the next good measurement
+            u = mpc(t, np.zeros(4))
+        assert_control(mpc, u)
+        t += mpc.dt
+    assert len(mpc.stats.t) == min(mpc._core.calls, kw["history_capacity"])
