@@ -1037,7 +1037,10 @@ def identify(
     lo = np.concatenate([lo, x_lo[x0_idx]])
     hi = np.concatenate([hi, -x_lo[x0_idx]])
     theta0 = np.concatenate([[p0[n] for n in names], x0[x0_idx]])
-    t_grid, U = data.t, np.ascontiguousarray(data.u[:-1])
+    # the model is time-invariant: integrate from t = 0, so that a log stamped with a
+    # clock far from zero (t[0] = 1e12 s) keeps the resolution of its intervals instead of
+    # failing as "too stiff" where its step sizes fall below the spacing of the floats
+    t_grid, U = data.t - data.t[0], np.ascontiguousarray(data.u[:-1])
 
     def x0_of(theta):
         if not x0_idx:
@@ -1064,7 +1067,7 @@ def identify(
         o.max_steps = int(min(budget["cap"], budget["left"]))
         try:
             r, _, J, dr_dx0, dr_dp, stats = _core.measurement_residuals(
-                c, x0_of(theta), t_grid, U, data.t, data.y, list(outputs), w, o, jacobian,
+                c, x0_of(theta), t_grid, U, t_grid, data.y, list(outputs), w, o, jacobian,
                 bool(x0_idx), idx,
             )[:6]  # fmt: skip
         except SolverError:

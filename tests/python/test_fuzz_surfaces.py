@@ -518,6 +518,29 @@ def test_identify_fits_the_initial_state_alone():
     assert np.array_equal(r.x0[3:], np.zeros(5))
 
 
+@pytest.mark.parametrize("offset", [2.0**31, 2.0**40])
+def test_identify_does_not_depend_on_where_the_clock_starts(offset):
+    # the model is time-invariant; at t[0] = 2^40 s (1e12) the start was integrated at
+    # absolute times whose floats are 1e-4 s apart and failed as "too stiff". Samples
+    # 2^-6 s apart shift exactly, so both logs hold the same intervals.
+    crane = crane3d.Crane()
+    t, u = crane3d.excitation(T=2.0, dt=2.0**-6)
+    log = crane3d.simulate_measurements(
+        crane.with_params(m_load=1.3),
+        t,
+        u,
+        outputs=("x_M", "beta_x"),
+        noise={"pos": 1e-3, "angle": 1e-3},
+        seed=1,
+    )
+    shifted = Measurements(log.t + offset, log.u, log.y, log.outputs)
+    assert np.array_equal(np.diff(shifted.t), np.diff(log.t))
+    a = identify(crane, log, fit="m_load")
+    b = identify(crane, shifted, fit="m_load")
+    assert a.success and b.success
+    assert abs(a.estimates["m_load"] - b.estimates["m_load"]) < 0.01 * a.std_errors["m_load"]
+
+
 @pytest.mark.parametrize(
     "kwargs, error, match",
     [
