@@ -587,6 +587,12 @@ def simulate_measurements(
     return Measurements(clean.t, clean.u, y, outputs)
 
 
+# An excitation beyond these is no identification run (a day at 100 Hz is 1e7 samples),
+# only memory and minutes of sines.
+_MAX_EXCITATION_SAMPLES = 10**7
+_MAX_MULTISINE_TERMS = 10**9
+
+
 def excitation(
     T: float = 10.0,
     dt: float = 0.01,
@@ -603,39 +609,68 @@ def excitation(
     their effects separate; it moves the carts back and forth through zero velocity
     (Coulomb friction) at many speeds and drives the pendulum near its natural frequency.
     ``prbs``: a random binary signal +-u_max held for at least 1 / band[1] s."""
-    T = float(T)
-    dt = float(dt)
+    if kind not in ("multisine", "prbs"):
+        raise ValueError(f"kind must be 'multisine' or 'prbs', got {kind!r}")
+    T, dt = _real_setting("T", T), _real_setting("dt", dt)
     if not (math.isfinite(T) and T > 0 and math.isfinite(dt) and 0 < dt <= T / 2):
         raise ValueError(f"need T > 0 and 0 < dt <= T / 2, got T = {T}, dt = {dt}")
-    um = np.broadcast_to(np.asarray(u_max, dtype=np.float64), (2,))
+    try:
+        um = np.broadcast_to(np.asarray(u_max, dtype=np.float64), (2,))
+    except (TypeError, ValueError):
+        raise ValueError(f"u_max must be a number or a pair of numbers, got {u_max!r}") from None
     if not (np.isfinite(um).all() and (um > 0).all()):
         raise ValueError(f"u_max must be finite and > 0, got {u_max}")
-    f_lo, f_hi = (float(b) for b in band)
+    try:
+        f_lo, f_hi = (_real_setting("band", b) for b in band)
+    except (TypeError, ValueError):
+        raise ValueError(f"band must be a pair (low, high) [Hz], got {band!r}") from None
     if not (0 < f_lo < f_hi <= 0.5 / dt):
         raise ValueError(
             f"band must satisfy 0 < low < high <= the Nyquist frequency {0.5 / dt} Hz, got {band}"
         )
-    K = int(round(T / dt)) + 1
+    if kind == "prbs" and seed is not None:
+        if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+            raise ValueError(f"seed must be None or an integer >= 0, got {seed!r}")
+    K = round(T / dt) + 1
+    if K > _MAX_EXCITATION_SAMPLES:
+        # checked before allocating: T = 1e7 s at 10 ms asked for 24 GB
+        raise ValueError(
+            f"T / dt = {T / dt:.3g} samples, more than {_MAX_EXCITATION_SAMPLES:.0e}: no "
+            "identification run is that long; shorten T or coarsen dt"
+        )
+    if kind == "multisine":
+        n_h = math.floor(f_hi * T) - max(1, math.ceil(f_lo * T)) + 1
+        if n_h < 2:
+            raise ValueError(f"band {band} holds fewer than two harmonics of 1/T = {1 / T} Hz")
+        if n_h * K > _MAX_MULTISINE_TERMS:
+            raise ValueError(
+                f"band {band} holds {n_h} harmonics of 1/T = {1 / T:g} Hz over {K} samples: "
+                f"more than {_MAX_MULTISINE_TERMS:.0e} sine evaluations; narrow the band or "
+                "shorten T"
+            )
     t = np.arange(K) * dt
     u = np.empty((K, 2))
     if kind == "multisine":
         harmonics = np.arange(max(1, math.ceil(f_lo * T)), math.floor(f_hi * T) + 1)
-        if harmonics.size < 2:
-            raise ValueError(f"band {band} holds fewer than two harmonics of 1/T = {1 / T} Hz")
+        # harmonics a chunk at a time: the (K, harmonics) table of all of them took 1.8 TiB
+        # for T = 1000 s at dt = 1 ms
+        chunk = max(1, 2**22 // K)
         for axis in range(2):
             h = harmonics[axis::2] if harmonics.size >= 4 else harmonics
             n = h.size
             phase = -np.pi * np.arange(1, n + 1) * np.arange(n) / n  # Schroeder
-            s = np.sin(2 * np.pi * np.outer(t, h / T) + phase).sum(axis=1)
-            u[:, axis] = um[axis] * s / np.abs(s).max()
-    elif kind == "prbs":
+            s = np.zeros(K)
+            for i in range(0, n, chunk):
+                j = slice(i, i + chunk)
+                s += np.sin(2 * np.pi * np.outer(t, h[j] / T) + phase[j]).sum(axis=1)
+            # normalised first: u_max * s overflows for u_max near the float range
+            u[:, axis] = um[axis] * (s / np.abs(s).max())
+    else:
         rng = np.random.default_rng(seed)
         hold = max(1, int(round(1.0 / (f_hi * dt))))
         for axis in range(2):
             levels = rng.choice([-1.0, 1.0], size=K // hold + 1)
             u[:, axis] = um[axis] * np.repeat(levels, hold)[:K]
-    else:
-        raise ValueError(f"kind must be 'multisine' or 'prbs', got {kind!r}")
     return t, u
 
 
@@ -810,6 +845,15 @@ def _rank_check(Jw: np.ndarray, names: tuple, what: str):
             involved,
             corr,
         )
+
+
+def _real_setting(name: str, v) -> float:
+    if isinstance(v, bool) or not isinstance(v, (numbers.Real, str)):
+        raise TypeError(f"{name} must be a number, got {v!r}")
+    try:
+        return float(v)
+    except ValueError:
+        raise ValueError(f"{name} must be a number, got {v!r}") from None
 
 
 def _positive_int(name: str, v) -> int:

@@ -400,6 +400,45 @@ def test_a_damaged_npz_header_declaring_terabytes_is_a_measurement_error(scratch
         load_measurements(path)
 
 
+@given(
+    T=st.sampled_from([0.5, 2.0, 10.0, 1e3, 1e7, math.inf, -1.0, "10", "x", None]),
+    dt=st.sampled_from([1e-3, 0.01, 0.05, 0.25, 1e-9, 0.0, math.nan, "a"]),
+    u_max=st.sampled_from([15.0, (10.0, 20.0), 1e-300, 1e308, 0.0, -1.0, [1, 2, 3], "a"]),
+    band=st.sampled_from([(0.1, 2.0), (1e-300, 2.0), (0.1, 1e9), (2.0, 0.1), ("a", 1), 1]),
+    kind=st.sampled_from(["multisine", "prbs", "chirp", None]),
+    seed=st.sampled_from([0, 7, -1, "a", None]),
+)
+@bounded(150)
+def test_excitation_is_bounded_finite_or_a_named_error(T, dt, u_max, band, kind, seed):
+    try:
+        t, u = crane3d.excitation(T=T, dt=dt, u_max=u_max, kind=kind, band=band, seed=seed)
+    except (TypeError, ValueError):
+        return
+    um = np.broadcast_to(np.asarray(u_max, dtype=float), (2,))
+    assert t.shape == (u.shape[0],) and u.shape[1] == 2 and t.size >= 3
+    assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= um * (1 + 1e-12))
+    assert np.all(np.diff(t) > 0) and t[-1] <= float(T) * (1 + 1e-9)
+
+
+def test_excitation_extremes():
+    # u_max near the float range: u_max * s overflowed before the division by max |s|
+    _, u = crane3d.excitation(T=2.0, dt=0.01, u_max=1e308)
+    assert np.all(np.isfinite(u)) and np.abs(u).max() == 1e308
+    # sizes no run has are refused before allocating (T = 1e7 s asked for 24 GB)
+    with pytest.raises(ValueError, match="samples"):
+        crane3d.excitation(T=1e7, dt=0.01)
+    with pytest.raises(ValueError, match="harmonics"):
+        crane3d.excitation(T=1e3, dt=1e-3, band=(1e-3, 499.0))
+    for name, bad in [
+        ("dt", dict(dt="a")),
+        ("u_max", dict(u_max="a")),
+        ("band", dict(band=("a", 1))),
+        ("seed", dict(kind="prbs", seed=-1)),
+    ]:
+        with pytest.raises(ValueError, match=name):
+            crane3d.excitation(**bad)
+
+
 # ----------------------------------------------------------------------------------------
 # identify on tiny generated logs
 
