@@ -52,8 +52,11 @@ model's domain edge: a step whose integration leaves the model's domain (the pay
 swung up to a horizontal rope) ends the episode with the reward -``domain_penalty`` (100:
 more than the worst whole episode at the defaults, 500 steps of at most 0.054 plus the
 rail penalty, so that ending an episode there never pays) and ``info["domain_error"]``
-its condition (e.g. ``"rope_horizontal"``); the state stays the last valid one and the
-observation holds the last reading (rates zero, no new noise draw).
+its condition (e.g. ``"rope_horizontal"``); a step the integrator cannot finish there
+(its step size collapsing, ``SolverError``) ends the episode the same way, with the
+solver's flag (e.g. ``"ERK_STEP_TOO_SMALL"``) as ``info["domain_error"]``; the state
+stays the last valid one and the observation holds the last reading (rates zero, no new
+noise draw).
 **Truncation**: at ``time_limit`` (10 s, 500 steps of 20 ms); the environment applies it
 itself, and its ``spec.max_episode_steps`` (from ``gymnasium.make``) states it, with no
 TimeLimit wrapper added.
@@ -539,7 +542,10 @@ class CraneTransferEnv(gym.Env):
         u[0], u[1] = u_max * a0, u_max * a1
         try:
             self._x = task.step(self._x, u)
-        except DomainError as e:
+        except (DomainError, SolverError) as e:
+            # a step the integrator cannot finish (its step size collapsing near the
+            # domain's edge: a heavy load on a short rope thrown about) ends the episode
+            # as leaving the domain does, instead of raising out of a training loop
             return self._domain_failure(e)
         self._steps += 1
         x = self._x.tolist()
@@ -707,7 +713,7 @@ class CraneTransferVectorEnv(VectorEnv):
         for i in np.flatnonzero(live):
             try:
                 x_new[i] = self.task.step(self._x[i], u[i])
-            except DomainError as e:
+            except (DomainError, SolverError) as e:
                 failed[int(i)] = _condition(e)
         return x_new, failed
 
@@ -726,7 +732,7 @@ class CraneTransferVectorEnv(VectorEnv):
         try:
             x_new = self.task.step(self._x, u)
             failed = {}
-        except DomainError:
+        except (DomainError, SolverError):
             x_new, failed = self._step_rows(u, live)
         if failed:
             bad = np.zeros(self.num_envs, dtype=bool)
@@ -812,8 +818,9 @@ class CraneTransferVectorEnv(VectorEnv):
         self._renderers = None
 
 
-def _condition(e: DomainError) -> str:
-    return getattr(e, "condition", None) or type(e).__name__
+def _condition(e: Exception) -> str:
+    """The DomainError's condition, else the SolverError's flag (ERK_STEP_TOO_SMALL)."""
+    return getattr(e, "condition", None) or getattr(e, "flag_name", None) or type(e).__name__
 
 
 def _with_limit(spec, max_steps: int):

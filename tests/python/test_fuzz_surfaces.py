@@ -638,6 +638,14 @@ def env_settings(draw):
         "method": setting(["dopri5", "dop853"], ["euler", 3]),
         "atol": setting([1e-8, 1e-12], [0.0, 1e-300, "1e-8"]),
         "rtol": setting([1e-6, 1e-3], [math.nan, -1.0]),
+        "crane": setting(
+            [
+                crane3d.Crane().with_params(m_load=100.0, rope_length=0.05),
+                crane3d.Crane().with_params(actuator=True),
+                crane3d.Crane().with_params(rope_length=5.0, m_load=0.01),
+            ],
+            ["crane", crane3d.Params()],
+        ),
     }
     # a seeded generator keeps the proportions (derandomized draws cluster): each setting
     # off its default one time in five, a bad value a third of those times
@@ -727,6 +735,42 @@ def test_vector_env_agrees_with_sync_vector_env(kw, seed, num_envs, data):
         assert np.array_equal(r1, r2)
         assert np.array_equal(te1, te2) and np.array_equal(tr1, tr2)
         assert np.array_equal(i1["state"], i2["state"])
+
+
+# A state a heavy load on a short rope reaches under bang-bang forces, from which DOP853's
+# step size collapses within a 1 s sample (found by the fuzzing above).
+_STIFF_STATE = [0.0, 0.0, -0.12902990571598205, -0.06441626405863898, -3.3811306241647494]
+_STIFF_STATE += [-0.9471657721780397, -0.6793779224096398, -2.3646808005789155]
+
+
+def test_a_step_the_integrator_cannot_finish_ends_the_episode():
+    kw = dict(
+        crane=crane3d.Crane().with_params(m_load=100.0, rope_length=0.05),
+        dt=1.0,
+        time_limit=100.0,
+        u_max=300.0,
+        method="dop853",
+        workspace=((-1e3, 1e3), (-1e3, 1e3)),
+    )
+    env = CraneTransferEnv(**kw)
+    env.reset(seed=0)
+    with pytest.raises(crane3d.SolverError):  # what the plant itself does there
+        env.task.step(np.array(_STIFF_STATE), np.array([-300.0, -300.0]))
+    env._x = np.array(_STIFF_STATE)
+    obs, reward, terminated, truncated, info = env.step([-1.0, -1.0])
+    assert terminated and not truncated and reward == -100.0
+    assert info["domain_error"] == "ERK_STEP_TOO_SMALL"
+    assert np.array_equal(info["state"], _STIFF_STATE) and env.observation_space.contains(obs)
+    vec = CraneTransferVectorEnv(2, **kw)
+    vec.reset(seed=0)
+    vec._x[1] = _STIFF_STATE
+    # row 0 at rest with no force stays put; row 1 fails alone
+    obs, reward, terminated, truncated, info = vec.step(np.array([[0, 0], [-1, -1]], np.float32))
+    assert terminated.tolist() == [False, True] and reward[1] == -100.0
+    assert info["domain_error"][1] == "ERK_STEP_TOO_SMALL" and info["_domain_error"].tolist() == [
+        False,
+        True,
+    ]
 
 
 def test_weights_that_would_overflow_the_reward_are_refused():
