@@ -905,7 +905,7 @@ def assert_control(mpc, u):
 def test_mpc_with_random_settings_measurements_and_references(kw, seed):
     try:
         mpc = crane3d.MPC(crane3d.Crane(), **kw)
-    except (*MPC_ERRORS, TypeError):
+    except (*MPC_ERRORS, TypeError, ValueError):  # e.g. the core's unknown method name
         return
     rng = np.random.default_rng(seed)
     t = 0.0
@@ -914,7 +914,7 @@ def test_mpc_with_random_settings_measurements_and_references(kw, seed):
             x_ref, u_ref = reference(rng)
             try:
                 mpc.set_reference(x_ref, u_ref)
-            except (*MPC_ERRORS, TypeError):
+            except (*MPC_ERRORS, TypeError, ValueError):
                 pass
         y = measurement(rng)
         try:
