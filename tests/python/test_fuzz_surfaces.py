@@ -492,7 +492,7 @@ def test_identify_on_tiny_logs(log, data):
         ),
         "fit_x0": ([None, False, [0], True], [[0.5], [True], 3, ["a"], [9]]),
         "x0": ([None, None, np.zeros(8)], [[0.0] * 7, "abcdefgh", [0, 0, 2, 0, 0, 0, 0, 0]]),
-        "progress": ([None, print], [5]),
+        "progress": ([None, lambda stats: None], [5]),
         "rtol": ([1e-8, 1e-6], ["1e-8", 0.0]),
         "method": (["dop853", "dopri5"], ["euler", None]),
     }
