@@ -436,6 +436,9 @@ def load_measurements(path) -> Measurements:
         raise MeasurementError(f"{path}: a directory, not a log file")
     if not path.exists():
         raise MeasurementError(f"{path}: no such file")
+    if not path.is_file():
+        # a FIFO or a device: reading it would block, or never end (/dev/zero)
+        raise MeasurementError(f"{path}: not a regular file (a pipe or a device?), not a log")
     if path.suffix.lower() == ".npz":
         return _load_npz(path)
     try:

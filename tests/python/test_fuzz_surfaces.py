@@ -8,6 +8,7 @@ value. ``derandomize=True`` makes every run (and CI) draw the same examples."""
 import csv
 import io
 import math
+import os
 import re
 import zipfile
 
@@ -384,6 +385,19 @@ def test_load_measurements_on_generated_npz(scratch, archive):
     assert np.array_equal(m.u[:, 0], np.asarray(arrays["u_x"], dtype=np.float64).ravel())
     for n in m.outputs:
         assert np.array_equal(m.output(n), np.asarray(arrays[n], dtype=np.float64).ravel())
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs named pipes")
+@pytest.mark.parametrize("name", ["pipe.csv", "pipe.npz"])
+def test_a_pipe_is_refused_not_read(scratch, name):
+    # reading a FIFO with no writer blocked forever
+    path = scratch / name
+    os.mkfifo(path)
+    try:
+        with pytest.raises(MeasurementError, match="not a regular file"):
+            load_measurements(path)
+    finally:
+        path.unlink()
 
 
 def test_a_damaged_npz_header_declaring_terabytes_is_a_measurement_error(scratch):
