@@ -147,6 +147,14 @@ def _name_tuple(names, what: str) -> tuple:
 
 
 def _finite_1d(a, name: str) -> np.ndarray:
+    if np.ma.isMaskedArray(a) and np.ma.getmaskarray(a).any():
+        # np.asarray drops the mask: the hidden values would be fitted as data
+        idx = tuple(int(i) for i in np.argwhere(np.ma.getmaskarray(a))[0])
+        raise MeasurementError(
+            f"{name} has masked (missing) entries, the first at index {idx}: drop those "
+            "samples or fill them before building the log",
+            row=idx[0],
+        )
     arr = np.asarray(a)
     if arr.dtype.kind not in "biuf":
         raise MeasurementError(f"{name} must hold real numbers, got dtype {arr.dtype}")

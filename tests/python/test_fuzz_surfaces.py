@@ -155,6 +155,17 @@ def test_measurements_from_generated_arrays(data):
         assert np.array_equal(part.y, m.y[:, [m.outputs.index(n) for n in subset]])
 
 
+def test_masked_entries_are_not_data():
+    # np.asarray drops a masked array's mask: the hidden values were fitted as samples
+    t = np.arange(4) * 0.1
+    y = np.ma.masked_array([[0.0], [0.1], [99.0], [0.3]], mask=[[0], [0], [1], [0]])
+    with pytest.raises(MeasurementError, match="masked") as e:
+        Measurements(t, np.zeros((4, 2)), y, "x_M")
+    assert e.value.row == 2
+    unmasked = Measurements(np.ma.masked_array(t), np.zeros((4, 2)), y.data, "x_M")
+    assert np.array_equal(unmasked.t, t)
+
+
 # ----------------------------------------------------------------------------------------
 # identification logs: CSV and NPZ files
 
