@@ -147,8 +147,15 @@ def _setting(name: str, v, lo: float, hi: float = math.inf, lo_open: bool = Fals
     return f
 
 
+def _unmasked(name: str, v) -> None:
+    # np.asarray drops a masked array's mask: the hidden values would be used
+    if np.ma.isMaskedArray(v) and np.ma.getmaskarray(v).any():
+        raise ValueError(f"{name} has masked (missing) entries: {v!r}")
+
+
 def _real_array(name: str, v) -> np.ndarray:
     """v as a float64 array, if it holds real numbers (not bools, strings or complex)."""
+    _unmasked(name, v)
     try:
         a = np.asarray(v)
     except (TypeError, ValueError):
@@ -527,6 +534,7 @@ class CraneTransferEnv(gym.Env):
     def step(self, action):
         if self._x is None:
             raise RuntimeError("call reset() before step()")
+        _unmasked("action", action)
         a = np.asarray(action)
         if a.dtype.kind not in "iuf":
             raise TypeError(f"action must be real numbers, got {action!r}")

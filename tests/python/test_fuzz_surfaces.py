@@ -798,6 +798,20 @@ def test_a_step_the_integrator_cannot_finish_ends_the_episode():
     ]
 
 
+def test_masked_actions_are_refused():
+    # np.asarray dropped the mask: the hidden value was applied as the force
+    masked = np.ma.masked_array([1.0, -1.0], mask=[1, 0])
+    env = CraneTransferEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="masked"):
+        env.step(masked)
+    vec = CraneTransferVectorEnv(2)
+    vec.reset(seed=0)
+    with pytest.raises(ValueError, match="masked"):
+        vec.step(np.ma.masked_array(np.ones((2, 2)), mask=[[0, 0], [0, 1]]))
+    env.step(np.ma.masked_array([1.0, -1.0]))  # nothing masked: an ordinary action
+
+
 def test_weights_that_would_overflow_the_reward_are_refused():
     with pytest.raises(ValueError, match="effort_weight"):
         CraneTransferEnv(effort_weight=1e308)
