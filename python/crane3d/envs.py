@@ -52,8 +52,11 @@ model's domain edge: a step whose integration leaves the model's domain (the pay
 swung up to a horizontal rope) ends the episode with the reward -``domain_penalty`` (100:
 more than the worst whole episode at the defaults, 500 steps of at most 0.054 plus the
 rail penalty, so that ending an episode there never pays) and ``info["domain_error"]``
-its condition (e.g. ``"rope_horizontal"``); the state stays the last valid one and the
-observation holds the last reading (rates zero, no new noise draw).
+its condition (e.g. ``"rope_horizontal"``); a step the integrator cannot finish there
+(its step size collapsing, ``SolverError``) ends the episode the same way, with the
+solver's flag (e.g. ``"ERK_STEP_TOO_SMALL"``) as ``info["domain_error"]``; the state
+stays the last valid one and the observation holds the last reading (rates zero, no new
+noise draw).
 **Truncation**: at ``time_limit`` (10 s, 500 steps of 20 ms); the environment applies it
 itself, and its ``spec.max_episode_steps`` (from ``gymnasium.make``) states it, with no
 TimeLimit wrapper added.
@@ -76,8 +79,9 @@ sub-environments set it (``domain_error`` only those that failed; the rest all).
 
 **Settings**: real scalars (Python or NumPy; not bools, strings or complex), finite,
 ``dt`` in [1 us, 1 s], ``time_limit`` >= dt and at most 1e9 samples, ``workspace`` and
-``rail_margin`` within a kilometre: others raise TypeError or ValueError naming the
-argument, at construction.
+``rail_margin`` within a kilometre, ``effort_weight``, ``rail_penalty`` and
+``domain_penalty`` at most 1e9: others raise TypeError or ValueError naming the argument,
+at construction.
 """
 
 from __future__ import annotations
@@ -96,7 +100,7 @@ from gymnasium.vector.utils import batch_space
 
 from ._core import Crane, sensor_from_state
 from .closed_loop import _noise_std
-from .errors import DomainError
+from .errors import DomainError, SolverError
 from .transfer import default_u_max
 
 __all__ = ["CraneTransferEnv", "CraneTransferVectorEnv", "ENV_ID"]
@@ -119,6 +123,9 @@ _DT_RANGE = (1e-6, 1.0)
 _MAX_STEPS = 10**9
 _MAX_COORD = 1e3
 _MAX_NOISE = (1.0, 0.5)
+# Weights and penalties beyond this would only overflow the reward (effort_weight = 1e308
+# made it -inf): a billion times the distance term is far past any useful shaping.
+_MAX_WEIGHT = 1e9
 
 
 def _real(name: str, v) -> float:
@@ -140,8 +147,15 @@ def _setting(name: str, v, lo: float, hi: float = math.inf, lo_open: bool = Fals
     return f
 
 
+def _unmasked(name: str, v) -> None:
+    # np.asarray drops a masked array's mask: the hidden values would be used
+    if np.ma.isMaskedArray(v) and np.ma.getmaskarray(v).any():
+        raise ValueError(f"{name} has masked (missing) entries: {v!r}")
+
+
 def _real_array(name: str, v) -> np.ndarray:
     """v as a float64 array, if it holds real numbers (not bools, strings or complex)."""
+    _unmasked(name, v)
     try:
         a = np.asarray(v)
     except (TypeError, ValueError):
@@ -221,12 +235,12 @@ class _Task:
                         f"{_MAX_NOISE[j]:g} {unit}, got {measurement_noise!r}"
                     )
             self.noise_list = self.noise.tolist()
-        self.effort_weight = _setting("effort_weight", effort_weight, 0.0)
+        self.effort_weight = _setting("effort_weight", effort_weight, 0.0, _MAX_WEIGHT)
         rail_margin = _setting("rail_margin", rail_margin, 0.0, _MAX_COORD)
         self.rails = ws + np.array([-rail_margin, rail_margin])
         self.rails_list = self.rails.tolist()
-        self.rail_penalty = _setting("rail_penalty", rail_penalty, 0.0)
-        self.domain_penalty = _setting("domain_penalty", domain_penalty, 0.0)
+        self.rail_penalty = _setting("rail_penalty", rail_penalty, 0.0, _MAX_WEIGHT)
+        self.domain_penalty = _setting("domain_penalty", domain_penalty, 0.0, _MAX_WEIGHT)
         tol = dict(_DEFAULT_TOLERANCES)
         if tolerances is not None and not isinstance(tolerances, dict):
             raise TypeError(f"tolerances must be a dict or None, got {tolerances!r}")
@@ -235,11 +249,30 @@ class _Task:
                 raise ValueError(f"unknown tolerance {k!r}; known: {', '.join(tol)}")
             tol[k] = _setting(f"tolerance {k!r}", v, 0.0, lo_open=True)
         self.tolerances = tol
+        if not isinstance(method, str):
+            raise TypeError(f"method must be a string, got {method!r}")
+        # named here: the stepper's own refusal of a string would list its overloads
+        rtol = _setting("rtol", rtol, 0.0, lo_open=True)
+        atol = _setting("atol", atol, 0.0, lo_open=True)
         self.step_options = dict(method=method, rtol=rtol, atol=atol)
         self.rope = self.crane.params.rope_length
         # dt and the options checked here, once (a bad method or tolerance fails now, not
         # in the first step); the stepper takes (x, u) only
         self.step = self.crane.stepper(self.dt, **self.step_options)
+        # Tolerances that pass the stepper's checks can still defeat every step (atol =
+        # 1e-300: the error test drives the step size to 0 at t = 0). One step from the
+        # workspace's centre with a moderate force shows it now, naming the settings,
+        # instead of a SolverError out of the first env.step.
+        f = 0.5 * min(self.u_max, float(default_u_max(self.crane)))
+        try:
+            self.step(_start_state(ws.mean(axis=1)), np.array([f, f]))
+        except SolverError as e:
+            raise ValueError(
+                f"method {method!r} with rtol = {rtol!r}, atol = {atol!r} cannot take one "
+                f"step of dt = {dt!r} from rest: {e}"
+            ) from None
+        except DomainError:
+            pass  # a crane whose domain ends that soon: every episode says so itself
 
         # Bounds that hold by construction: the cart within a metre of the rails (an
         # episode ends on leaving them, and a sample moves it far less), the angles
@@ -501,6 +534,7 @@ class CraneTransferEnv(gym.Env):
     def step(self, action):
         if self._x is None:
             raise RuntimeError("call reset() before step()")
+        _unmasked("action", action)
         a = np.asarray(action)
         if a.dtype.kind not in "iuf":
             raise TypeError(f"action must be real numbers, got {action!r}")
@@ -516,7 +550,10 @@ class CraneTransferEnv(gym.Env):
         u[0], u[1] = u_max * a0, u_max * a1
         try:
             self._x = task.step(self._x, u)
-        except DomainError as e:
+        except (DomainError, SolverError) as e:
+            # a step the integrator cannot finish (its step size collapsing near the
+            # domain's edge: a heavy load on a short rope thrown about) ends the episode
+            # as leaving the domain does, instead of raising out of a training loop
             return self._domain_failure(e)
         self._steps += 1
         x = self._x.tolist()
@@ -684,7 +721,7 @@ class CraneTransferVectorEnv(VectorEnv):
         for i in np.flatnonzero(live):
             try:
                 x_new[i] = self.task.step(self._x[i], u[i])
-            except DomainError as e:
+            except (DomainError, SolverError) as e:
                 failed[int(i)] = _condition(e)
         return x_new, failed
 
@@ -703,7 +740,7 @@ class CraneTransferVectorEnv(VectorEnv):
         try:
             x_new = self.task.step(self._x, u)
             failed = {}
-        except DomainError:
+        except (DomainError, SolverError):
             x_new, failed = self._step_rows(u, live)
         if failed:
             bad = np.zeros(self.num_envs, dtype=bool)
@@ -789,8 +826,9 @@ class CraneTransferVectorEnv(VectorEnv):
         self._renderers = None
 
 
-def _condition(e: DomainError) -> str:
-    return getattr(e, "condition", None) or type(e).__name__
+def _condition(e: Exception) -> str:
+    """The DomainError's condition, else the SolverError's flag (ERK_STEP_TOO_SMALL)."""
+    return getattr(e, "condition", None) or getattr(e, "flag_name", None) or type(e).__name__
 
 
 def _with_limit(spec, max_steps: int):

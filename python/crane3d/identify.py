@@ -66,6 +66,13 @@ _MAX_ABS_U = 1e6
 # A log this short cannot separate signal from noise (the noise estimate alone needs
 # third differences), whatever is fitted.
 _MIN_SAMPLES = 10
+# Finite parameter bounds beyond this magnitude are no bounds at all (math.inf says so).
+_MAX_BOUND = 1e30
+# The longest sample interval a fit accepts [s]: the lab pendulum swings with a period of
+# 1.4 s, so a log sampled more coarsely cannot show the swing, and the integration work
+# grows with the span in seconds (a log in milliseconds, 12 samples "10 s" apart, would
+# be integrated over hours).
+_MAX_SAMPLE_INTERVAL = 1.0
 # Residuals this many times the noise level mean the model does not explain the data.
 _MISFIT_RATIO = 3.0
 # Integration work. The start may take up to _START_STEPS_PER_SAMPLE steps per sample
@@ -140,6 +147,14 @@ def _name_tuple(names, what: str) -> tuple:
 
 
 def _finite_1d(a, name: str) -> np.ndarray:
+    if np.ma.isMaskedArray(a) and np.ma.getmaskarray(a).any():
+        # np.asarray drops the mask: the hidden values would be fitted as data
+        idx = tuple(int(i) for i in np.argwhere(np.ma.getmaskarray(a))[0])
+        raise MeasurementError(
+            f"{name} has masked (missing) entries, the first at index {idx}: drop those "
+            "samples or fill them before building the log",
+            row=idx[0],
+        )
     arr = np.asarray(a)
     if arr.dtype.kind not in "biuf":
         raise MeasurementError(f"{name} must hold real numbers, got dtype {arr.dtype}")
@@ -224,7 +239,8 @@ class Measurements:
         _check_range(u, "u", ("u_x", "u_y"), (_MAX_ABS_U,) * 2, _range_reason)
         limits = [math.pi / 2 if n.startswith("beta") else _MAX_ABS[n] for n in outputs]
         _check_range(y, "y", outputs, limits, _range_reason)
-        dt = np.diff(t)
+        with np.errstate(over="ignore"):  # an infinite interval is still increasing
+            dt = np.diff(t)
         if not (dt > 0).all():
             k = int(np.argmax(~(dt > 0))) + 1
             raise MeasurementError(
@@ -254,7 +270,9 @@ class Measurements:
     def select(self, outputs) -> Measurements:
         """The same run with a subset of the outputs."""
         outputs = _name_tuple(outputs, "outputs")
-        return Measurements(self.t, self.u, np.stack([self.output(n) for n in outputs], 1), outputs)
+        # no outputs: the constructor's named error, not np.stack's "need at least one array"
+        y = np.stack([self.output(n) for n in outputs], 1) if outputs else np.zeros((len(self), 0))
+        return Measurements(self.t, self.u, y, outputs)
 
     def to_csv(self, path) -> Path:
         """Writes the CSV that ``load_measurements`` reads (header t,u_x,u_y,<outputs>)."""
@@ -331,20 +349,32 @@ def _load_npz(path: Path) -> Measurements:
             if k not in _KNOWN_COLUMNS:
                 continue
             try:
-                cols[k] = np.asarray(z[k]).ravel()
+                a = np.asarray(z[k])
             except ValueError as e:
+                what = (
+                    "holds Python objects, not numbers"
+                    if "pickle" in str(e)
+                    else "cannot be read, its header is damaged"
+                )
                 raise MeasurementError(
-                    f"{path}: array {k} holds Python objects, not numbers ({_one_line(e)})",
-                    column=k,
+                    f"{path}: array {k} {what} ({_one_line(e)})", column=k
                 ) from None
             except Exception as e:  # truncated or corrupt member: zlib, zipfile, EOF
-                if isinstance(e, MemoryError):
+                if isinstance(e, MemoryError) and not _small_member(z, k):
                     raise
                 raise MeasurementError(
                     f"{path}: array {k} cannot be read, the archive is damaged or truncated "
                     f"({type(e).__name__}: {_one_line(e)})",
                     column=k,
                 ) from None
+            # a column is a vector; (K, 1) or (1, K) is one too, but (2, K) is not one
+            # column, and raveling it would silently interleave samples
+            if sum(d > 1 for d in a.shape) > 1:
+                raise MeasurementError(
+                    f"{path}: array {k} has shape {a.shape}, not one column of samples",
+                    column=k,
+                )
+            cols[k] = a.ravel()
     for k, v in cols.items():
         if v.dtype.kind not in "biuf":
             raise MeasurementError(
@@ -354,6 +384,15 @@ def _load_npz(path: Path) -> Measurements:
     if len(set(lengths.values())) > 1:
         raise MeasurementError(f"{path}: arrays of different lengths {lengths}")
     return _with_source(lambda: _from_columns(cols, str(path)), path)
+
+
+def _small_member(z, k: str) -> bool:
+    """Whether the archive's member for array k is small: a MemoryError reading it then
+    comes from a damaged header that declares far more data than the file holds."""
+    try:
+        return z.zip.getinfo(k + ".npy").file_size < 2**30
+    except (AttributeError, KeyError):
+        return False
 
 
 def _one_line(e: BaseException) -> str:
@@ -405,6 +444,9 @@ def load_measurements(path) -> Measurements:
         raise MeasurementError(f"{path}: a directory, not a log file")
     if not path.exists():
         raise MeasurementError(f"{path}: no such file")
+    if not path.is_file():
+        # a FIFO or a device: reading it would block, or never end (/dev/zero)
+        raise MeasurementError(f"{path}: not a regular file (a pipe or a device?), not a log")
     if path.suffix.lower() == ".npz":
         return _load_npz(path)
     try:
@@ -455,7 +497,7 @@ def load_measurements(path) -> Measurements:
             )
         for n, i in wanted.items():
             try:
-                data[n][k] = float(row[i])
+                data[n][k] = _cell_number(row[i])
             except ValueError:
                 raise MeasurementError(
                     f"{path}, line {line}, column {n}: not a number: {row[i]!r}",
@@ -466,6 +508,14 @@ def load_measurements(path) -> Measurements:
     if len(rows) < 3:
         raise MeasurementError(f"{path}: fewer than two samples")
     return _with_source(lambda: _from_columns(data, str(path)), path)
+
+
+def _cell_number(cell: str) -> float:
+    """A CSV cell as a number. Python's float() also reads '1_0' as 10 and other scripts'
+    digits ('\u0661' as 1): in a log those are corrupt cells, not numbers."""
+    if "_" in cell or not cell.isascii():
+        raise ValueError(cell)
+    return float(cell)
 
 
 def _noise_std(noise, outputs) -> dict:
@@ -486,7 +536,10 @@ def _noise_std(noise, outputs) -> dict:
             )
         if isinstance(v, bool) or not isinstance(v, numbers.Real):
             raise TypeError(f"noise: {key} must be a number, got {v!r}")
-        v = float(v)
+        try:
+            v = float(v)
+        except OverflowError:  # an int beyond the float range
+            v = math.inf
         if not (math.isfinite(v) and v >= 0):
             raise ValueError(f"noise: {key} must be finite and >= 0, got {v}")
         hi = 1e3 * _NOMINAL_STD[names[0]]
@@ -502,6 +555,13 @@ def _noise_std(noise, outputs) -> dict:
 
 
 def _options(method, rtol, atol):
+    # named here: the core's refusal of method=None lists pybind11 overloads, and
+    # float("x") does not say which argument it was
+    if not isinstance(method, str):
+        raise TypeError(f"method must be a string, got {method!r}")
+    for name, v in (("rtol", rtol), ("atol", atol)):
+        if isinstance(v, bool) or not isinstance(v, numbers.Real):
+            raise TypeError(f"{name} must be a number, got {v!r}")
     return solver_options(method, rtol, atol)
 
 
@@ -538,6 +598,12 @@ def simulate_measurements(
     return Measurements(clean.t, clean.u, y, outputs)
 
 
+# An excitation beyond these is no identification run (a day at 100 Hz is 1e7 samples),
+# only memory and minutes of sines.
+_MAX_EXCITATION_SAMPLES = 10**7
+_MAX_MULTISINE_TERMS = 10**9
+
+
 def excitation(
     T: float = 10.0,
     dt: float = 0.01,
@@ -554,39 +620,68 @@ def excitation(
     their effects separate; it moves the carts back and forth through zero velocity
     (Coulomb friction) at many speeds and drives the pendulum near its natural frequency.
     ``prbs``: a random binary signal +-u_max held for at least 1 / band[1] s."""
-    T = float(T)
-    dt = float(dt)
+    if kind not in ("multisine", "prbs"):
+        raise ValueError(f"kind must be 'multisine' or 'prbs', got {kind!r}")
+    T, dt = _real_setting("T", T), _real_setting("dt", dt)
     if not (math.isfinite(T) and T > 0 and math.isfinite(dt) and 0 < dt <= T / 2):
         raise ValueError(f"need T > 0 and 0 < dt <= T / 2, got T = {T}, dt = {dt}")
-    um = np.broadcast_to(np.asarray(u_max, dtype=np.float64), (2,))
+    try:
+        um = np.broadcast_to(np.asarray(u_max, dtype=np.float64), (2,))
+    except (TypeError, ValueError):
+        raise ValueError(f"u_max must be a number or a pair of numbers, got {u_max!r}") from None
     if not (np.isfinite(um).all() and (um > 0).all()):
         raise ValueError(f"u_max must be finite and > 0, got {u_max}")
-    f_lo, f_hi = (float(b) for b in band)
+    try:
+        f_lo, f_hi = (_real_setting("band", b) for b in band)
+    except (TypeError, ValueError):
+        raise ValueError(f"band must be a pair (low, high) [Hz], got {band!r}") from None
     if not (0 < f_lo < f_hi <= 0.5 / dt):
         raise ValueError(
             f"band must satisfy 0 < low < high <= the Nyquist frequency {0.5 / dt} Hz, got {band}"
         )
-    K = int(round(T / dt)) + 1
+    if kind == "prbs" and seed is not None:
+        if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+            raise ValueError(f"seed must be None or an integer >= 0, got {seed!r}")
+    K = round(T / dt) + 1
+    if K > _MAX_EXCITATION_SAMPLES:
+        # checked before allocating: T = 1e7 s at 10 ms asked for 24 GB
+        raise ValueError(
+            f"T / dt = {T / dt:.3g} samples, more than {_MAX_EXCITATION_SAMPLES:.0e}: no "
+            "identification run is that long; shorten T or coarsen dt"
+        )
+    if kind == "multisine":
+        n_h = math.floor(f_hi * T) - max(1, math.ceil(f_lo * T)) + 1
+        if n_h < 2:
+            raise ValueError(f"band {band} holds fewer than two harmonics of 1/T = {1 / T} Hz")
+        if n_h * K > _MAX_MULTISINE_TERMS:
+            raise ValueError(
+                f"band {band} holds {n_h} harmonics of 1/T = {1 / T:g} Hz over {K} samples: "
+                f"more than {_MAX_MULTISINE_TERMS:.0e} sine evaluations; narrow the band or "
+                "shorten T"
+            )
     t = np.arange(K) * dt
     u = np.empty((K, 2))
     if kind == "multisine":
         harmonics = np.arange(max(1, math.ceil(f_lo * T)), math.floor(f_hi * T) + 1)
-        if harmonics.size < 2:
-            raise ValueError(f"band {band} holds fewer than two harmonics of 1/T = {1 / T} Hz")
+        # harmonics a chunk at a time: the (K, harmonics) table of all of them took 1.8 TiB
+        # for T = 1000 s at dt = 1 ms
+        chunk = max(1, 2**22 // K)
         for axis in range(2):
             h = harmonics[axis::2] if harmonics.size >= 4 else harmonics
             n = h.size
             phase = -np.pi * np.arange(1, n + 1) * np.arange(n) / n  # Schroeder
-            s = np.sin(2 * np.pi * np.outer(t, h / T) + phase).sum(axis=1)
-            u[:, axis] = um[axis] * s / np.abs(s).max()
-    elif kind == "prbs":
+            s = np.zeros(K)
+            for i in range(0, n, chunk):
+                j = slice(i, i + chunk)
+                s += np.sin(2 * np.pi * np.outer(t, h[j] / T) + phase[j]).sum(axis=1)
+            # normalised first: u_max * s overflows for u_max near the float range
+            u[:, axis] = um[axis] * (s / np.abs(s).max())
+    else:
         rng = np.random.default_rng(seed)
         hold = max(1, int(round(1.0 / (f_hi * dt))))
         for axis in range(2):
             levels = rng.choice([-1.0, 1.0], size=K // hold + 1)
             u[:, axis] = um[axis] * np.repeat(levels, hold)[:K]
-    else:
-        raise ValueError(f"kind must be 'multisine' or 'prbs', got {kind!r}")
     return t, u
 
 
@@ -680,7 +775,17 @@ def _param_bounds(names, start, bounds) -> tuple:
     lo, hi = [], []
     for n in names:
         if n in bounds:
-            a, b = (float(v) for v in bounds[n])
+            try:
+                a, b = (float(v) for v in bounds[n])
+            except (TypeError, ValueError, OverflowError):
+                raise ValueError(f"bounds for {n}: need two numbers, got {bounds[n]!r}") from None
+            if any(math.isfinite(v) and abs(v) > _MAX_BOUND for v in (a, b)):
+                # SciPy's trust region scales its steps by the distance to the bounds: at
+                # 1e308 that overflows, and the fit failed inside least_squares
+                raise ValueError(
+                    f"bounds for {n}: ({a:g}, {b:g}) reaches beyond +-{_MAX_BOUND:g}, no "
+                    "physical value; use math.inf for no bound"
+                )
             if not (a < b) or math.isnan(a) or math.isnan(b):
                 raise ValueError(f"bounds for {n}: need low < high, got ({a}, {b})")
             if constraint[n] == "> 0" and a <= 0:
@@ -753,6 +858,15 @@ def _rank_check(Jw: np.ndarray, names: tuple, what: str):
         )
 
 
+def _real_setting(name: str, v) -> float:
+    if isinstance(v, bool) or not isinstance(v, (numbers.Real, str)):
+        raise TypeError(f"{name} must be a number, got {v!r}")
+    try:
+        return float(v)
+    except ValueError:
+        raise ValueError(f"{name} must be a number, got {v!r}") from None
+
+
 def _positive_int(name: str, v) -> int:
     # bool is an Integral, but True for a count is always a slip; a float never matches
     # SciPy's evaluation counter, so 2.5 would never stop
@@ -792,6 +906,21 @@ def _check_bounds_keys(bounds, names) -> dict:
 def _start_steps(data: Measurements) -> int:
     span = float(data.t[-1] - data.t[0])
     return int(max(_MIN_STEPS, _START_STEPS_PER_SAMPLE * len(data), _START_STEPS_PER_SECOND * span))
+
+
+def _check_sampling(data: Measurements) -> None:
+    with np.errstate(over="ignore"):  # t = (-1e308, 1e308): an infinite interval
+        dt = np.diff(data.t)
+    k = int(np.argmax(dt))
+    if not dt[k] <= _MAX_SAMPLE_INTERVAL:
+        raise MeasurementError(
+            f"t[{k + 1}] - t[{k}] = {dt[k]:g} s: the sample interval must be at most "
+            f"{_MAX_SAMPLE_INTERVAL:g} s to show the load's swing (the lab pendulum's period "
+            "is 1.4 s); is t in milliseconds, or does the log have a gap (split it there)?",
+            column="t",
+            row=k + 1,
+            value=float(data.t[k + 1]),
+        )
 
 
 def _check_informative(data, names, labels, std, x0, x0_idx):
@@ -876,8 +1005,9 @@ def identify(
     means nothing there), a standard error exceeds its estimate, or the solver stopped
     without converging. Check ``success`` before using ``crane``.
 
-    Raises MeasurementError (unusable data), TypeError / ValueError (unknown or repeated
-    parameter names, bounds for names not fitted, an implausible noise level, bad options),
+    Raises MeasurementError (unusable data, a sample interval above 1 s), TypeError /
+    ValueError (unknown or repeated parameter names, bounds for names not fitted, an
+    implausible noise level, bad options),
     InsufficientDataError (before any integration: too few samples for the unknowns, no
     output varying beyond its noise, zero controls from rest), IdentifiabilityError (the
     data cannot determine some fitted parameters: says which), IdentificationError (the
@@ -888,6 +1018,7 @@ def identify(
     t_start = time.perf_counter()
     if not isinstance(data, Measurements):
         raise TypeError(f"data must be crane3d.Measurements, got {type(data).__name__}")
+    _check_sampling(data)
     names = _name_tuple(fit, "fit")
     known = Crane.param_names
     for n in names:
@@ -908,7 +1039,12 @@ def identify(
         # position offset fixed at a noisy sample biases the friction estimates: fit it (it
         # is nearly free, F does not depend on the positions)
         fit_x0 = [i for i, n in ((0, "x_M"), (1, "y_M")) if n in data.outputs] if x0 is None else []
-    x0 = _default_x0(data) if x0 is None else np.asarray(x0, dtype=np.float64)
+    if progress is not None and not callable(progress):
+        raise TypeError(f"progress must be callable or None, got {progress!r}")
+    try:
+        x0 = _default_x0(data) if x0 is None else np.asarray(x0, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"x0 must be 8 finite numbers, got {x0!r}") from None
     if x0.shape != (8,) or not np.isfinite(x0).all():
         raise ValueError(f"x0 must be 8 finite numbers, got {x0!r}")
     if fit_x0 is True:
@@ -916,7 +1052,15 @@ def identify(
     elif fit_x0 is False:
         x0_idx = []
     else:
-        x0_idx = sorted({int(i) for i in fit_x0})
+        entries = list(fit_x0) if np.ndim(fit_x0) == 1 else None
+        if entries is None or not all(
+            isinstance(i, (numbers.Integral, np.integer)) and not isinstance(i, (bool, np.bool_))
+            for i in entries
+        ):
+            raise ValueError(
+                f"fit_x0 must be None, True, False or a list of state indices 0..7, got {fit_x0!r}"
+            )
+        x0_idx = sorted({int(i) for i in entries})
         if any(not 0 <= i < 8 for i in x0_idx):
             raise ValueError(f"fit_x0: state indices must be in 0..7, got {fit_x0}")
     fit_x0 = bool(x0_idx)
@@ -948,7 +1092,10 @@ def identify(
     lo = np.concatenate([lo, x_lo[x0_idx]])
     hi = np.concatenate([hi, -x_lo[x0_idx]])
     theta0 = np.concatenate([[p0[n] for n in names], x0[x0_idx]])
-    t_grid, U = data.t, np.ascontiguousarray(data.u[:-1])
+    # the model is time-invariant: integrate from t = 0, so that a log stamped with a
+    # clock far from zero (t[0] = 1e12 s) keeps the resolution of its intervals instead of
+    # failing as "too stiff" where its step sizes fall below the spacing of the floats
+    t_grid, U = data.t - data.t[0], np.ascontiguousarray(data.u[:-1])
 
     def x0_of(theta):
         if not x0_idx:
@@ -975,7 +1122,7 @@ def identify(
         o.max_steps = int(min(budget["cap"], budget["left"]))
         try:
             r, _, J, dr_dx0, dr_dp, stats = _core.measurement_residuals(
-                c, x0_of(theta), t_grid, U, data.t, data.y, list(outputs), w, o, jacobian,
+                c, x0_of(theta), t_grid, U, t_grid, data.y, list(outputs), w, o, jacobian,
                 bool(x0_idx), idx,
             )[:6]  # fmt: skip
         except SolverError:
@@ -989,7 +1136,10 @@ def identify(
         budget["left"] -= steps
         jac = None
         if jacobian:
-            jac = np.hstack([dr_dp, dr_dx0[:, x0_idx]]) if x0_idx else dr_dp
+            # the core returns all 16 parameter columns for an empty list: with fit=()
+            # none of them is an unknown
+            dp = dr_dp[:, : len(names)]
+            jac = np.hstack([dp, dr_dx0[:, x0_idx]]) if x0_idx else dp
         cache.clear()
         cache[key] = (r, J, jac)
         return cache[key]
