@@ -68,7 +68,8 @@ TEST_CASE("core only: the ensemble's dx(T)/dU against central differences", "[co
   o.method = Method::dop853;
   o.rtol = 1e-11;
   o.atol = 1e-13;
-  const crane3d::EnsembleJacobian r = crane3d::ensembleFinalJacobian(ptrs, sc.x0, sc.t_grid, sc.U, o);
+  const crane3d::EnsembleJacobian r =
+      crane3d::ensembleFinalJacobian(ptrs, sc.x0, sc.t_grid, sc.U, o);
   const double h = 1e-4;  // central differences: error ~h^2 |x'''| ~ 1e-8 against 1e-5
   for (std::size_t i = 0; i < models.size(); ++i) {
     for (Eigen::Index c = 0; c < sc.U.size(); ++c) {

@@ -130,6 +130,21 @@ inline CostGradient costGradient(const CraneModel& model, const State& x0,
   return r;
 }
 
+namespace detail {
+#ifdef CRANE3D_HAS_CVODES
+inline erk::StepResult cvodesStep(const CraneModel& model, const State& x, const Control& u,
+                                  double dt, const SolverOptions& o, erk::StepSensitivity which) {
+  return cvodes::step(model, x, u, dt, o, which);
+}
+#else
+// validateOptions refuses bdf and adams already in such a build: never reached
+inline erk::StepResult cvodesStep(const CraneModel&, const State&, const Control&, double,
+                                  const SolverOptions& o, erk::StepSensitivity) {
+  throw UnavailableMethodError(o.method);
+}
+#endif
+}  // namespace detail
+
 // x+ = Phi(x, u, dt) for repeated calls with one model, dt, options and choice of
 // sensitivities (a controller's or an environment's loop; see step() for what it
 // computes): dt and the options are checked once, and the explicit methods keep their
@@ -165,11 +180,7 @@ class Stepper {
     } else if (m.dopri5) {
       r = (*m.dopri5)(x, u, m.dt, m.which);
     } else {
-#ifdef CRANE3D_HAS_CVODES
-      r = cvodes::step(m.model, x, u, m.dt, m.o, m.which);
-#else
-      throw UnavailableMethodError(m.o.method);  // validateOptions refused it already
-#endif
+      r = detail::cvodesStep(m.model, x, u, m.dt, m.o, m.which);
     }
     detail::requireFiniteOutput(r.x, "x+", m.dt);
     detail::requireFiniteOutput(r.dx_dx, "dx+/dx", m.dt);

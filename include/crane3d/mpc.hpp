@@ -84,7 +84,7 @@ struct MpcOptions {
   // 0.16-0.19 deg both) at a third of the work: the warm start is already nearly optimal.
   // The second rollout is for the first step (no warm start) and a failed trial.
   int max_rollouts = 2;
-  double tolerance = 1e-6;                       // on the predicted decrease / (1 + J)
+  double tolerance = 1e-6;  // on the predicted decrease / (1 + J)
   // Statistics kept of the latest control steps (a ring, allocated once at construction,
   // so a loop that runs for hours does no heap work for them): 12,000 is 10 min at
   // dt = 50 ms, about 1 MB. 0 keeps none (lastStats() still holds the latest call's).
@@ -153,14 +153,13 @@ class Mpc {
                                    "must be 0 or match x_ref's " + std::to_string(x_ref.rows()));
     requireFinite(x_ref, "x_ref");
     requireFinite(u_ref, "u_ref");
+    // the terminal weight first: where it throws (a last state outside the domain), the
+    // controller keeps the reference it had
+    const State last = x_ref.row(x_ref.rows() - 1).transpose();
+    const Mat8 Qf = o_.q_terminal.size() == kNx ? Mat8(o_.q_terminal.asDiagonal()) : riccati(last);
     x_ref_ = x_ref;
     u_ref_ = u_ref.rows() ? u_ref : RowMatrixX2(RowMatrixX2::Zero(x_ref.rows(), kNu));
-    const State last = x_ref_.row(x_ref_.rows() - 1).transpose();
-    if (o_.q_terminal.size() == kNx) {
-      Qf_ = o_.q_terminal.asDiagonal();
-    } else {
-      Qf_ = riccati(last);
-    }
+    Qf_ = Qf;
   }
 
   // Forget the plan, the estimate and the statistics.
@@ -277,11 +276,11 @@ class Mpc {
     for (Eigen::Index i = 0; i < m.rows(); ++i)
       for (Eigen::Index j = 0; j < m.cols(); ++j)
         if (!(std::abs(m(i, j)) <= kMaxControllerMagnitude))
-          throw ControllerSettingError(std::string(name) + "[" + std::to_string(i) +
-                                           (m.cols() > 1 ? ", " + std::to_string(j) : "") + "]",
-                                       m(i, j),
-                                       std::isfinite(m(i, j)) ? "must be within +-1e6 (SI units)"
-                                                              : "must be finite");
+          throw ControllerSettingError(
+              std::string(name) + "[" + std::to_string(i) +
+                  (m.cols() > 1 ? ", " + std::to_string(j) : "") + "]",
+              m(i, j),
+              std::isfinite(m(i, j)) ? "must be within +-1e6 (SI units)" : "must be finite");
   }
 
   void validate() const {

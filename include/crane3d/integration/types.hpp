@@ -289,9 +289,10 @@ inline void validateOptions(const SolverOptions& o) {
   // Below ~5 machine epsilons no step meets a relative tolerance: the step size controller
   // shrinks h until t + h == t, and the first sign of it was a NaN state at t = 0.
   if (!(o.rtol >= 1e-15))
-    throw std::invalid_argument("rtol must be >= 1e-15 (a tighter relative tolerance cannot "
-                                "be met in double precision), got " +
-                                detail::exactNumber(o.rtol));
+    throw std::invalid_argument(
+        "rtol must be >= 1e-15 (a tighter relative tolerance cannot "
+        "be met in double precision), got " +
+        detail::exactNumber(o.rtol));
   positive(o.atol, "atol");
   if (o.atol_state)
     for (int i = 0; i < kNx; ++i) positive((*o.atol_state)[i], "atol_state entries");
