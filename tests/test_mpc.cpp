@@ -350,7 +350,7 @@ TEST_CASE("mpc: a refused reference leaves the one the controller had", "[mpc]")
   const crane3d::Mpc::Mat8 Qf = mpc.terminalWeight();
   // the last reference state has the rope beyond the horizontal: its Riccati weight
   // cannot be computed there
-  RowMatrixX8 bad = RowMatrixX8::Zero(3, 8);
+  crane3d::RowMatrixX8 bad = crane3d::RowMatrixX8::Zero(3, 8);
   bad(2, 2) = 2.0;
   CHECK_THROWS(mpc.setReference(bad));
   CHECK(mpc.cost(0.0, State::Zero(), U) == before);
