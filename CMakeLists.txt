@@ -46,13 +46,16 @@ target_compile_features(crane3d INTERFACE cxx_std_17)
 
 # --- the CVODES integration layer (header-only too; links SUNDIALS) --------------------
 if(CRANE3D_WITH_CVODES)
-  find_package(SUNDIALS 6.4 REQUIRED CONFIG
-    COMPONENTS cvodes nvecserial sunmatrixdense sunlinsoldense)
+  include(cmake/crane3dSundials.cmake)
+  crane3d_find_sundials(REQUIRED)
+  message(STATUS "crane3d: SUNDIALS ${SUNDIALS_VERSION} from ${SUNDIALS_DIR}")
   add_library(crane3d_cvodes INTERFACE)
   add_library(crane3d::cvodes ALIAS crane3d_cvodes)
   set_target_properties(crane3d_cvodes PROPERTIES EXPORT_NAME cvodes)
-  target_link_libraries(crane3d_cvodes INTERFACE crane3d
-    SUNDIALS::cvodes SUNDIALS::nvecserial SUNDIALS::sunmatrixdense SUNDIALS::sunlinsoldense)
+  # crane3d::sundials (cmake/crane3dSundials.cmake) rather than SUNDIALS' own names: the
+  # installed package defines it again from whatever SUNDIALS the consumer has (shared or
+  # static), which the exported target then links
+  target_link_libraries(crane3d_cvodes INTERFACE crane3d crane3d::sundials)
   # what turns on the bdf / adams back end in the headers (crane3d/integrate.hpp): every
   # translation unit of a program sees the same headers only if all of them link
   # crane3d::cvodes, or none does
@@ -90,6 +93,8 @@ if(CRANE3D_INSTALL)
   configure_package_config_file(cmake/crane3dConfig.cmake.in
     ${CMAKE_CURRENT_BINARY_DIR}/crane3dConfig.cmake
     INSTALL_DESTINATION ${CRANE3D_CMAKE_DIR})
+  install(FILES cmake/crane3dSundials.cmake cmake/sundials_python_hooks.cpp
+    DESTINATION ${CRANE3D_CMAKE_DIR})
   write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/crane3dConfigVersion.cmake
     COMPATIBILITY SameMinorVersion ARCH_INDEPENDENT)
   install(FILES

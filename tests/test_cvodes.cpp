@@ -50,15 +50,16 @@ double maxAbs(const RowMatrixX8& a, const RowMatrixX8& b) {
   return (a - b).cwiseAbs().maxCoeff();
 }
 
-// stderr redirected to a file while alive; tells whether anything was written.
-class StderrCapture {
+// A standard stream (stderr, stdout) redirected to a file while alive; tells whether
+// anything was written.
+class StreamCapture {
  public:
-  StderrCapture() : file_(std::tmpfile()) {
-    std::fflush(stderr);
-    saved_ = dup(fileno(stderr));
-    dup2(fileno(file_), fileno(stderr));
+  explicit StreamCapture(std::FILE* stream) : stream_(stream), file_(std::tmpfile()) {
+    std::fflush(stream_);
+    saved_ = dup(fileno(stream_));
+    dup2(fileno(file_), fileno(stream_));
   }
-  ~StderrCapture() {
+  ~StreamCapture() {
     restore();
     std::fclose(file_);
   }
@@ -71,12 +72,13 @@ class StderrCapture {
  private:
   void restore() {
     if (saved_ >= 0) {
-      std::fflush(stderr);
-      dup2(saved_, fileno(stderr));
+      std::fflush(stream_);
+      dup2(saved_, fileno(stream_));
       close(saved_);
       saved_ = -1;
     }
   }
+  std::FILE* stream_;
   std::FILE* file_;
   int saved_ = -1;
 };
@@ -229,7 +231,7 @@ TEST_CASE("Adjoint gradient equals central differences of J", "[cvodes]") {
 TEST_CASE("Error paths give named errors, print nothing and leave no leak", "[cvodes][memcheck]") {
   const crane3d::Scenario sc = crane3d::transferScenario(10, 0.5);
   const CraneModel model(sc.params);
-  StderrCapture capture;
+  StreamCapture capture(stderr);
 
   // the load is flung past the horizontal by an absurd force
   RowMatrixX2 U = sc.U;
@@ -291,6 +293,29 @@ TEST_CASE("Error paths give named errors, print nothing and leave no leak", "[cv
   const auto g = crane3d::costGradient(model, sc.x0, sc.t_grid, sc.U, sc.cost, sc.options);
   CHECK(std::isfinite(g.J));
   CHECK(capture.bytes() == 0);
+}
+
+TEST_CASE("Solver warnings are neither printed nor taken for errors", "[cvodes]") {
+  // At t = 1000 a first step of 1e-20 leaves t unchanged: CVODES warns (t + h = t) on the
+  // first steps and goes on; SUNDIALS 6 hands warnings to the error handler, 7 to its
+  // logger, which by default writes them on stdout.
+  const crane3d::Scenario sc = crane3d::transferScenario(10, 0.5);
+  const CraneModel model(sc.params);
+  const Eigen::VectorXd t = sc.t_grid.array() + 1000.0;
+  SolverOptions o = sc.options;
+  o.h_init = 1e-20;
+  crane3d::Trajectory tr, ref;
+  long out_bytes = 0, err_bytes = 0;
+  {
+    StreamCapture out(stdout), err(stderr);
+    tr = crane3d::simulate(model, sc.x0, t, sc.U, o);
+    out_bytes = out.bytes();
+    err_bytes = err.bytes();
+  }
+  CHECK(out_bytes == 0);
+  CHECK(err_bytes == 0);
+  ref = crane3d::simulate(model, sc.x0, t, sc.U, sc.options);
+  CHECK(maxAbs(tr.x, ref.x) < 1e-6);
 }
 
 TEST_CASE("A per-interval reference and a user-defined cost", "[cvodes]") {
@@ -358,8 +383,8 @@ TEST_CASE("An exception thrown by a user cost propagates through the solver with
 }
 
 TEST_CASE("Fixed-size SUNDIALS kernels equal the serial originals", "[cvodes]") {
-  SUNContext ctx = nullptr;
-  REQUIRE(SUNContext_Create(nullptr, &ctx) == 0);
+  const crane3d::detail::ContextPtr context = crane3d::detail::makeContext();
+  SUNContext ctx = context.get();
   std::mt19937_64 rng(5);
   std::uniform_real_distribution<double> U(-2, 2);
   auto pair = [&](double lo) {
@@ -437,7 +462,6 @@ TEST_CASE("Fixed-size SUNDIALS kernels equal the serial originals", "[cvodes]") 
     N_VDestroy(cf);
     for (N_Vector v : {xs, ys, zs, ws, xf, yf, zf, wf}) N_VDestroy(v);
   }
-  SUNContext_Free(&ctx);
 }
 
 TEST_CASE("CVODES gradient under a memory limit: tapes rebuilt block by block", "[cvodes]") {

@@ -22,6 +22,8 @@
 #include <memory>
 #include <new>
 
+#include "crane3d/integration/sundials_compat.hpp"
+
 namespace crane3d {
 namespace detail {
 
@@ -214,7 +216,7 @@ struct FixedLuSolver {
 
   static SUNLinearSolver_Type type(SUNLinearSolver) { return SUNLINEARSOLVER_DIRECT; }
   static SUNLinearSolver_ID id(SUNLinearSolver) { return SUNLINEARSOLVER_CUSTOM; }
-  static int initialize(SUNLinearSolver) { return SUNLS_SUCCESS; }
+  static int initialize(SUNLinearSolver) { return sundials::kLinSolSuccess; }
   static int setup(SUNLinearSolver S, SUNMatrix A) {
     Content& c = content(S);
     c.lu.compute(Eigen::Map<const Mat>(SUNDenseMatrix_Data(A)));
@@ -223,19 +225,19 @@ struct FixedLuSolver {
     for (int i = 0; i < N; ++i)
       if (d[i] == 0.0 || !std::isfinite(d[i])) return static_cast<int>(c.last_flag = i + 1);
     c.last_flag = 0;
-    return SUNLS_SUCCESS;
+    return sundials::kLinSolSuccess;
   }
   static int solve(SUNLinearSolver S, SUNMatrix, N_Vector x, N_Vector b, double) {
     Eigen::Map<Vec>(NV_DATA_S(x)) = content(S).lu.solve(Eigen::Map<const Vec>(NV_DATA_S(b)));
-    return SUNLS_SUCCESS;
+    return sundials::kLinSolSuccess;
   }
   static sunindextype lastFlag(SUNLinearSolver S) { return content(S).last_flag; }
   static int free(SUNLinearSolver S) {
-    if (!S) return SUNLS_SUCCESS;
+    if (!S) return sundials::kLinSolSuccess;
     delete static_cast<Content*>(S->content);
     S->content = nullptr;
     SUNLinSolFreeEmpty(S);
-    return SUNLS_SUCCESS;
+    return sundials::kLinSolSuccess;
   }
 
   // nullptr if out of memory.

@@ -1,5 +1,6 @@
-// crane3d: RAII owners of the SUNDIALS C objects, the error sink and the small shims
-// over the SUNDIALS 6.x C API that the CVODES back end uses. Nothing here knows the model.
+// crane3d: RAII owners of the SUNDIALS C objects and the small shims over the SUNDIALS C
+// API that the CVODES back end uses (what differs between SUNDIALS versions, the context and
+// the error sink among it, is in sundials_compat.hpp). Nothing here knows the model.
 #pragma once
 
 #include <cvodes/cvodes.h>
@@ -15,6 +16,7 @@
 #include <string>
 #include <type_traits>
 
+#include "crane3d/integration/sundials_compat.hpp"
 #include "crane3d/integration/types.hpp"
 #include "crane3d/sundials_fixed.hpp"
 
@@ -22,9 +24,6 @@ namespace crane3d {
 namespace detail {
 
 // ---- RAII for the SUNDIALS C objects ----------------------------------------------
-struct ContextDeleter {
-  void operator()(SUNContext c) const { SUNContext_Free(&c); }
-};
 struct NVectorDeleter {
   void operator()(N_Vector v) const { N_VDestroy(v); }
 };
@@ -37,18 +36,10 @@ struct LinSolDeleter {
 struct CvodeDeleter {
   void operator()(void* m) const { CVodeFree(&m); }
 };
-using ContextPtr = std::unique_ptr<std::remove_pointer_t<SUNContext>, ContextDeleter>;
 using NVectorPtr = std::unique_ptr<std::remove_pointer_t<N_Vector>, NVectorDeleter>;
 using MatrixPtr = std::unique_ptr<std::remove_pointer_t<SUNMatrix>, MatrixDeleter>;
 using LinSolPtr = std::unique_ptr<std::remove_pointer_t<SUNLinearSolver>, LinSolDeleter>;
 using CvodePtr = std::unique_ptr<void, CvodeDeleter>;
-
-inline ContextPtr makeContext() {
-  SUNContext ctx = nullptr;
-  if (SUNContext_Create(nullptr, &ctx) != 0 || !ctx)
-    throw SolverError(-1, "SUNContext_Create", 0.0, "could not create a SUNDIALS context");
-  return ContextPtr(ctx);
-}
 
 template <int N>
 NVectorPtr makeVector(SUNContext ctx, bool fixed) {
@@ -80,19 +71,6 @@ inline std::string flagName(int flag) {
   std::free(name);
   return s;
 }
-
-// Collects the solver's messages instead of letting SUNDIALS print them.
-struct ErrorSink {
-  std::string last;
-  static void handler(int code, const char* module, const char* function, char* msg, void* self) {
-    auto* sink = static_cast<ErrorSink*>(self);
-    if (code == CV_WARNING) return;  // warnings do not stop the solver; keep the error
-    // The adjoint module reports a backward failure twice: the cause, then a summary.
-    const std::string m = std::string(module ? module : "") + "::" + (function ? function : "") +
-                          ": " + (msg ? msg : "");
-    sink->last = sink->last.empty() ? m : sink->last + "; " + m;
-  }
-};
 
 }  // namespace detail
 }  // namespace crane3d

@@ -43,10 +43,9 @@ inline SolverStats readStats(void* mem) {
   return s;
 }
 
-// One forward CVODES problem with its linear solver, error sink and callback context.
+// One forward CVODES problem with its linear solver and callback context.
 struct ForwardProblem {
   IntervalContext ctx;
-  ErrorSink sink;
   NVectorPtr atol;
   MatrixPtr A;
   LinSolPtr LS;
@@ -60,9 +59,15 @@ struct ForwardProblem {
 class Session {
  public:
   Session(const CraneModel& model, const SolverOptions& opts)
-      : model_(model), opts_(opts), sunctx_(makeContext()) {}
+      : model_(model), opts_(opts), sunctx_(makeContext(&sink_)) {}
+  // the context holds the sink's address
+  Session(const Session&) = delete;
+  Session& operator=(const Session&) = delete;
 
   SUNContext ctx() const { return sunctx_.get(); }
+
+  // Before a call whose failure is reported with fail(): the messages of earlier calls go.
+  void clearErrors() { sink_.clear(); }
 
   // Creates and initialises a forward problem at (t0, y0) with control U_k.
   std::unique_ptr<ForwardProblem> create(double t0, N_Vector y0, const Cost* cost, int k,
@@ -76,7 +81,8 @@ class Session {
     void* mem = CVodeCreate(opts_.method == Method::bdf ? CV_BDF : CV_ADAMS, ctx());
     if (!mem) throw SolverError(CV_MEM_FAIL, "CV_MEM_FAIL", t0, "CVodeCreate failed");
     p->mem.reset(mem);
-    check(*p, CVodeSetErrHandlerFn(mem, &ErrorSink::handler, &p->sink), t0);
+    // set before CVodeCreateB, which copies it into the backward problems (SUNDIALS 6)
+    check(*p, attachErrorSink(mem, sink_), t0);
     check(*p, CVodeInit(mem, &rhs, t0, y0), t0);
     check(*p, CVodeSetUserData(mem, &p->ctx), t0);
     if (opts_.atol_state) {
@@ -121,7 +127,7 @@ class Session {
     double t = 0;
     int ncheck = 0;
     p.ctx.domain_failure = DomainStatus{};
-    p.sink.last.clear();
+    clearErrors();
     const int flag = adjoint ? CVodeF(p.mem.get(), tout, y, &t, CV_NORMAL, &ncheck)
                              : CVode(p.mem.get(), tout, y, &t, CV_NORMAL);
     if (flag < 0) fail(p, flag, t);
@@ -151,13 +157,16 @@ class Session {
         flag == CV_FWD_FAIL || flag == CV_REIFWD_FAIL || flag == CV_ERR_FAILURE;
     if (rhs_failure && !p.ctx.domain_failure.ok())
       throw IntegrationDomainError(flag, name, p.ctx.domain_failure_t, p.ctx.domain_failure);
-    throw SolverError(flag, name, tcur, p.sink.last);
+    throw SolverError(flag, name, tcur, sink_.last);
   }
 
  private:
   const CraneModel& model_;
   const SolverOptions& opts_;
-  ContextPtr sunctx_;
+  // One sink for every problem on the context: a Session runs one call at a time, and each
+  // failure is read before the next call.
+  ErrorSink sink_;
+  ContextPtr sunctx_;  // after sink_: destroyed before it
 };
 
 // Forward pass over the grid with one reused problem, reinitialised at each breakpoint.
@@ -335,7 +344,7 @@ inline void tapedBlock(Session& s, const Eigen::Ref<const Eigen::VectorXd>& t_gr
     if (hB > 0) s.check(p, CVodeSetInitStepB(mem, which, -std::min(hB, t1 - t0)), t1);
     p.ctx.domain_failure = DomainStatus{};
     p.ctx.last_x.setConstant(std::numeric_limits<double>::quiet_NaN());
-    p.sink.last.clear();
+    s.clearErrors();
     void* memB = CVodeGetAdjCVodeBmem(mem, which);
     const int flag = CVodeB(mem, t0, CV_NORMAL);
     if (flag < 0) s.fail(p, flag, t1, memB);
