@@ -22,6 +22,9 @@ cmake --build build/consumer >/dev/null
 echo "== the core without SUNDIALS (-DCRANE3D_WITH_CVODES=OFF, build-core/)"
 bash .ci/core_only.sh
 
+echo "== the CVODES tests against SUNDIALS 7 (build-sundials7/)"
+bash .ci/sundials7.sh
+
 echo "== the closed-loop example src/lqr_transfer, against the installed package"
 rm -rf build/lqr
 cmake -S src/lqr_transfer -B build/lqr -G Ninja -DCMAKE_BUILD_TYPE=Release \
