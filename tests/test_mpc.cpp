@@ -356,3 +356,24 @@ TEST_CASE("mpc: a refused reference leaves the one the controller had", "[mpc]")
   CHECK(mpc.cost(0.0, State::Zero(), U) == before);
   CHECK(mpc.terminalWeight() == Qf);
 }
+
+TEST_CASE("mpc: the control stays in a box that excludes zero, whatever the trials do", "[mpc]") {
+  const CraneModel model;
+  MpcOptions o;
+  o.horizon = 8;
+  o.dt = 0.02;
+  o.max_rollouts = 1;
+  // a degenerate box far from zero: every trial with it leaves the domain, and the plan
+  // must still be a control the box allows
+  o.u_min = Control::Constant(1e6);
+  o.u_max = Control::Constant(1e6);
+  Mpc mpc(model, o, target(0.3, 0.1));
+  for (int k = 0; k < 3; ++k) {
+    const Control u = mpc(k * o.dt, Measurement::Zero());
+    CHECK(u == Control::Constant(1e6));
+  }
+  o.u_min = Control(5.0, -20.0);  // the box [5, 20] x [-20, -3]: nearest to zero (5, -3)
+  o.u_max = Control(20.0, -3.0);
+  Mpc shifted(model, o, target(0.3, 0.1));
+  CHECK(shifted.plan().row(0).transpose() == Control(5.0, -3.0));
+}

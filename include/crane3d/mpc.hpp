@@ -165,7 +165,11 @@ class Mpc {
   // Forget the plan, the estimate and the statistics.
   void reset() {
     const int N = o_.horizon;
-    U_ = RowMatrixX2::Zero(N, kNu);
+    // the first plan holds the force nearest to zero that the bounds allow: a rollout
+    // takes U_ as given, and a plan outside the box was applied as such when no trial
+    // inside it succeeded (u = 0 for bounds of [1e6, 1e6] N)
+    const Control u0 = Control::Zero().cwiseMax(o_.u_min).cwiseMin(o_.u_max);
+    U_ = u0.transpose().replicate(N, 1);
     X_ = RowMatrixX8::Zero(N + 1, kNx);
     A_.assign(N, Mat8::Zero());
     B_.assign(N, Mat82::Zero());

@@ -84,6 +84,14 @@ def _vec(v, size: int, name: str, default=None) -> np.ndarray:
     return a
 
 
+def _setting_error(message: str, field: str, value) -> ControllerSettingError:
+    """The error the C++ controller raises for a setting, with its field and value."""
+    e = ControllerSettingError(message)
+    e.field = field
+    e.value = value
+    return e
+
+
 def _target_state(target) -> np.ndarray:
     t = _reals(target, "target")
     if t.shape == (2,):
@@ -167,14 +175,17 @@ class MPC:
             ("history_capacity", history_capacity, 0, 1_000_000),
         ):
             if not lo <= int(v) <= hi:
-                raise ControllerSettingError(f"{name} must be in [{lo}, {hi}], got {int(v)}")
+                raise _setting_error(f"{name} must be in [{lo}, {hi}], got {int(v)}", name, int(v))
         default_max = 1.0 if crane.params.actuator else 30.0
         u_max = _vec(u_max, 2, "u_max", default_max)
         if u_min is None:
             if not np.all(u_max > 0):
-                raise ControllerSettingError(
+                i = int(np.argmin(u_max > 0))
+                raise _setting_error(
                     f"u_max must be > 0 when u_min is not given (the bounds are then "
-                    f"-u_max..u_max), got {u_max.tolist()}"
+                    f"-u_max..u_max), got {u_max.tolist()}",
+                    f"u_max[{i}]",
+                    float(u_max[i]),
                 )
             u_min = -u_max
         else:

@@ -940,7 +940,7 @@ def assert_control(mpc, u):
 
 @pytest.mark.skipif(not NEW_CORE, reason="needs the core with Mpc.calls")
 @given(kw=mpc_settings(), seed=st.integers(0, 2**32 - 1))
-@bounded(40)
+@bounded(15)  # each example builds controllers and solves: ~1 s under load
 def test_mpc_with_random_settings_measurements_and_references(kw, seed):
     try:
         mpc = crane3d.MPC(crane3d.Crane(), **kw)

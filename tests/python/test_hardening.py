@@ -273,7 +273,7 @@ def no_work(monkeypatch):
         raise AssertionError("validation must come before any simulation or optimisation")
 
     monkeypatch.setattr(transfer, "simulate", boom)
-    monkeypatch.setattr(transfer, "minimize", boom)
+    monkeypatch.setattr(transfer, "_nominal_plan", boom)
 
 
 @pytest.mark.parametrize("fn", ["optimize_transfer", "baseline_transfer", "compare_transfers"])

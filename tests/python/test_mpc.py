@@ -231,3 +231,15 @@ def test_absurd_magnitudes_are_rejected_not_turned_into_nan_costs():
     assert np.all(np.isfinite(u))
     r = repr(mpc)
     assert r.startswith("MPC(dt=0.05 s, horizon=5, target=(0.5, 0) m") and len(r) < 200
+
+
+def test_settings_refused_in_python_carry_field_and_value_as_the_core_does():
+    crane = crane3d.Crane()
+    for kw, field, value in [
+        ({"horizon": 2**31}, "horizon", 2**31),
+        ({"history_capacity": -1}, "history_capacity", -1),
+        ({"u_max": [30.0, -1.0]}, "u_max[1]", -1.0),
+    ]:
+        with pytest.raises(crane3d.ControllerSettingError) as e:
+            crane3d.MPC(crane, **kw)
+        assert (e.value.field, e.value.value) == (field, value)

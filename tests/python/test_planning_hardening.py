@@ -282,7 +282,7 @@ def test_cli_robust_transfer_reports_progress_unless_quiet(tmp_path, capsys):
 
     assert main(_robust_argv(tmp_path / "a")) == 0
     err = capsys.readouterr().err
-    assert "robust transfer (start)" in err and "  transfer: iteration" in err
+    assert "robust transfer (start)" in err and "  transfer: SQP evaluation" in err
     assert main([*_robust_argv(tmp_path / "b"), "--quiet"]) == 0
     assert capsys.readouterr().err == ""
 
