@@ -17,6 +17,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.optimize import least_squares, minimize
 
 from ._core import Crane
 from .errors import DomainError, SolverError
@@ -524,7 +525,6 @@ def _nominal_plan(
        large effort weight or a short T). It stops when an iteration lowers J by less
        than tol of it (1e-13 at the least: below it a decrease is the integrator's and
        the rounding's). max_iter bounds the evaluations of both stages together."""
-    from scipy.optimize import least_squares, minimize
     from threadpoolctl import threadpool_limits
 
     from . import _core
