@@ -340,23 +340,6 @@ TEST_CASE("mpc: the history is a ring of history_capacity entries, oldest first"
   CHECK_THROWS_AS(Mpc(model, o), crane3d::ControllerSettingError);
 }
 
-TEST_CASE("mpc: a refused reference leaves the one the controller had", "[mpc]") {
-  const CraneModel model;
-  MpcOptions o;
-  o.horizon = 6;
-  Mpc mpc(model, o, target(0.3, 0.1));
-  RowMatrixX2 U = RowMatrixX2::Constant(o.horizon, 2, 1.5);
-  const double before = mpc.cost(0.0, State::Zero(), U);
-  const crane3d::Mpc::Mat8 Qf = mpc.terminalWeight();
-  // the last reference state has the rope beyond the horizontal: its Riccati weight
-  // cannot be computed there
-  crane3d::RowMatrixX8 bad = crane3d::RowMatrixX8::Zero(3, 8);
-  bad(2, 2) = 2.0;
-  CHECK_THROWS(mpc.setReference(bad));
-  CHECK(mpc.cost(0.0, State::Zero(), U) == before);
-  CHECK(mpc.terminalWeight() == Qf);
-}
-
 TEST_CASE("mpc: the control stays in a box that excludes zero, whatever the trials do", "[mpc]") {
   const CraneModel model;
   MpcOptions o;

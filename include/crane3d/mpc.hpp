@@ -153,13 +153,14 @@ class Mpc {
                                    "must be 0 or match x_ref's " + std::to_string(x_ref.rows()));
     requireFinite(x_ref, "x_ref");
     requireFinite(u_ref, "u_ref");
-    // the terminal weight first: where it throws (a last state outside the domain), the
-    // controller keeps the reference it had
-    const State last = x_ref.row(x_ref.rows() - 1).transpose();
-    const Mat8 Qf = o_.q_terminal.size() == kNx ? Mat8(o_.q_terminal.asDiagonal()) : riccati(last);
     x_ref_ = x_ref;
     u_ref_ = u_ref.rows() ? u_ref : RowMatrixX2(RowMatrixX2::Zero(x_ref.rows(), kNu));
-    Qf_ = Qf;
+    const State last = x_ref_.row(x_ref_.rows() - 1).transpose();
+    if (o_.q_terminal.size() == kNx) {
+      Qf_ = o_.q_terminal.asDiagonal();
+    } else {
+      Qf_ = riccati(last);  // never throws: outside the domain it is the stage weight q
+    }
   }
 
   // Forget the plan, the estimate and the statistics.
