@@ -166,11 +166,7 @@ class Mpc {
   // Forget the plan, the estimate and the statistics.
   void reset() {
     const int N = o_.horizon;
-    // the first plan holds the force nearest to zero that the bounds allow: a rollout
-    // takes U_ as given, and a plan outside the box was applied as such when no trial
-    // inside it succeeded (u = 0 for bounds of [1e6, 1e6] N)
-    const Control u0 = Control::Zero().cwiseMax(o_.u_min).cwiseMin(o_.u_max);
-    U_ = u0.transpose().replicate(N, 1);
+    U_ = restPlan();
     X_ = RowMatrixX8::Zero(N + 1, kNx);
     A_.assign(N, Mat8::Zero());
     B_.assign(N, Mat82::Zero());
@@ -577,7 +573,7 @@ class Mpc {
       nominal_is_rollout = plainRollout();
     }
     if (!nominal_is_rollout) {
-      U_.setZero();
+      U_ = restPlan();
       if (!plainRollout()) return fallback(shifted, st);
     }
     st.cost_initial = J;
@@ -620,6 +616,14 @@ class Mpc {
     have_plan_ = true;
     u_last_ = U_.row(0).transpose();
     return u_last_;
+  }
+
+  // The plan that holds the force nearest to zero the bounds allow: the first plan, and
+  // the one tried when the warm start fails. A rollout takes its plan as given, so a
+  // plan of zeros outside the box (bounds of [1e6, 1e6] N) was applied as such.
+  RowMatrixX2 restPlan() const {
+    const Control u0 = Control::Zero().cwiseMax(o_.u_min).cwiseMin(o_.u_max);
+    return u0.transpose().replicate(o_.horizon, 1);
   }
 
   Control fallback(const RowMatrixX2& shifted, MpcStats& st) {
