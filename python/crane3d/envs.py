@@ -98,6 +98,8 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from ._args import real_array as _real_array
+from ._args import unmasked as _unmasked
 from ._core import Crane, sensor_from_state
 from .closed_loop import _noise_std
 from .errors import DomainError, SolverError
@@ -145,24 +147,6 @@ def _setting(name: str, v, lo: float, hi: float = math.inf, lo_open: bool = Fals
             bound += f" and <= {hi:g}"
         raise ValueError(f"{name} must be a finite number {bound}, got {v!r}")
     return f
-
-
-def _unmasked(name: str, v) -> None:
-    # np.asarray drops a masked array's mask: the hidden values would be used
-    if np.ma.isMaskedArray(v) and np.ma.getmaskarray(v).any():
-        raise ValueError(f"{name} has masked (missing) entries: {v!r}")
-
-
-def _real_array(name: str, v) -> np.ndarray:
-    """v as a float64 array, if it holds real numbers (not bools, strings or complex)."""
-    _unmasked(name, v)
-    try:
-        a = np.asarray(v)
-    except (TypeError, ValueError):
-        a = None
-    if a is None or a.dtype.kind not in "iuf":
-        raise TypeError(f"{name} must be real numbers, got {v!r}")
-    return a.astype(np.float64, copy=False)
 
 
 def _seed(v, name: str = "seed"):
@@ -455,7 +439,23 @@ _DOC_ARGS = """
 """
 
 
-class CraneTransferEnv(gym.Env):
+class _OwnTimeLimit:
+    """The spec of an environment that applies its own time limit (self.task.max_steps):
+    gymnasium.make records the spec with max_episode_steps=None, as no TimeLimit wrapper is
+    needed, and the spec then states the limit the environment applies."""
+
+    _spec = None
+
+    @property
+    def spec(self):
+        return self._spec
+
+    @spec.setter
+    def spec(self, value):
+        self._spec = _with_limit(value, self.task.max_steps)
+
+
+class CraneTransferEnv(_OwnTimeLimit, gym.Env):
     __doc__ = "Move the cart to a target, the payload still (crane3d/Transfer-v0).\n" + _DOC_ARGS
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
@@ -506,18 +506,6 @@ class CraneTransferEnv(gym.Env):
         self._x = None
         self._u = np.zeros(2)  # the force of a step, reused (a list converts slower)
         self._renderer = None
-
-    # gymnasium.make records the spec with max_episode_steps=None, as no TimeLimit wrapper
-    # is needed: the environment applies its own limit, which the spec then states.
-    _spec = None
-
-    @property
-    def spec(self):
-        return self._spec
-
-    @spec.setter
-    def spec(self, value):
-        self._spec = _with_limit(value, self.task.max_steps)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=_seed(seed))
@@ -605,7 +593,7 @@ class CraneTransferEnv(gym.Env):
         self._renderer = None
 
 
-class CraneTransferVectorEnv(VectorEnv):
+class CraneTransferVectorEnv(_OwnTimeLimit, VectorEnv):
     __doc__ = (
         "num_envs crane3d/Transfer-v0 environments advanced by one batch Crane.step call,\n"
         "with next-step autoreset.\n" + _DOC_ARGS
@@ -656,16 +644,6 @@ class CraneTransferVectorEnv(VectorEnv):
         self._rngs = [seeding.np_random()[0] for _ in range(self.num_envs)]
         self._x = None
         self._renderers = None
-
-    _spec = None
-
-    @property
-    def spec(self):
-        return self._spec
-
-    @spec.setter
-    def spec(self, value):
-        self._spec = _with_limit(value, self.task.max_steps)
 
     def _reset_rows(self, rows, options=None):
         for i in rows:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _core
+from ._args import real_array
 from ._core import Crane
 from .errors import ControllerSettingError
 
@@ -59,22 +60,10 @@ def _real(v, name: str) -> float:
     return float(v)
 
 
-def _reals(v, name: str) -> np.ndarray:
-    """v as a float64 array, if it holds real numbers (not strings, complex, bools or a
-    ragged nesting)."""
-    try:
-        a = np.asarray(v)
-    except (TypeError, ValueError):
-        a = None
-    if a is None or a.dtype.kind not in "iuf":
-        raise TypeError(f"{name} must be real numbers, got {v!r}")
-    return a.astype(np.float64)
-
-
 def _vec(v, size: int, name: str, default=None) -> np.ndarray:
     if v is None:
         v = default
-    a = _reals(v, name)
+    a = real_array(name, v, copy=True)
     if a.ndim == 0:
         a = np.full(size, float(a))
     if a.shape != (size,):
@@ -93,7 +82,7 @@ def _setting_error(message: str, field: str, value) -> ControllerSettingError:
 
 
 def _target_state(target) -> np.ndarray:
-    t = _reals(target, "target")
+    t = real_array("target", target)
     if t.shape == (2,):
         x = np.zeros(8)
         x[:2] = t
@@ -235,14 +224,14 @@ class MPC:
             self.set_reference(reference, u_reference)
 
     def __call__(self, t: float, y) -> np.ndarray:
-        y = _reals(y, "y")
+        y = real_array("y", y)
         if y.shape != (4,):
             raise ValueError(f"y must have shape (4,) (x_M, y_M, beta_x, beta_y), got {y.shape}")
         return self._core(_real(t, "t"), y)
 
     def solve_from_state(self, t: float, x) -> np.ndarray:
         """The solve alone from a known state x (8,), bypassing the filter."""
-        x = _reals(x, "x")
+        x = real_array("x", x)
         if x.shape != (8,):
             raise ValueError(f"x must have shape (8,), got {x.shape}")
         return self._core.solve_from_state(_real(t, "t"), x)
@@ -277,7 +266,7 @@ class MPC:
             x_ref[-1, 2:] = 0.0
             u_ref = np.vstack([plan.U[k], np.zeros((1, 2))])
         else:
-            x_ref = _reals(reference, "reference")
+            x_ref = real_array("reference", reference)
             if x_ref.ndim != 2 or x_ref.shape[1] != 8 or len(x_ref) < 1:
                 raise ControllerSettingError(
                     f"reference must be an (M, 8) array of states, got shape {x_ref.shape}"
@@ -285,7 +274,7 @@ class MPC:
             if u_reference is None:
                 u_ref = np.zeros((len(x_ref), 2))
             else:
-                u_ref = _reals(u_reference, "u_reference")
+                u_ref = real_array("u_reference", u_reference)
                 if u_ref.shape != (len(x_ref), 2):
                     raise ControllerSettingError(
                         f"u_reference must have shape ({len(x_ref)}, 2), got {u_ref.shape}"
@@ -298,7 +287,7 @@ class MPC:
 
     def cost(self, t: float, x0, U) -> float:
         """The objective the solve minimises, for controls U (horizon, 2) from x0 at t."""
-        return self._core.cost(_real(t, "t"), _reals(x0, "x0"), _reals(U, "U"))
+        return self._core.cost(_real(t, "t"), real_array("x0", x0), real_array("U", U))
 
     @property
     def stats(self) -> MPCStats:
