@@ -695,6 +695,31 @@ class _EnsembleLSQ:
         self.rejected = 0
         self._key = None
 
+    @classmethod
+    def started(
+        cls, cranes, x0, t_grid, x_ref, scale, u_max, effort_weight, z0, method, rtol, atol
+    ):
+        """The problem with DOP853-style options (method, rtol, atol; the step budget of
+        every planner) and the start least_squares will use: z0 strictly inside the bounds
+        (it moves a control at a bound in by 1e-10). Returns (problem, z0); a start at
+        which a crane's run fails is a TransferInfeasibleError."""
+        from .transfer import TransferInfeasibleError
+
+        opts = _core.SolverOptions()
+        opts.method = method
+        opts.rtol = rtol
+        opts.atol = atol
+        opts.max_steps = 200_000
+        prob = cls(cranes, x0, t_grid, x_ref, scale, u_max, effort_weight, opts)
+        z0 = np.clip(z0, -1.0 + 1e-10, 1.0 - 1e-10)
+        _, _, failed = prob.raw(z0)
+        if failed:
+            raise TransferInfeasibleError(
+                f"the initial controls fail on {len(failed)} of {len(cranes)} cranes "
+                f"(first: {failed[0][0]}); start from other controls"
+            )
+        return prob, z0
+
     def raw(self, z):
         key = z.tobytes()
         if key != self._key:
@@ -762,25 +787,23 @@ def robust_plan(
     from threadpoolctl import threadpool_limits
 
     max_iter, effort_weight = _check_plan_settings(max_iter, effort_weight)
-    opts = _core.SolverOptions()
-    opts.method = "dop853"
-    opts.rtol = rtol
-    opts.atol = rtol * 1e-2
-    opts.max_steps = 200_000
-    prob = _EnsembleLSQ(scenarios.cranes, x0, t_grid, x_ref, scale, u_max, effort_weight, opts)
     from .transfer import TransferInfeasibleError
 
     t_start = time.perf_counter()
-    # least_squares starts strictly inside the bounds, moving a control at a bound in by
-    # 1e-10: check the point it will use.
-    z0 = np.clip(z0, -1.0 + 1e-10, 1.0 - 1e-10)
+    prob, z0 = _EnsembleLSQ.started(
+        scenarios.cranes,
+        x0,
+        t_grid,
+        x_ref,
+        scale,
+        u_max,
+        effort_weight,
+        z0,
+        "dop853",
+        rtol,
+        rtol * 1e-2,
+    )
     first = prob.scenario_costs(z0)
-    _, _, failed = prob.raw(z0)
-    if failed:
-        raise TransferInfeasibleError(
-            f"the initial controls fail on {len(failed)} of {len(scenarios)} scenarios "
-            f"(first: {failed[0][0]}); start from other controls"
-        )
     penalty = [1e3 * (1.0 + np.mean(first))]
     shown = [0]
 

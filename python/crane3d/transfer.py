@@ -527,24 +527,12 @@ def _nominal_plan(
        the rounding's). max_iter bounds the evaluations of both stages together."""
     from threadpoolctl import threadpool_limits
 
-    from . import _core
     from .robust import _EnsembleLSQ
 
-    opts = _core.SolverOptions()
-    opts.method = method
-    opts.rtol = rtol
-    opts.atol = atol
-    opts.max_steps = 200_000
-    prob = _EnsembleLSQ([crane], x0, t_grid, x_ref, scale, u_max, effort_weight, opts)
     t_start = time.perf_counter()
-    # least_squares starts strictly inside the bounds, moving a control at a bound in by
-    # 1e-10: check the point it will use
-    z0 = np.clip(z0, -1.0 + 1e-10, 1.0 - 1e-10)
-    _, _, failed = prob.raw(z0)
-    if failed:
-        raise TransferInfeasibleError(
-            f"the initial controls fail ({failed[0][0]}); start from other controls"
-        )
+    prob, z0 = _EnsembleLSQ.started(
+        [crane], x0, t_grid, x_ref, scale, u_max, effort_weight, z0, method, rtol, atol
+    )
 
     def J_of(z) -> float:
         _, _, bad = prob.raw(z)
