@@ -15,8 +15,8 @@
 #include <cmath>
 #include <vector>
 
-#include "crane3d/mpc.hpp"
-#include "crane3d/scenarios.hpp"
+#include "crane3d/control/mpc.hpp"
+#include "crane3d/sim/scenarios.hpp"
 
 namespace {
 

@@ -12,8 +12,8 @@
 #include <cstdlib>
 #include <cstring>
 
-#include "crane3d/integration/erk.hpp"
-#include "crane3d/scenarios.hpp"
+#include "crane3d/sim/erk/integrator.hpp"
+#include "crane3d/sim/scenarios.hpp"
 
 namespace {
 

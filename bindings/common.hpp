@@ -11,10 +11,10 @@
 #include <mutex>
 #include <string>
 
-#include "crane3d/batch.hpp"
 #include "crane3d/crane3d.hpp"
-#include "crane3d/integrate.hpp"
-#include "crane3d/scenarios.hpp"
+#include "crane3d/model/batch.hpp"
+#include "crane3d/sim/integrate.hpp"
+#include "crane3d/sim/scenarios.hpp"
 
 namespace bind {
 

@@ -6,7 +6,7 @@
 #include <mutex>
 
 #include "common.hpp"
-#include "crane3d/ekf.hpp"
+#include "crane3d/control/ekf.hpp"
 
 namespace bind {
 

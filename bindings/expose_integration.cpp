@@ -5,8 +5,8 @@
 #include <memory>
 
 #include "common.hpp"
-#include "crane3d/ensemble.hpp"
-#include "crane3d/measurements.hpp"  // needs SUNDIALS, as integrate.hpp does
+#include "crane3d/identification/measurements.hpp"  // needs SUNDIALS, as integrate.hpp does
+#include "crane3d/sim/ensemble.hpp"
 
 namespace bind {
 

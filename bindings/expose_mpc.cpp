@@ -4,7 +4,7 @@
 #include <mutex>
 
 #include "common.hpp"
-#include "crane3d/mpc.hpp"
+#include "crane3d/control/mpc.hpp"
 
 namespace bind {
 

@@ -9,13 +9,15 @@ catch_discover_tests(crane3d_tests)
 
 # the core without SUNDIALS (crane3d::crane3d alone): explicit methods, ensembles, EKF, MPC,
 # and the CVODES methods as a named error; built in every configuration
-add_executable(crane3d_core_tests main.cpp test_core_only.cpp)
+add_executable(crane3d_core_tests main.cpp test_core_only.cpp test_models.cpp
+                                 test_control_parts.cpp)
 target_link_libraries(crane3d_core_tests PRIVATE crane3d::crane3d crane3d_warnings Catch2::Catch2)
 catch_discover_tests(crane3d_core_tests)
 
 if(CRANE3D_WITH_CVODES)
   add_executable(crane3d_cvodes_tests main.cpp test_cvodes.cpp test_erk.cpp test_measurements.cpp
-                                     test_ensemble.cpp test_mpc.cpp)
+                                     test_ensemble.cpp test_mpc.cpp test_models.cpp
+                                     test_old_headers.cpp)
   target_link_libraries(crane3d_cvodes_tests PRIVATE crane3d::cvodes crane3d_warnings Catch2::Catch2)
   catch_discover_tests(crane3d_cvodes_tests)
 endif()

@@ -11,7 +11,7 @@
 #include <vector>
 
 #include "crane3d/crane3d.hpp"
-#include "crane3d/integration/types.hpp"
+#include "crane3d/sim/types.hpp"
 
 namespace testing {
 

@@ -9,7 +9,7 @@
 #include <unsupported/Eigen/MatrixFunctions>
 #include <vector>
 
-#include "crane3d/closed_loop.hpp"
+#include "crane3d/control/closed_loop.hpp"
 #include "support.hpp"
 
 using namespace testing;

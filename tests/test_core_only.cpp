@@ -8,11 +8,11 @@
 #include <cmath>
 #include <vector>
 
-#include "crane3d/closed_loop.hpp"
-#include "crane3d/ensemble.hpp"
-#include "crane3d/measurements.hpp"
-#include "crane3d/mpc.hpp"
-#include "crane3d/scenarios.hpp"
+#include "crane3d/control/closed_loop.hpp"
+#include "crane3d/control/mpc.hpp"
+#include "crane3d/identification/measurements.hpp"
+#include "crane3d/sim/ensemble.hpp"
+#include "crane3d/sim/scenarios.hpp"
 
 #ifdef CRANE3D_HAS_CVODES
 #error "test_core_only.cpp must be built without crane3d::cvodes"

@@ -8,7 +8,7 @@
 #include <limits>
 #include <random>
 
-#include "crane3d/scenarios.hpp"
+#include "crane3d/sim/scenarios.hpp"
 #include "support.hpp"
 
 using namespace testing;

@@ -6,8 +6,8 @@
 #include <cmath>
 #include <vector>
 
-#include "crane3d/ensemble.hpp"
-#include "crane3d/scenarios.hpp"
+#include "crane3d/sim/ensemble.hpp"
+#include "crane3d/sim/scenarios.hpp"
 #include "support.hpp"
 
 using crane3d::CraneModel;

@@ -8,8 +8,8 @@
 #include <unsupported/Eigen/MatrixFunctions>
 #include <vector>
 
-#include "crane3d/integration/erk.hpp"
-#include "crane3d/scenarios.hpp"
+#include "crane3d/sim/erk/integrator.hpp"
+#include "crane3d/sim/scenarios.hpp"
 #include "support.hpp"
 
 using namespace testing;
@@ -56,10 +56,12 @@ struct OscData {
   Vec8 f = Vec8::Zero();
   Mat8 df_dx = Mat8::Zero();
   Eigen::Matrix<double, 8, 2> df_du = Eigen::Matrix<double, 8, 2>::Zero();
-  double s3 = 0, s4 = 0;  // no rope: the horizontal margin never applies
 };
 
 struct Oscillators {
+  // the sizes the explicit back end reads (model/concept.hpp); the rest of the concept is
+  // not needed by erk::simulate
+  static constexpr int nx = 8, nu = 2, np = crane3d::kNp;
   using Data = OscData;
   Vec8 w2 = (Vec8() << 1.0, 4.0, 9.0, 0.25, 0, 0, 0, 0).finished();
   template <class X, class U>

@@ -7,8 +7,8 @@
 #include <cmath>
 #include <vector>
 
-#include "crane3d/measurements.hpp"
-#include "crane3d/scenarios.hpp"
+#include "crane3d/identification/measurements.hpp"
+#include "crane3d/sim/scenarios.hpp"
 #include "support.hpp"
 
 using namespace testing;

@@ -8,7 +8,7 @@
 #include <limits>
 #include <vector>
 
-#include "crane3d/mpc.hpp"
+#include "crane3d/control/mpc.hpp"
 
 using crane3d::Control;
 using crane3d::CraneModel;

@@ -7,7 +7,7 @@
 #include <set>
 #include <string>
 
-#include "crane3d/batch.hpp"
+#include "crane3d/model/batch.hpp"
 #include "support.hpp"
 
 using namespace testing;

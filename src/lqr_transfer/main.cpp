@@ -7,6 +7,7 @@
 // the final position error and the residual sway once the cart has arrived.
 #include <algorithm>
 #include <cmath>
+#include <crane3d/control/lqr.hpp>
 #include <crane3d/cvodes.hpp>
 #include <cstdio>
 #include <unsupported/Eigen/MatrixFunctions>
@@ -15,23 +16,6 @@ namespace {
 
 using Mat8 = Eigen::Matrix<double, 8, 8>;
 using Mat82 = Eigen::Matrix<double, 8, 2>;
-
-// Solves the discrete algebraic Riccati equation by its fixed-point iteration (converges
-// for a stabilisable pair; 8 states make a dedicated solver unnecessary).
-Eigen::Matrix<double, 2, 8> dlqr(const Mat8& Ad, const Mat82& Bd, const Mat8& Q,
-                                 const Eigen::Matrix2d& R) {
-  Mat8 P = Q;
-  for (int it = 0; it < 100000; ++it) {
-    const Eigen::Matrix2d S = R + Bd.transpose() * P * Bd;
-    const Mat8 next = Q + Ad.transpose() * P * Ad -
-                      Ad.transpose() * P * Bd * S.ldlt().solve(Bd.transpose() * P * Ad);
-    const double change = (next - P).norm();
-    P = next;
-    if (change <= 1e-12 * P.norm()) break;
-  }
-  const Eigen::Matrix2d S = R + Bd.transpose() * P * Bd;
-  return S.ldlt().solve(Bd.transpose() * P * Ad);
-}
 
 double ropeAngleDeg(const crane3d::State& x) {
   const double s = std::sqrt(std::pow(std::sin(x[2]), 2) + std::pow(std::sin(x[3]), 2));  // (5)
@@ -58,8 +42,14 @@ int main() {
   const Mat82 Bd = E.topRightCorner<8, 2>();
   Eigen::Matrix<double, 8, 1> q;
   q << 1000, 1000, 1e4, 1e4, 1, 1, 50, 50;  // position, sway, and their rates
-  const Eigen::Matrix<double, 2, 8> K =
-      dlqr(Ad, Bd, q.asDiagonal(), 1e-3 * Eigen::Matrix2d::Identity());
+  // the DARE's fixed point (crane3d/control/lqr.hpp); 1e-12: the gain to ~10 digits
+  const auto lqr = crane3d::solveDare<8, 2>(Ad, Bd, Mat8(q.asDiagonal()),
+                                            1e-3 * Eigen::Matrix2d::Identity(), 1e-12, 100000);
+  if (!lqr.converged) {
+    std::fprintf(stderr, "lqr_transfer: the Riccati iteration did not converge\n");
+    return 1;
+  }
+  const Eigen::Matrix<double, 2, 8> K = lqr.K;
 
   crane3d::SolverOptions opts;
   opts.rtol = 1e-8;

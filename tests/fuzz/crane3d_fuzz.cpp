@@ -21,12 +21,12 @@
 #include <stdexcept>
 #include <vector>
 
-#include "crane3d/cost.hpp"
 #include "crane3d/cvodes.hpp"
-#include "crane3d/ensemble.hpp"
-#include "crane3d/measurements.hpp"
-#include "crane3d/model.hpp"
-#include "crane3d/sensors.hpp"
+#include "crane3d/identification/measurements.hpp"
+#include "crane3d/model/crane.hpp"
+#include "crane3d/model/sensors.hpp"
+#include "crane3d/sim/cost.hpp"
+#include "crane3d/sim/ensemble.hpp"
 
 namespace {
 
