@@ -3,14 +3,16 @@
 
 - the nominal optimum, the robust optimum (mean and worst objective) and the ZV, ZVD and
   EI shapers, each evaluated on crane3d.evaluation_grid (25 x 9 cranes: the scenario
-  points and three between each pair), with the planning time (median of --repeat);
+  points and three between each pair), with the planning time (the median of the plans'
+  own wall time over --repeat);
 - minimum time: the robust optimum's shortest T within 0.1 deg / 2 mm over that grid
   against the shortest shaped move that meets even 0.25 deg / 3 mm;
 - Monte Carlo of 10,000 uniform samples of the robust plan (default executor).
 
     .venv/bin/python bench/bench_robust.py --repeat 3 --plot sensitivity.png --json FILE
 
-bench/run.py runs it and puts its rows in the benchmark table.
+The studies are crane3d.planning.studies, the ones `crane3d transfer --robust` and
+`--T min` print. bench/run.py runs it and puts its rows in the benchmark table.
 """
 
 from __future__ import annotations
@@ -21,95 +23,75 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # see bench_python.py
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import statistics  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 import crane3d  # noqa: E402
+from crane3d.planning import studies  # noqa: E402
 
 UNC = {"rope_length": (0.4, 0.6), "m_load": (0.5, 1.5)}
 REQUEST = dict(start=(0.0, 0.0), target=(1.0, 0.5), T=5.0, N=100, u_max=30.0)
 
 
-def plans(repeat: int) -> dict:
-    crane = crane3d.Crane()
-    out = {}
-    t = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        nominal = crane3d.optimize_transfer(crane, **REQUEST)
-        t.append(time.perf_counter() - t0)
-    out["nominal optimum"] = (nominal, statistics.median(t))
-    for objective in ("mean", "worst"):
-        t = []
-        for _ in range(repeat if objective == "mean" else 1):
-            t0 = time.perf_counter()
-            r = crane3d.optimize_transfer(crane, **REQUEST, uncertainty=UNC, objective=objective)
-            t.append(time.perf_counter() - t0)
-        out[r.method] = (r, statistics.median(t))
-    for shaper in ("zv", "zvd", "ei"):
-        t0 = time.perf_counter()
-        r = crane3d.baseline_transfer(crane, **REQUEST, shaper=shaper)
-        out[r.method] = (r, time.perf_counter() - t0)
-    return out
-
-
 def run(repeat: int = 3, plot: str | None = None, mc_n: int = 10_000) -> dict:
+    """The studies `crane3d transfer --robust` and `--T min` run (crane3d.planning.studies),
+    on the request above, with both objectives and repeated plans for the timing."""
     crane = crane3d.Crane()
-    grid = crane3d.evaluation_grid(crane, UNC)
+    cmp = studies.robust_comparison(
+        crane, UNC, **REQUEST, objectives=("mean", "worst"), repeat=repeat
+    )
     rows = []
-    made = plans(repeat)
-    for name, (plan, wall) in made.items():
-        rep = crane3d.evaluate_plan(plan, crane, grid)
+    for row in cmp.rows:
+        rep, plan = row.report, row.plan
         rows.append(
             {
-                "method": name,
+                "method": row.name,
                 "worst_sway_deg": rep.worst_sway,
                 "mean_sway_deg": rep.mean_sway,
                 "worst_error_mm": 1e3 * rep.worst_error,
                 "mean_error_mm": 1e3 * rep.mean_error,
                 "max_u": float(np.abs(plan.U).max()),
-                "plan_s": wall,
+                "plan_s": row.plan_time,
                 "evaluations": plan.function_evals,
                 "scenarios": len(plan.scenarios) if plan.scenarios is not None else 1,
             }
         )
-    res = {"grid_points": len(grid), "table": rows}
+    res = {"grid_points": len(cmp.points), "table": rows}
     if plot:
-        curve = crane3d.sensitivity_curve(
-            {k: v[0] for k, v in made.items()}, "rope_length", np.linspace(0.38, 0.62, 49)
-        )
+        curve = crane3d.sensitivity_curve(cmp.plans(), "rope_length", np.linspace(0.38, 0.62, 49))
         curve.plot(plot, tolerance=0.1, title="residual sway against rope length (m_load 1 kg)")
-    t0 = time.perf_counter()
-    mt = crane3d.minimum_time_transfer(
-        crane, REQUEST["start"], REQUEST["target"], 30.0, 0.1, 2e-3, uncertainty=UNC
+    mt = studies.minimum_time_study(
+        crane,
+        UNC,
+        REQUEST["start"],
+        REQUEST["target"],
+        REQUEST["u_max"],
+        0.1,
+        2e-3,
+        shaped_tol=(0.25, 3e-3),
+        shaped_T_min=3.0,
     )
     res["min_time"] = {
-        "T": mt.T,
-        "bracket": list(mt.bracket),
-        "worst_sway_deg": mt.report.worst_sway,
-        "worst_error_mm": 1e3 * mt.report.worst_error,
-        "search_s": time.perf_counter() - t0,
-        "tries": len(mt.history),
+        "T": mt.optimum.T,
+        "bracket": list(mt.optimum.bracket),
+        "worst_sway_deg": mt.optimum.report.worst_sway,
+        "worst_error_mm": 1e3 * mt.optimum.report.worst_error,
+        "search_s": mt.optimum.wall_time,
+        "tries": len(mt.optimum.history),
     }
-    shaped = {}
-    for shaper in ("zv", "zvd", "ei"):
-        try:
-            s = crane3d.shortest_shaped_transfer(
-                crane, shaper, REQUEST["start"], REQUEST["target"], 30.0, 0.25, 3e-3,
-                uncertainty=UNC, T_min=3.0,
-            )  # fmt: skip
-            shaped[shaper] = {
-                "T": s.T,
-                "worst_sway_deg": s.report.worst_sway,
-                "worst_error_mm": 1e3 * s.report.worst_error,
-            }
-        except crane3d.TransferInfeasibleError:
-            shaped[shaper] = None
-    res["shaped_min_time"] = shaped
-    robust = made["robust (mean)"][0]
+    res["shaped_min_time"] = {
+        k: None
+        if s is None
+        else {
+            "T": s.T,
+            "worst_sway_deg": s.report.worst_sway,
+            "worst_error_mm": 1e3 * s.report.worst_error,
+        }
+        for k, s in mt.shaped.items()
+    }
+    robust = cmp.plans()["robust (mean)"]
     t0 = time.perf_counter()
     mc = crane3d.monte_carlo(robust, distribution=UNC, n=mc_n, seed=1)
     res["monte_carlo"] = {

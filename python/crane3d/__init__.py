@@ -9,6 +9,9 @@ C++ (include/crane3d/); this package is their NumPy interface.
     (8,)
 """
 
+# the modules the planners lived in before crane3d.planning, as attributes too
+from . import robust as robust
+from . import transfer as transfer
 from ._core import (
     Crane,
     FrozenParams,
@@ -58,7 +61,7 @@ from .integrate import (
 )
 from .mpc import MPC, MPCStats
 from .names import INPUT_NAMES, SENSOR_NAMES, STATE_NAMES
-from .robust import (
+from .planning import (
     ExecutorResultError,
     MinimumTimeResult,
     MonteCarloResult,
@@ -66,25 +69,23 @@ from .robust import (
     RobustnessReport,
     ScenarioSet,
     SensitivityCurve,
+    TransferComparison,
+    TransferInfeasibleError,
+    TransferResult,
     UncertaintyError,
+    baseline_transfer,
+    compare_transfers,
     evaluate_plan,
     evaluation_grid,
+    measure_transfer,
     minimum_time_transfer,
     monte_carlo,
+    optimize_transfer,
     scenario_set,
     sensitivity_curve,
     shortest_shaped_transfer,
 )
 from .scipy_interface import ivp_functions, piecewise_constant
-from .transfer import (
-    TransferComparison,
-    TransferInfeasibleError,
-    TransferResult,
-    baseline_transfer,
-    compare_transfers,
-    measure_transfer,
-    optimize_transfer,
-)
 
 __all__ = [
     "__version__",

@@ -103,7 +103,7 @@ from ._args import unmasked as _unmasked
 from ._core import Crane, sensor_from_state
 from .closed_loop import _noise_std
 from .errors import DomainError, SolverError
-from .transfer import default_u_max
+from .planning.settings import default_u_max
 
 __all__ = ["CraneTransferEnv", "CraneTransferVectorEnv", "ENV_ID"]
 

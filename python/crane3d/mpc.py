@@ -252,7 +252,7 @@ class MPC:
     def set_reference(self, reference, u_reference=None) -> None:
         """See the class: an (M, 8) array (u_reference (M, 2) or None) or a TransferResult."""
         from .integrate import simulate
-        from .transfer import TransferResult
+        from .planning.result import TransferResult
 
         if isinstance(reference, TransferResult):
             plan = reference

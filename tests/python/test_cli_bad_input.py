@@ -9,9 +9,9 @@ import sys
 import pytest
 
 import crane3d
+import crane3d.cli.transfer
 import crane3d.integrate
-import crane3d.robust
-import crane3d.transfer
+import crane3d.planning.studies
 from crane3d.cli import main
 
 DIR = object()  # a directory instead of a file
@@ -271,9 +271,9 @@ def no_compute(monkeypatch):
         raise AssertionError("the CLI computed before rejecting its input")
 
     monkeypatch.setattr(crane3d.integrate, "simulate", refuse)
-    monkeypatch.setattr(crane3d.transfer, "compare_transfers", refuse)
-    monkeypatch.setattr(crane3d.transfer, "optimize_transfer", refuse)
-    monkeypatch.setattr(crane3d.robust, "minimum_time_transfer", refuse)
+    monkeypatch.setattr(crane3d.cli.transfer, "compare_transfers", refuse)
+    monkeypatch.setattr(crane3d.planning.studies, "optimize_transfer", refuse)
+    monkeypatch.setattr(crane3d.planning.studies, "minimum_time_transfer", refuse)
 
 
 @pytest.mark.parametrize("name, case, code, text", CASES, ids=[c[0] for c in CASES])

@@ -206,7 +206,8 @@ def test_cli_options_with_a_unit_say_it(capsys):
 def test_noise_takes_si_values_and_angle_suffixes():
     import math
 
-    from crane3d.cli import UsageError, _parse_noise
+    from crane3d.cli import UsageError
+    from crane3d.cli.args import _parse_noise
 
     noise = _parse_noise("pos=0.5e-3,angle=0.1deg,beta_y=0.002rad,vel=1e-3")
     assert noise == {"pos": 0.5e-3, "angle": math.pi * 0.1 / 180, "beta_y": 0.002, "vel": 1e-3}
@@ -215,7 +216,7 @@ def test_noise_takes_si_values_and_angle_suffixes():
 
 
 def test_robust_table_headers_carry_units(zv):
-    from crane3d.cli import _robust_table
+    from crane3d.planning.studies import robust_table as _robust_table
     from crane3d.robust import evaluate_plan
 
     crane = crane3d.Crane()

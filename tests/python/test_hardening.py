@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 import crane3d
-from crane3d import _core, transfer
+import crane3d.planning.planner
+import crane3d.planning.result
+from crane3d import _core
 
 X1 = np.array([0.1, 0.2, 0.05, -0.03, 0.1, -0.2, 0.3, 0.1])
 U1 = np.array([3.0, -2.0])
@@ -272,8 +274,8 @@ def no_work(monkeypatch):
     def boom(*args, **kwargs):
         raise AssertionError("validation must come before any simulation or optimisation")
 
-    monkeypatch.setattr(transfer, "simulate", boom)
-    monkeypatch.setattr(transfer, "_nominal_plan", boom)
+    monkeypatch.setattr(crane3d.planning.result, "simulate", boom)
+    monkeypatch.setattr(crane3d.planning.planner, "_nominal_plan", boom)
 
 
 @pytest.mark.parametrize("fn", ["optimize_transfer", "baseline_transfer", "compare_transfers"])

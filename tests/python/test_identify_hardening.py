@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import crane3d
-import crane3d.transfer
+import crane3d.cli.transfer
 from crane3d import (
     IdentificationError,
     InsufficientDataError,
@@ -329,7 +329,7 @@ def capture_transfer_crane(monkeypatch):
         seen["crane"] = crane
         raise _Captured
 
-    monkeypatch.setattr(crane3d.transfer, "compare_transfers", compare)
+    monkeypatch.setattr(crane3d.cli.transfer, "compare_transfers", compare)
     return seen
 
 

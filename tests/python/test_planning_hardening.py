@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import crane3d
-import crane3d.robust
+import crane3d.planning.minimum_time
 import crane3d.transfer
 from crane3d.errors import SolverError
 from crane3d.robust import _bisect
@@ -33,7 +33,7 @@ def _no_work(*args, **kwargs):
 @pytest.fixture
 def refuse_ensemble(monkeypatch):
     # any scenario run of a robust plan means it started working on a bad request
-    monkeypatch.setattr(crane3d.robust._core, "ensemble_final_jacobian", _no_work)
+    monkeypatch.setattr(crane3d._core, "ensemble_final_jacobian", _no_work)
 
 
 def _robust(**kw):
@@ -99,8 +99,8 @@ def test_bisection_ends_at_adjacent_doubles_whatever_the_resolution():
 
 @pytest.mark.parametrize("resolution", [1e-300, 5e-324, 1e-8])
 def test_a_resolution_below_the_floor_is_refused_before_any_work(resolution, monkeypatch):
-    monkeypatch.setattr(crane3d.transfer, "optimize_transfer", _no_work)
-    monkeypatch.setattr(crane3d.transfer, "baseline_transfer", _no_work)
+    monkeypatch.setattr(crane3d.planning.minimum_time, "optimize_transfer", _no_work)
+    monkeypatch.setattr(crane3d.planning.minimum_time, "baseline_transfer", _no_work)
     c = crane3d.Crane()
     with pytest.raises(crane3d.PlanningSettingError, match="resolution") as e:
         crane3d.minimum_time_transfer(c, resolution=resolution)
@@ -110,8 +110,8 @@ def test_a_resolution_below_the_floor_is_refused_before_any_work(resolution, mon
 
 
 def test_a_fine_resolution_above_the_floor_is_accepted(monkeypatch):
-    monkeypatch.setattr(crane3d.transfer, "optimize_transfer", _no_work)
-    monkeypatch.setattr(crane3d.transfer, "baseline_transfer", _no_work)
+    monkeypatch.setattr(crane3d.planning.minimum_time, "optimize_transfer", _no_work)
+    monkeypatch.setattr(crane3d.planning.minimum_time, "baseline_transfer", _no_work)
     c = crane3d.Crane()
     # 2e-5 s over T_max = 12 (or 20) s: above 1e-6 of the longest duration searched
     with pytest.raises(_Sentinel):
@@ -122,7 +122,7 @@ def test_a_fine_resolution_above_the_floor_is_accepted(monkeypatch):
 
 @pytest.mark.parametrize("scan", [1e-300, 5e-324, 1e-3])
 def test_a_scan_of_too_many_durations_is_refused_before_any_work(scan, monkeypatch):
-    monkeypatch.setattr(crane3d.transfer, "baseline_transfer", _no_work)
+    monkeypatch.setattr(crane3d.planning.minimum_time, "baseline_transfer", _no_work)
     # [1, 12] s at 1 ms is 11,001 durations, more than the 1000 a scan may try
     with pytest.raises(crane3d.PlanningSettingError, match="scan") as e:
         crane3d.shortest_shaped_transfer(crane3d.Crane(), "zv", scan=scan)
@@ -136,7 +136,7 @@ def test_the_scan_tries_the_durations_of_its_grid(monkeypatch):
         tried.append(T)
         raise crane3d.TransferInfeasibleError("not at this T")
 
-    monkeypatch.setattr(crane3d.transfer, "baseline_transfer", record)
+    monkeypatch.setattr(crane3d.planning.minimum_time, "baseline_transfer", record)
     with pytest.raises(crane3d.TransferInfeasibleError, match="at no T in"):
         crane3d.shortest_shaped_transfer(crane3d.Crane(), "zv", T_min=1.0, T_max=3.0, scan=0.5)
     assert tried == pytest.approx([1.0, 1.5, 2.0, 2.5, 3.0], abs=1e-12)
@@ -144,7 +144,7 @@ def test_the_scan_tries_the_durations_of_its_grid(monkeypatch):
 
 # ---- long horizons and solver failures ----------------------------------------------------------
 def test_an_absurd_horizon_is_refused_before_any_planning(monkeypatch):
-    monkeypatch.setattr(crane3d.transfer, "optimize_transfer", _no_work)
+    monkeypatch.setattr(crane3d.planning.minimum_time, "optimize_transfer", _no_work)
     c = crane3d.Crane()
     with pytest.raises(crane3d.PlanningSettingError, match="times what the move needs") as e:
         crane3d.minimum_time_transfer(c, T_guess=500.0, T_max=1e4)
@@ -158,7 +158,7 @@ def test_an_absurd_horizon_is_refused_before_any_planning(monkeypatch):
 def test_the_default_horizon_is_allowed_for_a_tiny_move(monkeypatch):
     # a 1 mm move on a 1 cm rope (period 0.2 s) needs far less than T_max = 20 s, the
     # default: the search may still go there
-    monkeypatch.setattr(crane3d.transfer, "optimize_transfer", _no_work)
+    monkeypatch.setattr(crane3d.planning.minimum_time, "optimize_transfer", _no_work)
     c = crane3d.Crane(crane3d.Params(rope_length=0.01))
     with pytest.raises(_Sentinel):
         crane3d.minimum_time_transfer(c, target=(1e-3, 0.0), T_guess=1.0)
@@ -167,8 +167,8 @@ def test_the_default_horizon_is_allowed_for_a_tiny_move(monkeypatch):
 
 
 def test_too_many_control_intervals_are_refused(monkeypatch):
-    monkeypatch.setattr(crane3d.transfer, "optimize_transfer", _no_work)
-    monkeypatch.setattr(crane3d.transfer, "baseline_transfer", _no_work)
+    monkeypatch.setattr(crane3d.planning.minimum_time, "optimize_transfer", _no_work)
+    monkeypatch.setattr(crane3d.planning.minimum_time, "baseline_transfer", _no_work)
     c = crane3d.Crane()
     # 1000 intervals per second over 20 s: 20,000 intervals per plan
     with pytest.raises(crane3d.PlanningSettingError, match="control intervals"):
@@ -181,7 +181,7 @@ def test_solver_failures_at_every_duration_end_the_search_as_not_met(monkeypatch
     def fail(crane, start, target, T, *a, **k):
         raise SolverError(f"CV_TOO_MUCH_WORK at t = {0.5 * T:g}")
 
-    monkeypatch.setattr(crane3d.transfer, "optimize_transfer", fail)
+    monkeypatch.setattr(crane3d.planning.minimum_time, "optimize_transfer", fail)
     with pytest.raises(crane3d.TransferInfeasibleError, match="failed in the solver") as e:
         crane3d.minimum_time_transfer(crane3d.Crane(), T_guess=4.0, T_max=5.0)
     assert "CV_TOO_MUCH_WORK" in str(e.value)
@@ -195,7 +195,7 @@ def test_a_solver_failure_at_one_duration_is_recorded_as_not_met(monkeypatch):
             raise SolverError("CV_TOO_MUCH_WORK")
         return real(crane, start, target, T, *a, **k)
 
-    monkeypatch.setattr(crane3d.transfer, "baseline_transfer", flaky)
+    monkeypatch.setattr(crane3d.planning.minimum_time, "baseline_transfer", flaky)
     kw = dict(target=(0.5, 0.0), sway_tol=0.5, error_tol=5e-3, scan=1.0, per_second=10)
     s = crane3d.shortest_shaped_transfer(
         crane3d.Crane(), "zv", T_min=2.0, resolution=0.25, settle=3.0, **kw
@@ -330,19 +330,20 @@ def test_cli_stopped_after_staging_an_output_removes_it(tmp_path, name, ignored)
     # under nohup (SIGHUP ignored) the run goes on and writes its outputs
     script = f"""
 import os, signal, sys
-import crane3d.cli as cli
+import crane3d.cli
+import crane3d.cli.transfer as command
 if {ignored}:
     signal.signal(signal.{name}, signal.SIG_IGN)
 
-write = cli._write_controls
+write = command._write_controls
 
 def write_then_stop(path, plan):
     write(path, plan)
     assert path.exists()
     os.kill(os.getpid(), signal.{name})
 
-cli._write_controls = write_then_stop
-sys.exit(cli.main(sys.argv[1:]))
+command._write_controls = write_then_stop
+sys.exit(crane3d.cli.main(sys.argv[1:]))
 """
     out = tmp_path / "out"
     r = subprocess.run(

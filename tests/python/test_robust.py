@@ -480,12 +480,12 @@ def test_dense_output_at_a_time_within_roundoff_of_a_breakpoint():
     ],
 )
 def test_minimum_time_rejects_bad_requests_before_any_work(kw, err, match, monkeypatch):
-    import crane3d.transfer
+    import crane3d.planning.minimum_time
 
     def refuse(*a, **k):
         raise AssertionError("planned before rejecting the request")
 
-    monkeypatch.setattr(crane3d.transfer, "optimize_transfer", refuse)
+    monkeypatch.setattr(crane3d.planning.minimum_time, "optimize_transfer", refuse)
     with pytest.raises(err, match=match):
         crane3d.minimum_time_transfer(crane3d.Crane(), **kw)
 
@@ -520,8 +520,6 @@ def test_failed_points_make_the_worst_case_infinite():
 def test_rejected_trials_are_counted_and_the_plan_still_converges(monkeypatch):
     # every third new trial point "fails" as a swing-up would: the optimiser must refuse
     # those steps and still finish on a point where every scenario runs
-    from crane3d import robust
-
     real = _core.ensemble_final_jacobian
     calls = [0]
 
@@ -532,7 +530,7 @@ def test_rejected_trials_are_counted_and_the_plan_still_converges(monkeypatch):
             fails = [("rope_horizontal: injected", "ERK_DOMAIN_FAIL", 1.0)] + fails[1:]
         return xf, jac, fails, steps
 
-    monkeypatch.setattr(robust._core, "ensemble_final_jacobian", flaky)
+    monkeypatch.setattr(_core, "ensemble_final_jacobian", flaky)
     r = crane3d.optimize_transfer(
         crane3d.Crane(), T=5.0, N=30, settle=2.0, uncertainty=ROPE, samples=2, max_iter=60
     )
