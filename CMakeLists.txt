@@ -103,7 +103,7 @@ if(CRANE3D_INSTALL)
     DESTINATION ${CRANE3D_CMAKE_DIR})
 endif()
 
-# The FMU export (python/crane3d/fmu.py) compiles the core when it runs: a wheel carries the
+# The FMU export (python/crane3d/fmu/) compiles the core when it runs: a wheel carries the
 # headers inside the package, where it looks for them.
 if(SKBUILD)
   install(DIRECTORY include/crane3d DESTINATION crane3d/include)

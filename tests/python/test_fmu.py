@@ -16,6 +16,7 @@ import pytest
 
 import crane3d
 import crane3d.fmu
+import crane3d.fmu.build
 from crane3d.cli import main
 from crane3d.fmu import STATE_NAMES, FMUBuildError, build_fmu
 
@@ -507,6 +508,47 @@ def test_cli_bad_input(tmp_path, capsys, args, code, words):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dir.fmu"]  # nothing left behind
 
 
+def test_the_value_references_come_from_the_layout_table():
+    from crane3d.fmu import layout
+
+    refs = layout.value_references()
+    for version in ("2.0", "3.0"):
+        root = ET.fromstring(crane3d.fmu.model_description(fmi_version=version))
+        tag = "ScalarVariable" if version == "2.0" else "*"
+        vr = {
+            v.get("name"): int(v.get("valueReference"))
+            for v in root.find("ModelVariables").findall(tag)
+        }
+        assert [vr[n] for n in STATE_NAMES] == list(range(refs["kVrState"], refs["kVrDer"]))
+        assert vr["der(x_M)"] == refs["kVrDer"] and vr["u_x"] == refs["kVrInput"]
+        assert vr["beta_x"] == refs["kVrBeta"] and vr["m_cart"] == refs["kVrParam"]
+        assert vr["friction"] == refs["kVrFriction"] and vr["actuator"] == refs["kVrActuator"]
+        assert vr.get("time", refs["kVrTime"]) == refs["kVrTime"]
+
+
+@pytest.mark.parametrize(
+    "name, wrong, says",
+    [("kVrDer", 9, "states, then derivatives"), ("kVrFriction", 37, "then friction")],
+)
+def test_the_core_refuses_a_layout_it_was_not_written_for(tmp_path, name, wrong, says):
+    # the C++ core relies on contiguous ranges in layout.py's order: a table that breaks
+    # them must stop the build, not make an FMU that reads the wrong variables
+    from crane3d.fmu import toolchain
+    from crane3d.fmu.build import _config_header
+    from crane3d.fmu.model_description import _resolve_params
+
+    header = _config_header(_resolve_params(None, {}), "{0}")
+    line = next(ln for ln in header.splitlines() if f" {name} = " in ln)
+    (tmp_path / "crane3d_fmu_config.h").write_text(
+        header.replace(line, f"constexpr unsigned {name} = {wrong};")
+    )
+    includes = [tmp_path, toolchain.crane3d_include_dir(), toolchain.eigen_include_dir()]
+    cmd = [*toolchain.compiler().split(), "-std=c++17", "-fsyntax-only"]
+    cmd += [f"-I{d}" for d in [*includes, toolchain.fmi_include_dir()]]
+    r = subprocess.run([*cmd, str(toolchain.source_file("2.0"))], capture_output=True, text=True)
+    assert r.returncode != 0 and says in r.stderr
+
+
 def test_build_errors_name_the_missing_piece(tmp_path, monkeypatch, capsys):
     out = tmp_path / "crane.fmu"
     monkeypatch.setenv("CXX", "no-such-compiler-crane3d")
@@ -531,7 +573,7 @@ def no_compile(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("compiled before rejecting the input")
 
-    monkeypatch.setattr(crane3d.fmu, "_compile", refuse)
+    monkeypatch.setattr(crane3d.fmu.build, "_compile", refuse)
 
 
 @pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="needs Linux's /proc")

@@ -1,9 +1,9 @@
 // crane3d as an FMI 2.0 FMU (Model Exchange and Co-Simulation in one binary).
 //
-// Compiled by `crane3d fmu` (python/crane3d/fmu.py) against the header-only core, with a
-// generated crane3d_fmu_config.h that holds the GUID and the parameter defaults baked into
-// the modelDescription.xml written next to it; the value references and everything the FMI
-// versions share are in crane3d_fmu_core.hpp.
+// Compiled by `crane3d fmu` (python/crane3d/fmu/build.py) against the header-only core, with
+// a generated crane3d_fmu_config.h that holds the GUID, the parameter defaults and the value
+// references of the modelDescription.xml written next to it; everything the FMI versions
+// share is in crane3d_fmu_core.hpp, and each function here is a thin wrapper of it.
 // Model Exchange: the derivatives are F(x, u) of CraneModel. Co-Simulation: fmi2DoStep
 // integrates with the core's DOP853 (integration/erk.hpp), the input held over the step and
 // the step-size controller carried from one communication step to the next, as
@@ -16,6 +16,16 @@ namespace {
 template <class F>
 fmi2Status guarded(fmi2Component c, const char* fn, bool fatal_for_instance, F&& body) {
   return guarded<fmi2Status>(c, fn, fatal_for_instance, fmi2Error, std::forward<F>(body));
+}
+
+// A call whose body returns nothing: fmi2OK unless it throws (guarded() turns that into the
+// error status with the message logged).
+template <class F>
+fmi2Status call(fmi2Component c, const char* fn, F&& body) {
+  return guarded(c, fn, false, [&](Instance& in) {
+    body(in);
+    return fmi2OK;
+  });
 }
 
 }  // namespace
@@ -78,17 +88,8 @@ void fmi2FreeInstance(fmi2Component c) {
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {
-  return guarded(c, "fmi2SetDebugLogging", false, [&](Instance& in) {
-    requireArray(categories, nCategories, "categories");
-    for (size_t i = 0; i < nCategories; ++i) {
-      const char* cat = categories[i];
-      if (!cat || (std::strcmp(cat, "logStatusError") != 0 &&
-                   std::strcmp(cat, "logStatusWarning") != 0 && std::strcmp(cat, "logAll") != 0))
-        fail(std::string("unknown log category '") + (cat ? cat : "NULL") +
-             "' (known: logStatusError, logStatusWarning, logAll)");
-    }
-    in.logging = loggingOn != fmi2False;
-    return fmi2OK;
+  return call(c, "fmi2SetDebugLogging", [&](Instance& in) {
+    setDebugLogging(in, loggingOn != fmi2False, nCategories, categories);
   });
 }
 
@@ -105,12 +106,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-  return guarded(c, "fmi2EnterInitializationMode", false, [&](Instance& in) {
-    if (in.phase != Phase::instantiated)
-      fail(std::string("not allowed in phase ") + phaseName(in.phase));
-    in.phase = Phase::initialization;
-    return fmi2OK;
-  });
+  return call(c, "fmi2EnterInitializationMode", [&](Instance& in) { enterInitialization(in); });
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
@@ -121,58 +117,27 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
-  return guarded(c, "fmi2Terminate", false, [&](Instance& in) {
-    if (in.phase != Phase::running && in.phase != Phase::error)
-      fail(std::string("not allowed in phase ") + phaseName(in.phase));
-    in.phase = Phase::terminated;
-    return fmi2OK;
-  });
+  return call(c, "fmi2Terminate", [&](Instance& in) { terminate(in); });
 }
 
 fmi2Status fmi2Reset(fmi2Component c) {
-  return guarded(c, "fmi2Reset", false, [&](Instance& in) {
-    in.resetValues();
-    return fmi2OK;
-  });
+  return call(c, "fmi2Reset", [&](Instance& in) { in.resetValues(); });
 }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[]) {
-  return guarded(c, "fmi2GetReal", false, [&](Instance& in) {
-    requireArray(vr, nvr, "vr");
-    requireArray(value, nvr, "value");
-    Evaluated done;
-    for (size_t i = 0; i < nvr; ++i) value[i] = getReal(in, vr[i], done);
-    return fmi2OK;
-  });
+  return call(c, "fmi2GetReal", [&](Instance& in) { getReals(in, vr, nvr, value); });
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Integer value[]) {
-  return guarded(c, "fmi2GetInteger", false, [&](Instance& in) {
-    requireArray(vr, nvr, "vr");
-    requireArray(value, nvr, "value");
-    for (size_t i = 0; i < nvr; ++i) {
-      if (vr[i] != kVrFriction)
-        fail("no Integer variable has value reference " + std::to_string(vr[i]));
-      value[i] = static_cast<fmi2Integer>(in.params.friction);
-    }
-    return fmi2OK;
-  });
+  return call(c, "fmi2GetInteger",
+              [&](Instance& in) { getFrictions(in, vr, nvr, value, "Integer"); });
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Boolean value[]) {
-  return guarded(c, "fmi2GetBoolean", false, [&](Instance& in) {
-    requireArray(vr, nvr, "vr");
-    requireArray(value, nvr, "value");
-    for (size_t i = 0; i < nvr; ++i) {
-      if (vr[i] != kVrActuator)
-        fail("no Boolean variable has value reference " + std::to_string(vr[i]));
-      value[i] = in.params.actuator ? fmi2True : fmi2False;
-    }
-    return fmi2OK;
-  });
+  return call(c, "fmi2GetBoolean", [&](Instance& in) { getActuators(in, vr, nvr, value); });
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
@@ -186,43 +151,18 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[]) {
-  return guarded(c, "fmi2SetReal", false, [&](Instance& in) {
-    requireNotFailed(in);
-    requireArray(vr, nvr, "vr");
-    requireArray(value, nvr, "value");
-    for (size_t i = 0; i < nvr; ++i) setReal(in, vr[i], value[i]);
-    return fmi2OK;
-  });
+  return call(c, "fmi2SetReal", [&](Instance& in) { setReals(in, vr, nvr, value); });
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Integer value[]) {
-  return guarded(c, "fmi2SetInteger", false, [&](Instance& in) {
-    requireNotFailed(in);
-    requireArray(vr, nvr, "vr");
-    requireArray(value, nvr, "value");
-    for (size_t i = 0; i < nvr; ++i) {
-      if (vr[i] != kVrFriction)
-        fail("no Integer variable has value reference " + std::to_string(vr[i]));
-      setFriction(in, value[i]);
-    }
-    return fmi2OK;
-  });
+  return call(c, "fmi2SetInteger",
+              [&](Instance& in) { setFrictions(in, vr, nvr, value, "Integer"); });
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Boolean value[]) {
-  return guarded(c, "fmi2SetBoolean", false, [&](Instance& in) {
-    requireNotFailed(in);
-    requireArray(vr, nvr, "vr");
-    requireArray(value, nvr, "value");
-    for (size_t i = 0; i < nvr; ++i) {
-      if (vr[i] != kVrActuator)
-        fail("no Boolean variable has value reference " + std::to_string(vr[i]));
-      setActuator(in, value[i] != fmi2False);
-    }
-    return fmi2OK;
-  });
+  return call(c, "fmi2SetBoolean", [&](Instance& in) { setActuators(in, vr, nvr, value); });
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
@@ -271,19 +211,15 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         size_t nUnknown, const fmi2ValueReference vKnown_ref[],
                                         size_t nKnown, const fmi2Real dvKnown[],
                                         fmi2Real dvUnknown[]) {
-  return guarded(c, "fmi2GetDirectionalDerivative", false, [&](Instance& in) {
+  return call(c, "fmi2GetDirectionalDerivative", [&](Instance& in) {
     directionalDerivative(in, vUnknown_ref, nUnknown, vKnown_ref, nKnown, dvKnown, dvUnknown);
-    return fmi2OK;
   });
 }
 
 // ---- Model Exchange -------------------------------------------------------------------------
 
 fmi2Status fmi2EnterEventMode(fmi2Component c) {
-  return guarded(c, "fmi2EnterEventMode", false, [&](Instance& in) {
-    requireNotFailed(in);
-    return fmi2OK;
-  });
+  return call(c, "fmi2EnterEventMode", [&](Instance& in) { requireNotFailed(in); });
 }
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo* info) {
@@ -301,83 +237,41 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo* info) {
 }
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
-  return guarded(c, "fmi2EnterContinuousTimeMode", false, [&](Instance& in) {
-    requireNotFailed(in);
-    return fmi2OK;
-  });
+  return call(c, "fmi2EnterContinuousTimeMode", [&](Instance& in) { requireNotFailed(in); });
 }
 
 fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
                                        fmi2Boolean /*noSetFMUStatePriorToCurrentPoint*/,
                                        fmi2Boolean* enterEventMode,
                                        fmi2Boolean* terminateSimulation) {
-  return guarded(c, "fmi2CompletedIntegratorStep", false, [&](Instance& in) {
-    requireNotFailed(in);
-    if (!enterEventMode || !terminateSimulation) fail("an output argument is NULL");
-    *enterEventMode = fmi2False;
-    *terminateSimulation = fmi2False;
-    return fmi2OK;
+  return call(c, "fmi2CompletedIntegratorStep", [&](Instance& in) {
+    completedIntegratorStep(in, enterEventMode, terminateSimulation);
   });
 }
 
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
-  return guarded(c, "fmi2SetTime", false, [&](Instance& in) {
-    requireNotFailed(in);
-    if (!std::isfinite(time)) fail("time = " + number(time) + " must be finite");
-    in.t = time;
-    return fmi2OK;
-  });
+  return call(c, "fmi2SetTime", [&](Instance& in) { setTime(in, time); });
 }
 
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
-  return guarded(c, "fmi2SetContinuousStates", false, [&](Instance& in) {
-    requireNotFailed(in);
-    if (in.cosim) fail("a Model Exchange function, called on a Co-Simulation instance");
-    if (nx != static_cast<size_t>(kNx))
-      fail("nx = " + std::to_string(nx) + ", the FMU has 8 states");
-    requireArray(x, nx, "x");
-    for (int i = 0; i < kNx; ++i) in.x[i] = x[i];  // checked where they are used
-    return fmi2OK;
-  });
+  return call(c, "fmi2SetContinuousStates", [&](Instance& in) { setContinuousStates(in, x, nx); });
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
-  return guarded(c, "fmi2GetDerivatives", false, [&](Instance& in) {
-    requireNotFailed(in);
-    if (nx != static_cast<size_t>(kNx))
-      fail("nx = " + std::to_string(nx) + ", the FMU has 8 states");
-    requireArray(derivatives, nx, "derivatives");
-    evaluate(in, false);
-    for (int i = 0; i < kNx; ++i) derivatives[i] = in.data.f[i];
-    return fmi2OK;
-  });
+  return call(c, "fmi2GetDerivatives", [&](Instance& in) { getDerivatives(in, derivatives, nx); });
 }
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real[], size_t ni) {
-  return guarded(c, "fmi2GetEventIndicators", false, [&](Instance&) {
-    if (ni != 0) fail("ni = " + std::to_string(ni) + ", the FMU has no event indicators");
-    return fmi2OK;
-  });
+  return call(c, "fmi2GetEventIndicators", [&](Instance&) { requireNoEventIndicators(ni); });
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
-  return guarded(c, "fmi2GetContinuousStates", false, [&](Instance& in) {
-    if (nx != static_cast<size_t>(kNx))
-      fail("nx = " + std::to_string(nx) + ", the FMU has 8 states");
-    requireArray(x, nx, "x");
-    for (int i = 0; i < kNx; ++i) x[i] = in.x[i];
-    return fmi2OK;
-  });
+  return call(c, "fmi2GetContinuousStates", [&](Instance& in) { getContinuousStates(in, x, nx); });
 }
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
-  return guarded(c, "fmi2GetNominalsOfContinuousStates", false, [&](Instance&) {
-    if (nx != static_cast<size_t>(kNx))
-      fail("nx = " + std::to_string(nx) + ", the FMU has 8 states");
-    requireArray(x_nominal, nx, "x_nominal");
-    for (size_t i = 0; i < nx; ++i) x_nominal[i] = 1.0;
-    return fmi2OK;
-  });
+  return call(c, "fmi2GetNominalsOfContinuousStates",
+              [&](Instance&) { getNominals(x_nominal, nx); });
 }
 
 // ---- Co-Simulation --------------------------------------------------------------------------
@@ -399,10 +293,8 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize,
                       fmi2Boolean /*noSetFMUStatePriorToCurrentPoint*/) {
-  return guarded(c, "fmi2DoStep", false, [&](Instance& in) {
-    doStep(in, currentCommunicationPoint, communicationStepSize);
-    return fmi2OK;
-  });
+  return call(c, "fmi2DoStep",
+              [&](Instance& in) { doStep(in, currentCommunicationPoint, communicationStepSize); });
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) {

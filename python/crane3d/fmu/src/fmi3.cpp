@@ -1,5 +1,6 @@
 // crane3d as an FMI 3.0 FMU (Model Exchange and Co-Simulation in one binary): the FMI 3.0
-// interface over crane3d_fmu_core.hpp, which the FMI 2.0 one (crane3d_fmu.cpp) shares.
+// interface over crane3d_fmu_core.hpp, which the FMI 2.0 one (fmi2.cpp) shares; each
+// function here is a thin wrapper of it, besides what FMI 3.0 alone has.
 //
 // Model Exchange: after initialisation the FMU is in Event Mode (there are no events: every
 // update is empty), then in Continuous-Time Mode with F(x, u) as the state derivatives.
@@ -15,6 +16,16 @@ namespace {
 template <class F>
 fmi3Status guarded(fmi3Instance c, const char* fn, bool fatal_for_instance, F&& body) {
   return guarded<fmi3Status>(c, fn, fatal_for_instance, fmi3Error, std::forward<F>(body));
+}
+
+// A call whose body returns nothing: fmi3OK unless it throws (guarded() turns that into the
+// error status with the message logged).
+template <class F>
+fmi3Status call(fmi3Instance c, const char* fn, F&& body) {
+  return guarded(c, fn, false, [&](Instance& in) {
+    body(in);
+    return fmi3OK;
+  });
 }
 
 fmi3Status unsupported(fmi3Instance c, const char* fn, const char* why) {
@@ -44,6 +55,7 @@ fmi3Instance instantiate(fmi3String instanceName, fmi3String token, bool cosim,
     in->name = instanceName;
     in->cosim = cosim;
     in->logging = loggingOn;
+    in->has_time = true;
     if (logMessage)
       in->log = [logMessage, env](int status, const char* category, const char* message) {
         logMessage(env, static_cast<fmi3Status>(status), category, message);
@@ -64,18 +76,8 @@ const char* fmi3GetVersion(void) {
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
-  return guarded(c, "fmi3SetDebugLogging", false, [&](Instance& in) {
-    requireArray(categories, nCategories, "categories");
-    for (size_t i = 0; i < nCategories; ++i) {
-      const char* cat = categories[i];
-      if (!cat || (std::strcmp(cat, "logStatusError") != 0 &&
-                   std::strcmp(cat, "logStatusWarning") != 0 && std::strcmp(cat, "logAll") != 0))
-        fail(std::string("unknown log category '") + (cat ? cat : "NULL") +
-             "' (known: logStatusError, logStatusWarning, logAll)");
-    }
-    in.logging = loggingOn;
-    return fmi3OK;
-  });
+  return call(c, "fmi3SetDebugLogging",
+              [&](Instance& in) { setDebugLogging(in, loggingOn, nCategories, categories); });
 }
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
@@ -127,7 +129,7 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean toleranceDefi
     if (in.phase != Phase::instantiated)
       fail(std::string("not allowed in phase ") + phaseName(in.phase));
     setTolerance(in, toleranceDefined, tolerance, startTime);
-    in.phase = Phase::initialization;
+    enterInitialization(in);
     return fmi3OK;
   });
 }
@@ -140,115 +142,63 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance c) {
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance c) {
-  return guarded(c, "fmi3EnterEventMode", false, [&](Instance& in) {
-    requireNotFailed(in);
-    return fmi3OK;
-  });
+  return call(c, "fmi3EnterEventMode", [&](Instance& in) { requireNotFailed(in); });
 }
 
 fmi3Status fmi3Terminate(fmi3Instance c) {
-  return guarded(c, "fmi3Terminate", false, [&](Instance& in) {
-    if (in.phase != Phase::running && in.phase != Phase::error)
-      fail(std::string("not allowed in phase ") + phaseName(in.phase));
-    in.phase = Phase::terminated;
-    return fmi3OK;
-  });
+  return call(c, "fmi3Terminate", [&](Instance& in) { terminate(in); });
 }
 
 fmi3Status fmi3Reset(fmi3Instance c) {
-  return guarded(c, "fmi3Reset", false, [&](Instance& in) {
-    in.resetValues();
-    return fmi3OK;
-  });
+  return call(c, "fmi3Reset", [&](Instance& in) { in.resetValues(); });
 }
 
 fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                           fmi3Float64 values[], size_t nValues) {
-  return guarded(c, "fmi3GetFloat64", false, [&](Instance& in) {
+  return call(c, "fmi3GetFloat64", [&](Instance& in) {
     requireScalars(nvr, nValues);
-    requireArray(vr, nvr, "valueReferences");
-    requireArray(values, nvr, "values");
-    Evaluated done;
-    for (size_t i = 0; i < nvr; ++i) values[i] = vr[i] == kVrTime ? in.t : getReal(in, vr[i], done);
-    return fmi3OK;
+    getReals(in, vr, nvr, values);
   });
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                           const fmi3Float64 values[], size_t nValues) {
-  return guarded(c, "fmi3SetFloat64", false, [&](Instance& in) {
-    requireNotFailed(in);
+  return call(c, "fmi3SetFloat64", [&](Instance& in) {
     requireScalars(nvr, nValues);
-    requireArray(vr, nvr, "valueReferences");
-    requireArray(values, nvr, "values");
-    for (size_t i = 0; i < nvr; ++i) {
-      if (vr[i] == kVrTime) fail("time is the independent variable and cannot be set");
-      setReal(in, vr[i], values[i]);
-    }
-    return fmi3OK;
+    setReals(in, vr, nvr, values);
   });
 }
 
 // friction is an enumeration: Int64 in FMI 3.0
 fmi3Status fmi3GetInt64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                         fmi3Int64 values[], size_t nValues) {
-  return guarded(c, "fmi3GetInt64", false, [&](Instance& in) {
+  return call(c, "fmi3GetInt64", [&](Instance& in) {
     requireScalars(nvr, nValues);
-    requireArray(vr, nvr, "valueReferences");
-    requireArray(values, nvr, "values");
-    for (size_t i = 0; i < nvr; ++i) {
-      if (vr[i] != kVrFriction)
-        fail("no Int64 or Enumeration variable has value reference " + std::to_string(vr[i]));
-      values[i] = static_cast<fmi3Int64>(in.params.friction);
-    }
-    return fmi3OK;
+    getFrictions(in, vr, nvr, values, "Int64 or Enumeration");
   });
 }
 
 fmi3Status fmi3SetInt64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                         const fmi3Int64 values[], size_t nValues) {
-  return guarded(c, "fmi3SetInt64", false, [&](Instance& in) {
-    requireNotFailed(in);
+  return call(c, "fmi3SetInt64", [&](Instance& in) {
     requireScalars(nvr, nValues);
-    requireArray(vr, nvr, "valueReferences");
-    requireArray(values, nvr, "values");
-    for (size_t i = 0; i < nvr; ++i) {
-      if (vr[i] != kVrFriction)
-        fail("no Int64 or Enumeration variable has value reference " + std::to_string(vr[i]));
-      setFriction(in, values[i]);
-    }
-    return fmi3OK;
+    setFrictions(in, vr, nvr, values, "Int64 or Enumeration");
   });
 }
 
 fmi3Status fmi3GetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                           fmi3Boolean values[], size_t nValues) {
-  return guarded(c, "fmi3GetBoolean", false, [&](Instance& in) {
+  return call(c, "fmi3GetBoolean", [&](Instance& in) {
     requireScalars(nvr, nValues);
-    requireArray(vr, nvr, "valueReferences");
-    requireArray(values, nvr, "values");
-    for (size_t i = 0; i < nvr; ++i) {
-      if (vr[i] != kVrActuator)
-        fail("no Boolean variable has value reference " + std::to_string(vr[i]));
-      values[i] = in.params.actuator;
-    }
-    return fmi3OK;
+    getActuators(in, vr, nvr, values);
   });
 }
 
 fmi3Status fmi3SetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                           const fmi3Boolean values[], size_t nValues) {
-  return guarded(c, "fmi3SetBoolean", false, [&](Instance& in) {
-    requireNotFailed(in);
+  return call(c, "fmi3SetBoolean", [&](Instance& in) {
     requireScalars(nvr, nValues);
-    requireArray(vr, nvr, "valueReferences");
-    requireArray(values, nvr, "values");
-    for (size_t i = 0; i < nvr; ++i) {
-      if (vr[i] != kVrActuator)
-        fail("no Boolean variable has value reference " + std::to_string(vr[i]));
-      setActuator(in, values[i]);
-    }
-    return fmi3OK;
+    setActuators(in, vr, nvr, values);
   });
 }
 
@@ -389,10 +339,7 @@ fmi3Status fmi3SetShiftFraction(fmi3Instance c, const fmi3ValueReference[], size
 }
 
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance c) {
-  return guarded(c, "fmi3EvaluateDiscreteStates", false, [&](Instance& in) {
-    requireNotFailed(in);
-    return fmi3OK;
-  });
+  return call(c, "fmi3EvaluateDiscreteStates", [&](Instance& in) { requireNotFailed(in); });
 }
 
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean* discreteStatesNeedUpdate,
@@ -415,83 +362,42 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean* discreteStatesN
 // ---- Model Exchange -------------------------------------------------------------------------
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance c) {
-  return guarded(c, "fmi3EnterContinuousTimeMode", false, [&](Instance& in) {
-    requireNotFailed(in);
-    return fmi3OK;
-  });
+  return call(c, "fmi3EnterContinuousTimeMode", [&](Instance& in) { requireNotFailed(in); });
 }
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance c,
                                        fmi3Boolean /*noSetFMUStatePriorToCurrentPoint*/,
                                        fmi3Boolean* enterEventMode,
                                        fmi3Boolean* terminateSimulation) {
-  return guarded(c, "fmi3CompletedIntegratorStep", false, [&](Instance& in) {
-    requireNotFailed(in);
-    if (!enterEventMode || !terminateSimulation) fail("an output argument is NULL");
-    *enterEventMode = false;
-    *terminateSimulation = false;
-    return fmi3OK;
+  return call(c, "fmi3CompletedIntegratorStep", [&](Instance& in) {
+    completedIntegratorStep(in, enterEventMode, terminateSimulation);
   });
 }
 
 fmi3Status fmi3SetTime(fmi3Instance c, fmi3Float64 time) {
-  return guarded(c, "fmi3SetTime", false, [&](Instance& in) {
-    requireNotFailed(in);
-    if (!std::isfinite(time)) fail("time = " + number(time) + " must be finite");
-    in.t = time;
-    return fmi3OK;
-  });
+  return call(c, "fmi3SetTime", [&](Instance& in) { setTime(in, time); });
 }
 
 fmi3Status fmi3SetContinuousStates(fmi3Instance c, const fmi3Float64 x[], size_t nx) {
-  return guarded(c, "fmi3SetContinuousStates", false, [&](Instance& in) {
-    requireNotFailed(in);
-    if (in.cosim) fail("a Model Exchange function, called on a Co-Simulation instance");
-    if (nx != static_cast<size_t>(kNx))
-      fail("nContinuousStates = " + std::to_string(nx) + ", the FMU has 8 states");
-    requireArray(x, nx, "continuousStates");
-    for (int i = 0; i < kNx; ++i) in.x[i] = x[i];  // checked where they are used
-    return fmi3OK;
-  });
+  return call(c, "fmi3SetContinuousStates", [&](Instance& in) { setContinuousStates(in, x, nx); });
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance c, fmi3Float64 derivatives[], size_t nx) {
-  return guarded(c, "fmi3GetContinuousStateDerivatives", false, [&](Instance& in) {
-    requireNotFailed(in);
-    if (nx != static_cast<size_t>(kNx))
-      fail("nContinuousStates = " + std::to_string(nx) + ", the FMU has 8 states");
-    requireArray(derivatives, nx, "derivatives");
-    evaluate(in, false);
-    for (int i = 0; i < kNx; ++i) derivatives[i] = in.data.f[i];
-    return fmi3OK;
-  });
+  return call(c, "fmi3GetContinuousStateDerivatives",
+              [&](Instance& in) { getDerivatives(in, derivatives, nx); });
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance c, fmi3Float64[], size_t ni) {
-  return guarded(c, "fmi3GetEventIndicators", false, [&](Instance&) {
-    if (ni != 0) fail("nEventIndicators = " + std::to_string(ni) + ", the FMU has none");
-    return fmi3OK;
-  });
+  return call(c, "fmi3GetEventIndicators", [&](Instance&) { requireNoEventIndicators(ni); });
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t nx) {
-  return guarded(c, "fmi3GetContinuousStates", false, [&](Instance& in) {
-    if (nx != static_cast<size_t>(kNx))
-      fail("nContinuousStates = " + std::to_string(nx) + ", the FMU has 8 states");
-    requireArray(x, nx, "continuousStates");
-    for (int i = 0; i < kNx; ++i) x[i] = in.x[i];
-    return fmi3OK;
-  });
+  return call(c, "fmi3GetContinuousStates", [&](Instance& in) { getContinuousStates(in, x, nx); });
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance c, fmi3Float64 nominals[], size_t nx) {
-  return guarded(c, "fmi3GetNominalsOfContinuousStates", false, [&](Instance&) {
-    if (nx != static_cast<size_t>(kNx))
-      fail("nContinuousStates = " + std::to_string(nx) + ", the FMU has 8 states");
-    requireArray(nominals, nx, "nominals");
-    for (size_t i = 0; i < nx; ++i) nominals[i] = 1.0;
-    return fmi3OK;
-  });
+  return call(c, "fmi3GetNominalsOfContinuousStates",
+              [&](Instance&) { getNominals(nominals, nx); });
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance c, size_t* n) {
@@ -513,10 +419,7 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t* n) {
 // ---- Co-Simulation --------------------------------------------------------------------------
 
 fmi3Status fmi3EnterStepMode(fmi3Instance c) {
-  return guarded(c, "fmi3EnterStepMode", false, [&](Instance& in) {
-    requireNotFailed(in);
-    return fmi3OK;
-  });
+  return call(c, "fmi3EnterStepMode", [&](Instance& in) { requireNotFailed(in); });
 }
 
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance c, const fmi3ValueReference[], size_t,

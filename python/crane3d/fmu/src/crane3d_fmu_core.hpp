@@ -1,17 +1,12 @@
-// crane3d FMU: what the FMI 2.0 and FMI 3.0 interfaces (crane3d_fmu.cpp, crane3d_fmu3.cpp)
-// share: the instance, the value references, the checks, evaluation, directional
-// derivatives and the Co-Simulation step. Included by exactly one translation unit of an
-// FMU build, after the generated crane3d_fmu_config.h.
+// crane3d FMU: what the FMI 2.0 and FMI 3.0 interfaces (fmi2.cpp, fmi3.cpp) share: the
+// instance and its phases, the checks, the variables' get and set, evaluation, the Model
+// Exchange state functions, directional derivatives and the Co-Simulation step. Each
+// interface function is a thin wrapper of one operation here. Included by exactly one
+// translation unit of an FMU build, after the generated crane3d_fmu_config.h.
 //
-// Value references, fixed here and in python/crane3d/fmu.py:
-//   0..7    the states x_M, y_M, alpha_x, alpha_y, xdot_M, ydot_M, alphadot_x, alphadot_y
-//           (x_M, y_M are outputs as well)
-//   8..15   their derivatives der(...)
-//   16, 17  inputs u_x, u_y
-//   18, 19  outputs beta_x, beta_y (the encoder angles of eq. 4)
-//   20..    the real Params fields, in the order of kParamNames
-//   then    friction (enumeration none / viscous / coulomb_viscous), actuator (Boolean)
-//           and, in FMI 3.0, time
+// The value references (kVrState ... kVrTime) and the state names come from that header,
+// written from crane3d/fmu/layout.py, the one table modelDescription.xml is written from
+// too; the static_asserts below hold it to the contiguous ranges the code here relies on.
 // Every failure (invalid parameter, state outside the model's domain, integration failure,
 // a call out of sequence) is an FmuError or a core exception, which guarded() turns into
 // the error status with a message through the host's logger: no exception crosses the C
@@ -44,18 +39,13 @@ using crane3d::kNx;
 using crane3d::Params;
 using crane3d::State;
 
-constexpr Vr kVrState = 0;
-constexpr Vr kVrDer = kVrState + kNx;
-constexpr Vr kVrInput = kVrDer + kNx;
-constexpr Vr kVrBeta = kVrInput + kNu;
-constexpr Vr kVrParam = kVrBeta + 2;
 constexpr int kNumParams = static_cast<int>(sizeof(kParamNames) / sizeof(kParamNames[0]));
-constexpr Vr kVrFriction = kVrParam + kNumParams;
-constexpr Vr kVrActuator = kVrFriction + 1;
-constexpr Vr kVrTime = kVrActuator + 1;  // FMI 3.0 only
-
-const char* const kStateNames[kNx] = {"x_M",    "y_M",    "alpha_x",    "alpha_y",
-                                      "xdot_M", "ydot_M", "alphadot_x", "alphadot_y"};
+static_assert(kLayoutStates == kNx && kLayoutInputs == kNu, "layout.py and the model's sizes");
+static_assert(sizeof(kStateNames) / sizeof(kStateNames[0]) == kNx, "one name per state");
+static_assert(kVrDer == kVrState + kNx && kVrInput == kVrDer + kNx, "states, then derivatives");
+static_assert(kVrBeta == kVrInput + kNu && kVrParam == kVrBeta + 2, "inputs, then beta_x, beta_y");
+static_assert(kVrFriction == kVrParam + kNumParams, "the real parameters, then friction");
+static_assert(kVrActuator == kVrFriction + 1 && kVrTime == kVrActuator + 1, "actuator, time");
 
 // The FMI state machine, reduced to what decides which calls are legal here.
 enum class Phase { instantiated, initialization, running, terminated, error };
@@ -78,6 +68,7 @@ struct Instance {
   std::function<void(int status, const char* category, const char* message)> log;
   bool cosim = false;
   bool logging = false;
+  bool has_time = false;  // FMI 3.0: time is a variable (kVrTime)
   Phase phase = Phase::instantiated;
 
   Params params;
@@ -230,6 +221,7 @@ struct Evaluated {
 };
 
 double getReal(Instance& in, Vr vr, Evaluated& done) {
+  if (vr == kVrTime && in.has_time) return in.t;
   if (vr < kVrDer) return in.x[static_cast<int>(vr - kVrState)];
   if (vr < kVrInput) {
     if (!done.f) evaluate(in, false);
@@ -260,6 +252,7 @@ void setParam(Instance& in, int i, double v) {
 }
 
 void setReal(Instance& in, Vr vr, double v) {
+  if (vr == kVrTime && in.has_time) fail("time is the independent variable and cannot be set");
   const std::string name = variableName(vr);
   if (vr >= kVrFriction) fail("no Real variable has value reference " + std::to_string(vr));
   if (!std::isfinite(v)) fail(name + " = " + number(v) + " must be finite");
@@ -412,6 +405,148 @@ void doStep(Instance& in, double t0, double h) {
     throw;
   }
   in.t = t1;
+}
+
+// ---- each FMI call's body, for both versions ---------------------------------------------------
+// The array arguments are named as FMI 3.0 names them; FMI 2.0's vr / value are the same.
+
+void setDebugLogging(Instance& in, bool on, size_t n, const char* const categories[]) {
+  requireArray(categories, n, "categories");
+  for (size_t i = 0; i < n; ++i) {
+    const char* cat = categories[i];
+    if (!cat || (std::strcmp(cat, "logStatusError") != 0 &&
+                 std::strcmp(cat, "logStatusWarning") != 0 && std::strcmp(cat, "logAll") != 0))
+      fail(std::string("unknown log category '") + (cat ? cat : "NULL") +
+           "' (known: logStatusError, logStatusWarning, logAll)");
+  }
+  in.logging = on;
+}
+
+void enterInitialization(Instance& in) {
+  if (in.phase != Phase::instantiated)
+    fail(std::string("not allowed in phase ") + phaseName(in.phase));
+  in.phase = Phase::initialization;
+}
+
+void terminate(Instance& in) {
+  if (in.phase != Phase::running && in.phase != Phase::error)
+    fail(std::string("not allowed in phase ") + phaseName(in.phase));
+  in.phase = Phase::terminated;
+}
+
+void requireArrays(const Vr vr[], size_t nvr, const void* values) {
+  requireArray(vr, nvr, "valueReferences");
+  requireArray(values, nvr, "values");
+}
+
+void getReals(Instance& in, const Vr vr[], size_t nvr, double values[]) {
+  requireArrays(vr, nvr, values);
+  Evaluated done;
+  for (size_t i = 0; i < nvr; ++i) values[i] = getReal(in, vr[i], done);
+}
+
+void setReals(Instance& in, const Vr vr[], size_t nvr, const double values[]) {
+  requireNotFailed(in);
+  requireArrays(vr, nvr, values);
+  for (size_t i = 0; i < nvr; ++i) setReal(in, vr[i], values[i]);
+}
+
+// friction, the one enumeration: an Integer in FMI 2.0, an Int64 in FMI 3.0
+template <class Int>
+void getFrictions(const Instance& in, const Vr vr[], size_t nvr, Int values[], const char* type) {
+  requireArrays(vr, nvr, values);
+  for (size_t i = 0; i < nvr; ++i) {
+    if (vr[i] != kVrFriction)
+      fail(std::string("no ") + type + " variable has value reference " + std::to_string(vr[i]));
+    values[i] = static_cast<Int>(in.params.friction);
+  }
+}
+
+template <class Int>
+void setFrictions(Instance& in, const Vr vr[], size_t nvr, const Int values[], const char* type) {
+  requireNotFailed(in);
+  requireArrays(vr, nvr, values);
+  for (size_t i = 0; i < nvr; ++i) {
+    if (vr[i] != kVrFriction)
+      fail(std::string("no ") + type + " variable has value reference " + std::to_string(vr[i]));
+    setFriction(in, static_cast<long long>(values[i]));
+  }
+}
+
+// actuator, the one Boolean (an int in FMI 2.0, a bool in FMI 3.0)
+template <class Bool>
+void getActuators(const Instance& in, const Vr vr[], size_t nvr, Bool values[]) {
+  requireArrays(vr, nvr, values);
+  for (size_t i = 0; i < nvr; ++i) {
+    if (vr[i] != kVrActuator)
+      fail("no Boolean variable has value reference " + std::to_string(vr[i]));
+    values[i] = static_cast<Bool>(in.params.actuator);
+  }
+}
+
+template <class Bool>
+void setActuators(Instance& in, const Vr vr[], size_t nvr, const Bool values[]) {
+  requireNotFailed(in);
+  requireArrays(vr, nvr, values);
+  for (size_t i = 0; i < nvr; ++i) {
+    if (vr[i] != kVrActuator)
+      fail("no Boolean variable has value reference " + std::to_string(vr[i]));
+    setActuator(in, static_cast<bool>(values[i]));
+  }
+}
+
+// ---- Model Exchange ---------------------------------------------------------------------------
+
+void requireStates(size_t nx) {
+  if (nx != static_cast<size_t>(kNx))
+    fail("nContinuousStates = " + std::to_string(nx) + ", the FMU has 8 states");
+}
+
+void setContinuousStates(Instance& in, const double x[], size_t nx) {
+  requireNotFailed(in);
+  if (in.cosim) fail("a Model Exchange function, called on a Co-Simulation instance");
+  requireStates(nx);
+  requireArray(x, nx, "continuousStates");
+  for (int i = 0; i < kNx; ++i) in.x[i] = x[i];  // checked where they are used
+}
+
+void getDerivatives(Instance& in, double derivatives[], size_t nx) {
+  requireNotFailed(in);
+  requireStates(nx);
+  requireArray(derivatives, nx, "derivatives");
+  evaluate(in, false);
+  for (int i = 0; i < kNx; ++i) derivatives[i] = in.data.f[i];
+}
+
+void getContinuousStates(const Instance& in, double x[], size_t nx) {
+  requireStates(nx);
+  requireArray(x, nx, "continuousStates");
+  for (int i = 0; i < kNx; ++i) x[i] = in.x[i];
+}
+
+void getNominals(double nominals[], size_t nx) {
+  requireStates(nx);
+  requireArray(nominals, nx, "nominals");
+  for (size_t i = 0; i < nx; ++i) nominals[i] = 1.0;
+}
+
+void requireNoEventIndicators(size_t ni) {
+  if (ni != 0) fail("nEventIndicators = " + std::to_string(ni) + ", the FMU has none");
+}
+
+void setTime(Instance& in, double time) {
+  requireNotFailed(in);
+  if (!std::isfinite(time)) fail("time = " + number(time) + " must be finite");
+  in.t = time;
+}
+
+// No events: the integrator step never asks for event mode or the end of the simulation.
+template <class Bool>
+void completedIntegratorStep(const Instance& in, Bool* enterEventMode, Bool* terminateSimulation) {
+  requireNotFailed(in);
+  if (!enterEventMode || !terminateSimulation) fail("an output argument is NULL");
+  *enterEventMode = Bool(false);
+  *terminateSimulation = Bool(false);
 }
 
 }  // namespace
