@@ -27,13 +27,13 @@ TRUTH = {"m_load": 1.4, "c_x": 120.0, "c_y": 70.0, "fc_x": 4.0, "fc_y": 9.0}
 NOISE = {"pos": 0.5e-3, "angle": float(np.deg2rad(0.1))}
 
 
-def make_data(seed: int = 1) -> crane3d.Measurements:
+def make_data(seed: int = 1) -> crane3d.RunLog:
     truth = crane3d.Crane().with_params(**TRUTH)
     t, u = crane3d.excitation(T=10.0, dt=0.01)
-    return crane3d.simulate_measurements(truth, t, u, noise=NOISE, seed=seed)
+    return crane3d.simulate_run_log(truth, t, u, noise=NOISE, seed=seed)
 
 
-def baseline_fit(data: crane3d.Measurements, method: str = "dop853") -> dict:
+def baseline_fit(data: crane3d.RunLog, method: str = "dop853") -> dict:
     """What a user writes without crane3d.identify (about 20 lines)."""
     from scipy.optimize import least_squares
 
@@ -67,7 +67,7 @@ def baseline_fit(data: crane3d.Measurements, method: str = "dop853") -> dict:
     }
 
 
-def crane3d_fit(data: crane3d.Measurements) -> dict:
+def crane3d_fit(data: crane3d.RunLog) -> dict:
     res = crane3d.identify(crane3d.Crane(), data, fit=tuple(TRUTH))
     return {"estimates": res.estimates, "std_errors": res.std_errors, "wall_time": res.wall_time,
             "iterations": res.iterations, "evaluations": res.evaluations}  # fmt: skip

@@ -1,7 +1,9 @@
 """crane3d: the fast, verified dynamics core for 3D overhead (gantry) cranes.
 
-The model (state equations, analytic Jacobians, adjoint) and the CVODES integration are
-C++ (include/crane3d/); this package is their NumPy interface.
+The model (state equations, analytic Jacobians, adjoint) and its integration (CVODES, and
+the explicit Runge-Kutta methods with their discrete adjoint) are C++ (include/crane3d/);
+this package is their NumPy interface, with the planners, the controllers, identification
+and the bridges on top.
 
     >>> import crane3d
     >>> crane = crane3d.Crane()                       # lab crane
@@ -41,12 +43,12 @@ from .identify import (
     IdentificationError,
     IdentificationResult,
     InsufficientDataError,
-    MeasurementError,
-    Measurements,
+    RunLog,
+    RunLogError,
     excitation,
     identify,
-    load_measurements,
-    simulate_measurements,
+    load_run_log,
+    simulate_run_log,
 )
 from .integrate import (
     GradientResult,
@@ -87,6 +89,16 @@ from .planning import (
 )
 from .scipy_interface import ivp_functions, piecewise_constant
 
+
+def __getattr__(name: str):
+    # the names crane3d.identify had before "run log" (Measurements, ...): they warn
+    from .identify import _DEPRECATED, _renamed
+
+    if name in _DEPRECATED:
+        return _renamed(name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 __all__ = [
     "__version__",
     "STATE_NAMES",
@@ -120,12 +132,12 @@ __all__ = [
     "IdentificationError",
     "IdentificationResult",
     "InsufficientDataError",
-    "MeasurementError",
-    "Measurements",
+    "RunLogError",
+    "RunLog",
     "excitation",
     "identify",
-    "load_measurements",
-    "simulate_measurements",
+    "load_run_log",
+    "simulate_run_log",
     "ivp_functions",
     "piecewise_constant",
     "TransferComparison",

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import numbers
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -65,7 +66,7 @@ def _samples(dt, T) -> int:
     return int(math.floor(T / dt * (1 + 1e-12)))
 
 
-# The keys of simulate_measurements' noise dict that the encoders have; groups first.
+# The keys of simulate_run_log's noise dict that the encoders have; groups first.
 _NOISE_KEYS = {
     "pos": (0, 1),
     "angle": (2, 3),
@@ -85,10 +86,11 @@ def _noise_value(key, v) -> float:
     return f
 
 
-def _noise_std(noise) -> np.ndarray | None:
+def _noise_std(noise, stacklevel: int = 3) -> np.ndarray | None:
     """The standard deviations (4,) on (x_M, y_M, beta_x, beta_y), or None for no noise,
-    from the dict form of simulate_measurements ({'pos': m, 'angle': rad}, or by output
-    name) or the older (position std, angle std) pair."""
+    from the dict form every noise argument takes (simulate_run_log's: {'pos': m,
+    'angle': rad}, or by output name) or the older (position std, angle std) pair, which
+    warns (DeprecationWarning; stacklevel: the caller to point at, counted from here)."""
     if noise is None:
         return None
     if isinstance(noise, dict):
@@ -110,6 +112,13 @@ def _noise_std(noise) -> np.ndarray | None:
         )
     for key, v in zip(("pos", "angle"), arr.tolist()):
         _noise_value(key, v)
+    pos, angle = arr.tolist()
+    warnings.warn(
+        f"measurement_noise as a pair is deprecated: give the dict "
+        f"{{'pos': {pos!r}, 'angle': {angle!r}}} (the form of every noise argument)",
+        DeprecationWarning,
+        stacklevel=stacklevel,
+    )
     return np.repeat(arr.astype(np.float64), 2)
 
 
@@ -173,10 +182,11 @@ def simulate_closed_loop(
     control units]; u is held while ``plant.step`` (``method``, ``rtol``, ``atol``)
     advances the state to t_{k+1}.
 
-    measurement_noise: None, or the standard deviations as simulate_measurements takes
+    measurement_noise: None, or the standard deviations as simulate_run_log takes
     them, ``{'pos': m, 'angle': rad}`` or by output name (``x_M``, ``y_M``, ``beta_x``,
     ``beta_y``; a key left out is noise-free); the older pair (position std [m], angle
-    std [rad]) is the same as ``{'pos': ..., 'angle': ...}``. Each sample draws Gaussian
+    std [rad]) is the same as ``{'pos': ..., 'angle': ...}`` and deprecated
+    (DeprecationWarning). Each sample draws Gaussian
     noise for (x_M, y_M, beta_x, beta_y) from ``numpy.random.default_rng(seed)`` (four
     standard normals per sample, in that order, whichever form).
 

@@ -25,12 +25,12 @@ backward difference (y_k - y_{k-1}) / dt [m/s, rad/s], the rates a controller de
 from encoders, since the crane measures no velocity (zero at reset: the crane starts at
 rest); [8:10] the target cart position (x_T, y_T) [m]. With
 ``measurement_noise={"pos": std [m], "angle": std [rad]}`` (the form of
-``simulate_measurements``, or by output name x_M, y_M, beta_x, beta_y; the older pair
-(position std, angle std) is the same) the measurement carries Gaussian noise drawn from
-the environment's ``np_random``, at most 1 m and 0.5 rad. The measurement saturates at the
-observation space's bounds (the cart positions at the rails widened by 1 m, the angles at
-+-pi/2), so that the observation is always inside ``observation_space`` whatever the
-noise draws; the rates are differences of saturated readings. The true state is in
+``simulate_run_log``, or by output name x_M, y_M, beta_x, beta_y; the older pair
+(position std, angle std) is the same, and deprecated) the measurement carries Gaussian
+noise drawn from the environment's ``np_random``, at most 1 m and 0.5 rad. The measurement
+saturates at the observation space's bounds (the cart positions at the rails widened by
+1 m, the angles at +-pi/2), so that the observation is always inside ``observation_space``
+whatever the noise draws; the rates are differences of saturated readings. The true state is in
 ``info["state"]``.
 
 **Action** (2,) float32 in [-1, 1]: the normalised forces; the crane receives u = u_max a
@@ -209,7 +209,7 @@ class _Task:
                 f"within +-{_MAX_COORD:g} m, got {workspace!r}"
             )
         self.workspace = ws
-        self.noise = _noise_std(measurement_noise)
+        self.noise = _noise_std(measurement_noise, stacklevel=4)  # the environment's caller
         if self.noise is not None:
             for j, name in enumerate(("position", "angle")):
                 if self.noise[2 * j : 2 * j + 2].max() > _MAX_NOISE[j]:
@@ -431,7 +431,7 @@ _DOC_ARGS = """
     crane: the plant (a crane3d.Crane; the lab crane by default). dt: sampling period [s].
     time_limit: episode length [s]. u_max: force of a full action (30 N). workspace:
     ((x_min, x_max), (y_min, y_max)) [m] of starts and targets. measurement_noise: None or
-    {"pos": std [m], "angle": std [rad]} (or the older pair (position std, angle std)).
+    {"pos": std [m], "angle": std [rad]} (the older pair (position std, angle std) warns).
     effort_weight, rail_margin [m], rail_penalty, domain_penalty, tolerances ({"position",
     "sway", "speed", "rope_rate"}): see the module docstring.
     method, rtol, atol: of Crane.step (DOPRI5 at rtol 1e-6 by default). render_mode: None

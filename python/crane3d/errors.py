@@ -24,7 +24,8 @@ class DomainError(ValueError):
 
 
 class SolverError(RuntimeError):
-    """CVODES failed. Attributes: ``flag``, ``flag_name`` (e.g. ``"CV_TOO_MUCH_WORK"``),
+    """The integrator failed: CVODES (``flag_name`` e.g. ``"CV_TOO_MUCH_WORK"``) or an
+    explicit method (e.g. ``"ERK_STEP_TOO_SMALL"``). Attributes: ``flag``, ``flag_name``,
     ``time`` (reached when it stopped), ``solver_message``."""
 
     flag: int

@@ -1,6 +1,13 @@
 """Identification of the crane's parameters from a logged run.
 
-A log (``Measurements``) holds the controls u at sample times t, held until the next
+Words: a *measurement* is the sensor vector y (what the crane's encoders give at one
+time), a *run log* (``RunLog``) a logged run; a run log that cannot be used is a
+``RunLogError``, a measurement that cannot be used (given to a controller) an
+``InvalidMeasurementError``. The names before this distinction (``Measurements``,
+``MeasurementError``, ``load_measurements``, ``simulate_measurements``) still work and
+warn (DeprecationWarning).
+
+A run log holds the controls u at sample times t, held until the next
 sample, and measured outputs y among the cart positions ``x_M``, ``y_M``, their velocities
 ``xdot_M``, ``ydot_M`` and the encoder angles ``beta_x``, ``beta_y`` of eq. (4).
 ``identify`` fits chosen ``Params`` fields (and optionally the initial state) by weighted
@@ -26,6 +33,7 @@ import io
 import math
 import numbers
 import time
+import warnings
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,17 +48,44 @@ from .names import SENSOR_NAMES
 
 __all__ = [
     "OUTPUTS",
-    "Measurements",
-    "MeasurementError",
+    "RunLog",
+    "RunLogError",
     "IdentificationError",
     "IdentifiabilityError",
     "InsufficientDataError",
     "IdentificationResult",
-    "load_measurements",
-    "simulate_measurements",
+    "load_run_log",
+    "simulate_run_log",
     "excitation",
     "identify",
 ]
+
+# The names of this module before "run log" was the word for a logged run.
+_DEPRECATED = {
+    "Measurements": "RunLog",
+    "MeasurementError": "RunLogError",
+    "load_measurements": "load_run_log",
+    "simulate_measurements": "simulate_run_log",
+}
+
+
+def _renamed(name: str):
+    """The object a deprecated name stands for, with a DeprecationWarning pointing at the
+    caller of the module's __getattr__ (crane3d's or this module's)."""
+    new = _DEPRECATED[name]
+    warnings.warn(
+        f"crane3d.{name} is deprecated: use crane3d.{new} (the same object)",
+        DeprecationWarning,
+        stacklevel=3,
+    )
+    return globals()[new]
+
+
+def __getattr__(name: str):
+    if name in _DEPRECATED:
+        return _renamed(name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 OUTPUTS = ("x_M", "y_M", "xdot_M", "ydot_M", "beta_x", "beta_y")
 UNITS = {"x_M": "m", "y_M": "m", "xdot_M": "m/s", "ydot_M": "m/s", "beta_x": "rad", "beta_y": "rad"}
@@ -91,8 +126,8 @@ _BUDGET_FACTOR = 60
 _MIN_BUDGET = 200_000
 
 
-class MeasurementError(ValueError):
-    """Measurement data that cannot be used: missing columns, times not strictly
+class RunLogError(ValueError):
+    """A run log that cannot be used: missing columns, times not strictly
     increasing, NaN or Inf, values outside the model's domain or any physical range,
     wrong shapes, unreadable files. The message names the offending entries; ``column``,
     ``row`` and ``value`` hold them where one cell is to blame (else None)."""
@@ -150,14 +185,14 @@ def _finite_1d(a, name: str) -> np.ndarray:
     if np.ma.isMaskedArray(a) and np.ma.getmaskarray(a).any():
         # np.asarray drops the mask: the hidden values would be fitted as data
         idx = tuple(int(i) for i in np.argwhere(np.ma.getmaskarray(a))[0])
-        raise MeasurementError(
+        raise RunLogError(
             f"{name} has masked (missing) entries, the first at index {idx}: drop those "
             "samples or fill them before building the log",
             row=idx[0],
         )
     arr = np.asarray(a)
     if arr.dtype.kind not in "biuf":
-        raise MeasurementError(f"{name} must hold real numbers, got dtype {arr.dtype}")
+        raise RunLogError(f"{name} must hold real numbers, got dtype {arr.dtype}")
     return np.ascontiguousarray(arr, dtype=np.float64)
 
 
@@ -173,9 +208,7 @@ def _check_finite(arr: np.ndarray, name: str, columns=None):
     bad = ~np.isfinite(arr)
     if bad.any():
         where, column, row, value = _first_bad(arr, bad, name, columns)
-        raise MeasurementError(
-            f"{name} is not finite at {where} (value {value})", column, row, value
-        )
+        raise RunLogError(f"{name} is not finite at {where} (value {value})", column, row, value)
 
 
 def _check_range(arr: np.ndarray, name: str, columns, limits, why: str):
@@ -186,7 +219,7 @@ def _check_range(arr: np.ndarray, name: str, columns, limits, why: str):
     if bad.any():
         where, column, row, value = _first_bad(arr, bad, name, columns)
         bound = lim[list(columns).index(column)]
-        raise MeasurementError(
+        raise RunLogError(
             f"{name} at {where} is {value:g}: {why(column, bound)}", column, row, value
         )
 
@@ -202,7 +235,7 @@ def _range_reason(column: str, bound: float) -> str:
 
 
 @dataclass(frozen=True)
-class Measurements:
+class RunLog:
     """A logged run: times t (K,), controls u (K, 2) [N, or motor signals with the
     actuator model] held from each sample to the next, measured outputs y (K, m) for the
     names in ``outputs`` (SI units, angles in rad)."""
@@ -218,21 +251,21 @@ class Measurements:
         y = _finite_1d(self.y, "y")
         outputs = _name_tuple(self.outputs, "outputs")
         if t.ndim != 1 or t.size < 2:
-            raise MeasurementError(f"t must be one-dimensional with >= 2 samples, got {t.shape}")
+            raise RunLogError(f"t must be one-dimensional with >= 2 samples, got {t.shape}")
         K = t.size
         if u.shape != (K, 2):
-            raise MeasurementError(f"u must have shape ({K}, 2), got {u.shape}")
+            raise RunLogError(f"u must have shape ({K}, 2), got {u.shape}")
         for name in outputs:
             if name not in OUTPUTS:
-                raise MeasurementError(f"unknown output '{name}'; known: {', '.join(OUTPUTS)}")
+                raise RunLogError(f"unknown output '{name}'; known: {', '.join(OUTPUTS)}")
         if len(set(outputs)) != len(outputs):
-            raise MeasurementError(f"outputs are listed twice: {outputs}")
+            raise RunLogError(f"outputs are listed twice: {outputs}")
         if not outputs:
-            raise MeasurementError("no outputs: at least one of " + ", ".join(OUTPUTS))
+            raise RunLogError("no outputs: at least one of " + ", ".join(OUTPUTS))
         if y.ndim == 1 and len(outputs) == 1:
             y = y.reshape(-1, 1)
         if y.shape != (K, len(outputs)):
-            raise MeasurementError(f"y must have shape ({K}, {len(outputs)}), got {y.shape}")
+            raise RunLogError(f"y must have shape ({K}, {len(outputs)}), got {y.shape}")
         _check_finite(t, "t")
         _check_finite(u, "u", ("u_x", "u_y"))
         _check_finite(y, "y", outputs)
@@ -243,7 +276,7 @@ class Measurements:
             dt = np.diff(t)
         if not (dt > 0).all():
             k = int(np.argmax(~(dt > 0))) + 1
-            raise MeasurementError(
+            raise RunLogError(
                 f"t must be strictly increasing: t[{k}] = {t[k]!r} <= t[{k - 1}] = {t[k - 1]!r}"
             )
         for name, v in (("t", t), ("u", u), ("y", y), ("outputs", outputs)):
@@ -257,8 +290,7 @@ class Measurements:
     def __repr__(self) -> str:
         span = f"{self.t[0]:g} .. {self.t[-1]:g} s"
         return (
-            f"Measurements({len(self)} samples over {span}, u (K, 2), "
-            f"outputs {', '.join(self.outputs)})"
+            f"RunLog({len(self)} samples over {span}, u (K, 2), outputs {', '.join(self.outputs)})"
         )
 
     def output(self, name: str) -> np.ndarray:
@@ -267,15 +299,15 @@ class Measurements:
             raise KeyError(f"'{name}' is not measured here; measured: {', '.join(self.outputs)}")
         return self.y[:, self.outputs.index(name)]
 
-    def select(self, outputs) -> Measurements:
+    def select(self, outputs) -> RunLog:
         """The same run with a subset of the outputs."""
         outputs = _name_tuple(outputs, "outputs")
         # no outputs: the constructor's named error, not np.stack's "need at least one array"
         y = np.stack([self.output(n) for n in outputs], 1) if outputs else np.zeros((len(self), 0))
-        return Measurements(self.t, self.u, y, outputs)
+        return RunLog(self.t, self.u, y, outputs)
 
     def to_csv(self, path) -> Path:
-        """Writes the CSV that ``load_measurements`` reads (header t,u_x,u_y,<outputs>)."""
+        """Writes the CSV that ``load_run_log`` reads (header t,u_x,u_y,<outputs>)."""
         path = Path(path)
         table = np.column_stack([self.t, self.u, self.y])
         header = ",".join(("t", "u_x", "u_y") + self.outputs)
@@ -294,10 +326,10 @@ class Measurements:
         return path
 
 
-def _from_columns(columns: dict, source: str) -> Measurements:
+def _from_columns(columns: dict, source: str) -> RunLog:
     missing = [c for c in ("t", "u_x", "u_y") if c not in columns]
     if missing:
-        raise MeasurementError(
+        raise RunLogError(
             f"{source}: missing column(s) {', '.join(missing)}; "
             f"found {', '.join(columns) or 'none'} (required: t, u_x, u_y; outputs among "
             + ", ".join(OUTPUTS)
@@ -305,12 +337,12 @@ def _from_columns(columns: dict, source: str) -> Measurements:
         )
     outputs = tuple(n for n in OUTPUTS if n in columns)
     if not outputs:
-        raise MeasurementError(
+        raise RunLogError(
             f"{source}: no output columns; found {', '.join(columns)}, expected some of "
             + ", ".join(OUTPUTS)
         )
     t = columns["t"]
-    return Measurements(
+    return RunLog(
         t=t,
         u=np.column_stack([columns["u_x"], columns["u_y"]]),
         y=np.column_stack([columns[n] for n in outputs]),
@@ -321,25 +353,25 @@ def _from_columns(columns: dict, source: str) -> Measurements:
 _KNOWN_COLUMNS = ("t", "u_x", "u_y") + OUTPUTS
 
 
-def _load_npz(path: Path) -> Measurements:
+def _load_npz(path: Path) -> RunLog:
     try:
         with open(path, "rb") as f:
             magic = f.read(6)
     except OSError as e:
-        raise MeasurementError(f"{path}: cannot be read ({_one_line(e)})") from None
+        raise RunLogError(f"{path}: cannot be read ({_one_line(e)})") from None
     if magic == b"\x93NUMPY":
-        raise MeasurementError(
+        raise RunLogError(
             f"{path}: a single .npy array, not an .npz archive of named columns "
             f"(t, u_x, u_y, outputs); write it with np.savez(path, t=..., u_x=..., ...)"
         )
     if not magic.startswith(b"PK"):
-        raise MeasurementError(f"{path}: not an .npz archive (it is not a zip file)")
+        raise RunLogError(f"{path}: not an .npz archive (it is not a zip file)")
     try:
         z = np.load(path, allow_pickle=False)
     except (OSError, EOFError, ValueError, zipfile.BadZipFile) as e:
-        raise MeasurementError(f"{path}: not a readable .npz archive ({_one_line(e)})") from None
+        raise RunLogError(f"{path}: not a readable .npz archive ({_one_line(e)})") from None
     if not isinstance(z, np.lib.npyio.NpzFile):
-        raise MeasurementError(
+        raise RunLogError(
             f"{path}: a single .npy array, not an .npz archive of named columns "
             f"(t, u_x, u_y, outputs); write it with np.savez(path, t=..., u_x=..., ...)"
         )
@@ -356,13 +388,11 @@ def _load_npz(path: Path) -> Measurements:
                     if "pickle" in str(e)
                     else "cannot be read, its header is damaged"
                 )
-                raise MeasurementError(
-                    f"{path}: array {k} {what} ({_one_line(e)})", column=k
-                ) from None
+                raise RunLogError(f"{path}: array {k} {what} ({_one_line(e)})", column=k) from None
             except Exception as e:  # truncated or corrupt member: zlib, zipfile, EOF
                 if isinstance(e, MemoryError) and not _small_member(z, k):
                     raise
-                raise MeasurementError(
+                raise RunLogError(
                     f"{path}: array {k} cannot be read, the archive is damaged or truncated "
                     f"({type(e).__name__}: {_one_line(e)})",
                     column=k,
@@ -370,19 +400,19 @@ def _load_npz(path: Path) -> Measurements:
             # a column is a vector; (K, 1) or (1, K) is one too, but (2, K) is not one
             # column, and raveling it would silently interleave samples
             if sum(d > 1 for d in a.shape) > 1:
-                raise MeasurementError(
+                raise RunLogError(
                     f"{path}: array {k} has shape {a.shape}, not one column of samples",
                     column=k,
                 )
             cols[k] = a.ravel()
     for k, v in cols.items():
         if v.dtype.kind not in "biuf":
-            raise MeasurementError(
+            raise RunLogError(
                 f"{path}: array {k} must hold real numbers, got dtype {v.dtype}", column=k
             )
     lengths = {k: v.size for k, v in cols.items()}
     if len(set(lengths.values())) > 1:
-        raise MeasurementError(f"{path}: arrays of different lengths {lengths}")
+        raise RunLogError(f"{path}: arrays of different lengths {lengths}")
     return _with_source(lambda: _from_columns(cols, str(path)), path)
 
 
@@ -406,31 +436,31 @@ def _decode(path: Path, raw: bytes) -> str:
         try:
             return raw.decode("utf-16")
         except UnicodeDecodeError as e:
-            raise MeasurementError(f"{path}: broken UTF-16 text at byte {e.start}") from None
+            raise RunLogError(f"{path}: broken UTF-16 text at byte {e.start}") from None
     if b"\x00" in raw:
-        raise MeasurementError(
+        raise RunLogError(
             f"{path}: a binary file (it holds NUL bytes), not CSV text; give a .csv or .npz log"
         )
     try:
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:
         line = raw[: e.start].count(b"\n") + 1
-        raise MeasurementError(
+        raise RunLogError(
             f"{path}, line {line}: not UTF-8 text (byte 0x{raw[e.start]:02x}); save the log "
             "as UTF-8 CSV"
         ) from None
 
 
-def _with_source(build, path: Path) -> Measurements:
+def _with_source(build, path: Path) -> RunLog:
     try:
         return build()
-    except MeasurementError as e:
+    except RunLogError as e:
         if str(e).startswith(str(path)):
             raise
-        raise MeasurementError(f"{path}: {e}", e.column, e.row, e.value) from None
+        raise RunLogError(f"{path}: {e}", e.column, e.row, e.value) from None
 
 
-def load_measurements(path) -> Measurements:
+def load_run_log(path) -> RunLog:
     """Reads a log: CSV with a header row naming the columns t,u_x,u_y and any of
     x_M,y_M,xdot_M,ydot_M,beta_x,beta_y (SI units, angles in rad; other columns are
     ignored), or an .npz with arrays of those names.
@@ -438,30 +468,30 @@ def load_measurements(path) -> Measurements:
     The CSV is UTF-8 (a byte-order mark is allowed) or UTF-16 with a byte-order mark;
     lines starting with ``#`` are comments, and a commented header (``# t,u_x,...`` as
     ``np.savetxt`` writes it) is used when no other names the columns. Anything
-    unreadable is a MeasurementError naming the file and what is wrong."""
+    unreadable is a RunLogError naming the file and what is wrong."""
     path = Path(path)
     if path.is_dir():
-        raise MeasurementError(f"{path}: a directory, not a log file")
+        raise RunLogError(f"{path}: a directory, not a log file")
     if not path.exists():
-        raise MeasurementError(f"{path}: no such file")
+        raise RunLogError(f"{path}: no such file")
     if not path.is_file():
         # a FIFO or a device: reading it would block, or never end (/dev/zero)
-        raise MeasurementError(f"{path}: not a regular file (a pipe or a device?), not a log")
+        raise RunLogError(f"{path}: not a regular file (a pipe or a device?), not a log")
     if path.suffix.lower() == ".npz":
         return _load_npz(path)
     try:
         raw = path.read_bytes()
     except OSError as e:
-        raise MeasurementError(f"{path}: cannot be read ({_one_line(e)})") from None
+        raise RunLogError(f"{path}: cannot be read ({_one_line(e)})") from None
     if raw.startswith(b"PK\x03\x04") or raw.startswith(b"\x93NUMPY"):
-        raise MeasurementError(
+        raise RunLogError(
             f"{path}: a NumPy file, not CSV text; name it .npz if it is an np.savez archive"
         )
     text = _decode(path, raw)
     try:
         parsed = list(enumerate(csv.reader(io.StringIO(text, newline="")), start=1))
     except csv.Error as e:
-        raise MeasurementError(f"{path}: not a readable CSV file ({_one_line(e)})") from None
+        raise RunLogError(f"{path}: not a readable CSV file ({_one_line(e)})") from None
     comments = [(n, r) for n, r in parsed if r and r[0].lstrip().startswith("#")]
     rows = [
         (n, r)
@@ -469,7 +499,7 @@ def load_measurements(path) -> Measurements:
         if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")
     ]
     if not rows:
-        raise MeasurementError(f"{path}: empty file")
+        raise RunLogError(f"{path}: empty file")
 
     def names(row):
         return [c.strip() for c in row]
@@ -487,26 +517,26 @@ def load_measurements(path) -> Measurements:
             rows.insert(0, (n, cells))
     header = names(rows[0][1])
     if len(set(header)) != len(header):
-        raise MeasurementError(f"{path}: repeated column names in the header {header}")
+        raise RunLogError(f"{path}: repeated column names in the header {header}")
     wanted = {n: i for i, n in enumerate(header) if n in _KNOWN_COLUMNS}
     data = {n: np.empty(len(rows) - 1) for n in wanted}
     for k, (line, row) in enumerate(rows[1:]):
         if len(row) != len(header):
-            raise MeasurementError(
+            raise RunLogError(
                 f"{path}, line {line}: {len(row)} fields, the header has {len(header)}", row=k
             )
         for n, i in wanted.items():
             try:
                 data[n][k] = _cell_number(row[i])
             except ValueError:
-                raise MeasurementError(
+                raise RunLogError(
                     f"{path}, line {line}, column {n}: not a number: {row[i]!r}",
                     column=n,
                     row=k,
                     value=row[i],
                 ) from None
     if len(rows) < 3:
-        raise MeasurementError(f"{path}: fewer than two samples")
+        raise RunLogError(f"{path}: fewer than two samples")
     return _with_source(lambda: _from_columns(data, str(path)), path)
 
 
@@ -565,7 +595,7 @@ def _options(method, rtol, atol):
     return solver_options(method, rtol, atol)
 
 
-def simulate_measurements(
+def simulate_run_log(
     crane: Crane,
     t,
     u,
@@ -576,12 +606,12 @@ def simulate_measurements(
     method: str = "dop853",
     rtol: float = 1e-10,
     atol: float = 1e-12,
-) -> Measurements:
+) -> RunLog:
     """What the crane's sensors would log for controls u (K, 2) held between the sample
     times t (K,): the outputs at t, with Gaussian noise of the given standard deviations
     (``noise={'pos': 0.5e-3, 'angle': np.deg2rad(0.1)}``, or by output name)."""
     outputs = tuple(outputs)
-    clean = Measurements(t, u, np.zeros((np.size(t), len(outputs))), outputs)
+    clean = RunLog(t, u, np.zeros((np.size(t), len(outputs))), outputs)
     x0 = np.zeros(8) if x0 is None else np.asarray(x0, dtype=np.float64)
     o = _options(method, rtol, atol)
     r, *_ = _core.measurement_residuals(
@@ -595,7 +625,7 @@ def simulate_measurements(
         for j, n in enumerate(outputs):
             if std.get(n, 0.0) > 0:
                 y[:, j] += rng.normal(0.0, std[n], size=y.shape[0])
-    return Measurements(clean.t, clean.u, y, outputs)
+    return RunLog(clean.t, clean.u, y, outputs)
 
 
 # An excitation beyond these is no identification run (a day at 100 Hz is 1e7 samples),
@@ -708,7 +738,7 @@ class IdentificationResult:
     x0: np.ndarray
     x0_std_errors: dict | None
     y_fit: np.ndarray
-    data: Measurements
+    data: RunLog
     iterations: int
     evaluations: int
     wall_time: float
@@ -819,7 +849,7 @@ def _difference_noise(y: np.ndarray, nominal: float) -> float:
     return max(1.4826 * mad / math.sqrt(20.0), 1e-9 * nominal)
 
 
-def _default_x0(data: Measurements) -> np.ndarray:
+def _default_x0(data: RunLog) -> np.ndarray:
     """At rest at the first measured position (a log normally starts with the crane
     still; the angles' first samples are noise, not a swing)."""
     x0 = np.zeros(8)
@@ -903,17 +933,17 @@ def _check_bounds_keys(bounds, names) -> dict:
     return dict(bounds)
 
 
-def _start_steps(data: Measurements) -> int:
+def _start_steps(data: RunLog) -> int:
     span = float(data.t[-1] - data.t[0])
     return int(max(_MIN_STEPS, _START_STEPS_PER_SAMPLE * len(data), _START_STEPS_PER_SECOND * span))
 
 
-def _check_sampling(data: Measurements) -> None:
+def _check_sampling(data: RunLog) -> None:
     with np.errstate(over="ignore"):  # t = (-1e308, 1e308): an infinite interval
         dt = np.diff(data.t)
     k = int(np.argmax(dt))
     if not dt[k] <= _MAX_SAMPLE_INTERVAL:
-        raise MeasurementError(
+        raise RunLogError(
             f"t[{k + 1}] - t[{k}] = {dt[k]:g} s: the sample interval must be at most "
             f"{_MAX_SAMPLE_INTERVAL:g} s to show the load's swing (the lab pendulum's period "
             "is 1.4 s); is t in milliseconds, or does the log have a gap (split it there)?",
@@ -966,7 +996,7 @@ def _check_informative(data, names, labels, std, x0, x0_idx):
 
 def identify(
     crane: Crane,
-    data: Measurements,
+    data: RunLog,
     fit=DEFAULT_FIT,
     x0=None,
     fit_x0=None,
@@ -1005,7 +1035,7 @@ def identify(
     means nothing there), a standard error exceeds its estimate, or the solver stopped
     without converging. Check ``success`` before using ``crane``.
 
-    Raises MeasurementError (unusable data, a sample interval above 1 s), TypeError /
+    Raises RunLogError (unusable data, a sample interval above 1 s), TypeError /
     ValueError (unknown or repeated parameter names, bounds for names not fitted, an
     implausible noise level, bad options),
     InsufficientDataError (before any integration: too few samples for the unknowns, no
@@ -1016,8 +1046,8 @@ def identify(
     from scipy.optimize import least_squares
 
     t_start = time.perf_counter()
-    if not isinstance(data, Measurements):
-        raise TypeError(f"data must be crane3d.Measurements, got {type(data).__name__}")
+    if not isinstance(data, RunLog):
+        raise TypeError(f"data must be crane3d.RunLog, got {type(data).__name__}")
     _check_sampling(data)
     names = _name_tuple(fit, "fit")
     known = Crane.param_names

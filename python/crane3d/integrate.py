@@ -1,6 +1,7 @@
 """Simulation, costs and adjoint gradients over piecewise-constant controls.
 
-Thin NumPy front end of the C++ CVODES layer (include/crane3d/cvodes.hpp): inputs are
+Thin NumPy front end of the C++ integration layer (include/crane3d/integrate.hpp: CVODES'
+BDF and Adams, and the explicit DOP853 and DOPRI5 with their discrete adjoint): inputs are
 checked and converted here, everything numerical happens in C++ with the GIL released.
 """
 
@@ -141,12 +142,12 @@ def simulate(
     constant on each interval; t_eval (non-decreasing, inside the grid) adds dense output.
 
     method defaults to "bdf" (CVODES), the robust choice; the CLI's ``crane3d simulate``,
-    ``identify``, ``simulate_measurements`` and ``optimize_transfer`` default to "dop853",
+    ``identify``, ``simulate_run_log`` and ``optimize_transfer`` default to "dop853",
     several times faster on the lab crane (docs/integration.md says which to pick).
 
     Raises ValueError for bad grids, controls or options, DomainError for an x0 outside
-    the domain, IntegrationDomainError when the state leaves it, SolverError when CVODES
-    fails."""
+    the domain, IntegrationDomainError when the state leaves it, SolverError when the
+    integrator fails."""
     x0, t, u = _problem(x0, t_grid, U)
     te = np.empty(0) if t_eval is None else _real(t_eval, "t_eval").ravel()
     o = solver_options(method, rtol, atol, **options)
@@ -197,7 +198,9 @@ def cost_gradient(
     atol: float = 1e-10,
     **options,
 ) -> GradientResult:
-    """J and dJ/dU, dJ/dx0, dJ/dp by the CVODES adjoint (one forward, one backward pass)."""
+    """J and dJ/dU, dJ/dx0, dJ/dp by the adjoint of `method` (one forward, one backward
+    pass): CVODES' continuous adjoint for bdf / adams, the discrete adjoint of the scheme
+    (exact for the computed J) for dop853 / dopri5."""
     x0, t, u = _problem(x0, t_grid, U)
     o = solver_options(method, rtol, atol, **options)
     J, dU, dx0, dp, x, fwd, bwd = _core.cost_gradient(crane, x0, t, u, cost, o)

@@ -139,14 +139,14 @@ def test_linear_output_feedback_with_delay_matches_the_recursion():
 def test_noise_distribution_and_draw_order():
     """At rest with no force the state stays exactly zero: the measurements are the noise."""
     crane = crane3d.Crane()
-    std = (1e-3, 3e-3)
+    std = {"pos": 1e-3, "angle": 3e-3}
     r = simulate_closed_loop(
         crane, np.zeros(8), lambda t, y: np.zeros(2), 0.01, 100.0, measurement_noise=std, seed=7
     )
     n = len(r.y)
     assert n == 10000
     assert np.abs(r.x).max() == 0
-    sd = np.repeat(std, 2)
+    sd = np.repeat([std["pos"], std["angle"]], 2)
     z = r.y / sd
     assert np.all(np.abs(z.mean(axis=0)) < 4 / math.sqrt(n))
     assert np.all(np.abs(z.var(axis=0, ddof=1) - 1) < 4 * math.sqrt(2 / (n - 1)))
@@ -173,7 +173,7 @@ def test_delay_shows_the_measurement_of_d_samples_earlier():
     crane = crane3d.Crane()
     dt, T, K = 0.05, 1.0, 20
     c0, c3 = Replay(_schedule(K, dt), dt), Replay(_schedule(K, dt), dt)
-    kw = dict(measurement_noise=(1e-3, 1e-3), seed=3)
+    kw = dict(measurement_noise={"pos": 1e-3, "angle": 1e-3}, seed=3)
     r0 = simulate_closed_loop(crane, X_SWING, c0, dt, T, **kw)
     r3 = simulate_closed_loop(crane, X_SWING, c3, dt, T, delay_steps=3, **kw)
     # the replayed controls ignore y: one plant trajectory, one noise sequence

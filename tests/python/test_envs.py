@@ -25,7 +25,9 @@ def test_registered_and_passes_the_checker():
         assert isinstance(env.unwrapped, CraneTransferEnv)
         check_env(env.unwrapped, skip_render_check=mode is None)
         env.close()
-    check_env(gym.make(ENV_ID, measurement_noise=(5e-4, math.radians(0.1))).unwrapped)
+    check_env(
+        gym.make(ENV_ID, measurement_noise={"pos": 5e-4, "angle": math.radians(0.1)}).unwrapped
+    )
 
 
 def test_spaces():
@@ -159,7 +161,7 @@ def test_vector_env_equals_single_envs_with_autoreset():
     environments, to the bit, over episodes that end by truncation, by leaving the
     rails and by reaching the target."""
     n = 6
-    kw = dict(time_limit=0.4, rail_margin=0.02, measurement_noise=(1e-3, 2e-3))
+    kw = dict(time_limit=0.4, rail_margin=0.02, measurement_noise={"pos": 1e-3, "angle": 2e-3})
     vec, sync = _vector_and_sync(n, **kw)
     assert isinstance(vec.unwrapped, CraneTransferVectorEnv)
     assert vec.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP

@@ -112,6 +112,8 @@ def test_vector_env_ends_only_the_sub_environment_at_the_domain_edge():
     sync.close()
 
 
+# the older pair form among the settings on purpose (it still works, and warns)
+@pytest.mark.filterwarnings("ignore:measurement_noise as a pair:DeprecationWarning")
 def test_settings_out_of_range_or_not_numbers():
     for kw, exc, msg in (
         ({"workspace": ((0, 1e300), (0, 1))}, ValueError, "workspace"),
@@ -159,6 +161,7 @@ def test_numpy_scalars_are_settings_like_python_numbers():
     np.testing.assert_array_equal(oa, ob)
 
 
+@pytest.mark.filterwarnings("ignore:measurement_noise as a pair:DeprecationWarning")
 def test_noise_observations_stay_in_the_observation_space():
     """Noise the environment adds cannot leave the space: the measurement saturates at its
     bounds. With 0.5 rad of angle noise on a rope at rest a reading passes pi / 2 with
@@ -308,7 +311,7 @@ def test_spec_states_the_internal_time_limit_applied_once():
     assert vec.spec.max_episode_steps == 500
 
 
-def test_closed_loop_noise_as_a_dict_as_simulate_measurements_takes_it():
+def test_closed_loop_noise_as_a_dict_as_simulate_run_log_takes_it():
     crane = crane3d.Crane()
 
     def zero(t, y):
@@ -319,7 +322,8 @@ def test_closed_loop_noise_as_a_dict_as_simulate_measurements_takes_it():
             crane, np.zeros(8), zero, 0.01, 2.0, measurement_noise=noise, seed=seed
         )
 
-    pair = run((1e-3, 3e-3))
+    with pytest.deprecated_call(match="as a pair is deprecated"):
+        pair = run((1e-3, 3e-3))
     np.testing.assert_array_equal(run({"pos": 1e-3, "angle": 3e-3}).y, pair.y)
     # by output name, each its own: at rest the readings are the documented draw alone
     std = {"x_M": 1e-3, "y_M": 2e-3, "beta_x": 3e-3, "beta_y": 4e-3}
@@ -352,7 +356,8 @@ def test_environment_noise_as_a_dict_equals_the_pair():
             out.append(env.step(np.array([0.5, -0.5], np.float32))[0])
         return np.array(out)
 
-    pair = trajectory((1e-3, 2e-3))
+    with pytest.deprecated_call(match="as a pair is deprecated"):
+        pair = trajectory((1e-3, 2e-3))
     np.testing.assert_array_equal(trajectory({"pos": 1e-3, "angle": 2e-3}), pair)
     by_name = {"x_M": 1e-3, "y_M": 1e-3, "beta_x": 2e-3, "beta_y": 2e-3}
     np.testing.assert_array_equal(trajectory(by_name), pair)

@@ -1,5 +1,5 @@
 """Bounded, derandomized fuzzing of the user-facing surfaces: identification logs
-(``Measurements``, ``load_measurements``, ``identify``), the Gymnasium environments and
+(``RunLog``, ``load_run_log``, ``identify``), the Gymnasium environments and
 the MPC, fed what a careless user or a corrupt file gives them. Every outcome must be a
 correct result or one of the documented, named errors: never a crash, a hang, a bare
 NumPy/SciPy traceback, a non-finite number reported as a result, or a silently altered
@@ -21,10 +21,10 @@ from hypothesis import strategies as st
 import crane3d
 from crane3d import (
     IdentificationError,
-    MeasurementError,
-    Measurements,
+    RunLog,
+    RunLogError,
     identify,
-    load_measurements,
+    load_run_log,
 )
 from crane3d.envs import CraneTransferEnv, CraneTransferVectorEnv
 from crane3d.identify import OUTPUTS as OUTPUT_NAMES
@@ -76,7 +76,7 @@ def cell_value():
 
 
 # ----------------------------------------------------------------------------------------
-# identification logs: Measurements from arrays
+# identification logs: RunLog from arrays
 
 
 @st.composite
@@ -128,8 +128,8 @@ def test_measurements_from_generated_arrays(data):
     ).reshape(y_shape)
     given = [as_dtype(data.draw, a) if data.draw(st.booleans()) else a for a in (t, u, y)]
     try:
-        m = Measurements(*given, outputs)
-    except (MeasurementError, TypeError):
+        m = RunLog(*given, outputs)
+    except (RunLogError, TypeError):
         return
     # accepted: the float64 values given, unchanged, and a log the fit can use
     expected = [np.asarray(a, dtype=np.float64) for a in given]
@@ -146,7 +146,7 @@ def test_measurements_from_generated_arrays(data):
     subset = data.draw(st.lists(st.sampled_from(OUTPUTS), max_size=3))
     try:
         part = m.select(subset)
-    except MeasurementError:
+    except RunLogError:
         assert not subset or len(set(subset)) < len(subset)
     except KeyError as e:
         assert any(n not in m.outputs for n in subset), e
@@ -159,10 +159,10 @@ def test_masked_entries_are_not_data():
     # np.asarray drops a masked array's mask: the hidden values were fitted as samples
     t = np.arange(4) * 0.1
     y = np.ma.masked_array([[0.0], [0.1], [99.0], [0.3]], mask=[[0], [0], [1], [0]])
-    with pytest.raises(MeasurementError, match="masked") as e:
-        Measurements(t, np.zeros((4, 2)), y, "x_M")
+    with pytest.raises(RunLogError, match="masked") as e:
+        RunLog(t, np.zeros((4, 2)), y, "x_M")
     assert e.value.row == 2
-    unmasked = Measurements(np.ma.masked_array(t), np.zeros((4, 2)), y.data, "x_M")
+    unmasked = RunLog(np.ma.masked_array(t), np.zeros((4, 2)), y.data, "x_M")
     assert np.array_equal(unmasked.t, t)
 
 
@@ -234,11 +234,11 @@ def scratch(tmp_path_factory):
 
 
 def loaded_or_named_error(path):
-    """load_measurements' outcome: a Measurements, or None after a MeasurementError that
+    """load_run_log' outcome: a RunLog, or None after a RunLogError that
     names the file."""
     try:
-        return load_measurements(path)
-    except MeasurementError as e:
+        return load_run_log(path)
+    except RunLogError as e:
         assert str(path) in str(e)
         return None
 
@@ -273,7 +273,7 @@ def valid_log(draw):
     y = np.array(
         draw(st.lists(st.floats(-1.5, 1.5), min_size=K * len(outputs), max_size=K * len(outputs)))
     )
-    return Measurements(t, u.reshape(K, 2), y.reshape(K, len(outputs)), tuple(outputs))
+    return RunLog(t, u.reshape(K, 2), y.reshape(K, len(outputs)), tuple(outputs))
 
 
 @given(m=valid_log(), data=st.data())
@@ -297,13 +297,13 @@ def test_valid_logs_round_trip_through_every_accepted_encoding(scratch, m, data)
     enc = data.draw(st.sampled_from(ENCODINGS))
     path = scratch / "valid.csv"
     path.write_bytes(out.getvalue().encode(enc))
-    back = load_measurements(path)
+    back = load_run_log(path)
     assert set(back.outputs) == set(m.outputs)
     assert np.array_equal(back.t, m.t) and np.array_equal(back.u, m.u)
     for n in m.outputs:
         assert np.array_equal(back.output(n), m.output(n))
     # and through .npz
-    back = load_measurements(m.to_npz(scratch / "valid.npz"))
+    back = load_run_log(m.to_npz(scratch / "valid.npz"))
     assert np.array_equal(back.t, m.t) and np.array_equal(
         back.y, m.y[:, [m.outputs.index(n) for n in back.outputs]]
     )
@@ -405,8 +405,8 @@ def test_a_pipe_is_refused_not_read(scratch, name):
     path = scratch / name
     os.mkfifo(path)
     try:
-        with pytest.raises(MeasurementError, match="not a regular file"):
-            load_measurements(path)
+        with pytest.raises(RunLogError, match="not a regular file"):
+            load_run_log(path)
     finally:
         path.unlink()
 
@@ -421,8 +421,8 @@ def test_a_damaged_npz_header_declaring_terabytes_is_a_measurement_error(scratch
         z.writestr("t.npy", member + header.encode() + b"\n")
     path = scratch / "huge.npz"
     path.write_bytes(buf.getvalue())
-    with pytest.raises(MeasurementError, match="damaged"):
-        load_measurements(path)
+    with pytest.raises(RunLogError, match="damaged"):
+        load_run_log(path)
 
 
 @given(
@@ -491,13 +491,13 @@ def tiny_log(draw):
         u = rng.uniform(-1, 1, (K, 2)) * (30.0 if shape == "random" else 9e5)
     y = np.zeros((K, len(outputs)))
     if dt <= 0.1 and shape != "extreme":
-        y = crane3d.simulate_measurements(crane, t, u, outputs=outputs).y
+        y = crane3d.simulate_run_log(crane, t, u, outputs=outputs).y
     y = y + rng.normal(0.0, rng.choice([0.0, 1e-4, 1e-3]), y.shape)
     if rng.random() < 0.15:
         y = y * rng.choice([-1.0, 3.0, 1e-6])  # the wrong sign, scale or units
     beta = [n.startswith("beta") for n in outputs]
     y[:, beta] = np.clip(y[:, beta], -1.5, 1.5)
-    return Measurements(t, u, y, outputs)
+    return RunLog(t, u, y, outputs)
 
 
 @given(log=tiny_log(), data=st.data())
@@ -531,7 +531,7 @@ def test_identify_on_tiny_logs(log, data):
         kwargs.update(fit=(), bounds=None, fit_x0=data.draw(st.sampled_from([True, [0], [0, 2]])))
     try:
         r = identify(crane3d.Crane(), log, **kwargs)
-    except (MeasurementError, IdentificationError, ValueError, TypeError) as e:
+    except (RunLogError, IdentificationError, ValueError, TypeError) as e:
         event(type(e).__name__ + " " + str(getattr(e, "reason", str(e)[:40])))
         return
     event(f"result, success={r.success}")
@@ -553,17 +553,17 @@ def test_identify_refuses_a_log_sampled_in_milliseconds():
     t = np.arange(12) * 10.0
     u = np.tile([5.0, 0.0], (12, 1))
     y = np.linspace(0.0, 0.1, 12).reshape(-1, 1) + 1e-3 * np.sin(np.arange(12)).reshape(-1, 1)
-    with pytest.raises(MeasurementError, match="milliseconds") as e:
-        identify(crane3d.Crane(), Measurements(t, u, y, "x_M"), fit="m_load")
+    with pytest.raises(RunLogError, match="milliseconds") as e:
+        identify(crane3d.Crane(), RunLog(t, u, y, "x_M"), fit="m_load")
     assert e.value.column == "t" and e.value.row == 1
     # an interval that overflows to inf: a named error too, not an OverflowError
     t = np.arange(12) * 0.1
     t[0], t[-1] = -1e308, 1e308
-    with pytest.raises(MeasurementError, match="sample interval"):
-        identify(crane3d.Crane(), Measurements(t, u, y, "x_M"), fit="m_load")
+    with pytest.raises(RunLogError, match="sample interval"):
+        identify(crane3d.Crane(), RunLog(t, u, y, "x_M"), fit="m_load")
     # 1e6 s apart: this one ran for minutes before
-    with pytest.raises(MeasurementError, match="sample interval"):
-        identify(crane3d.Crane(), Measurements(np.arange(12) * 1e6, u, y, "x_M"), fit="m_load")
+    with pytest.raises(RunLogError, match="sample interval"):
+        identify(crane3d.Crane(), RunLog(np.arange(12) * 1e6, u, y, "x_M"), fit="m_load")
 
 
 def test_identify_fits_the_initial_state_alone():
@@ -572,7 +572,7 @@ def test_identify_fits_the_initial_state_alone():
     crane = crane3d.Crane()
     t, u = crane3d.excitation(T=1.0, dt=0.02)
     x0 = [0.1, 0.2, 0.05, 0, 0, 0, 0, 0]
-    log = crane3d.simulate_measurements(
+    log = crane3d.simulate_run_log(
         crane, t, u, x0=x0, outputs=("x_M", "y_M", "beta_x", "beta_y"), noise={"pos": 1e-3}
     )
     r = identify(crane, log, fit=(), fit_x0=[0, 1, 2], noise={"pos": 1e-3, "angle": 1e-3})
@@ -589,7 +589,7 @@ def test_identify_does_not_depend_on_where_the_clock_starts(offset):
     # 2^-6 s apart shift exactly, so both logs hold the same intervals.
     crane = crane3d.Crane()
     t, u = crane3d.excitation(T=2.0, dt=2.0**-6)
-    log = crane3d.simulate_measurements(
+    log = crane3d.simulate_run_log(
         crane.with_params(m_load=1.3),
         t,
         u,
@@ -597,7 +597,7 @@ def test_identify_does_not_depend_on_where_the_clock_starts(offset):
         noise={"pos": 1e-3, "angle": 1e-3},
         seed=1,
     )
-    shifted = Measurements(log.t + offset, log.u, log.y, log.outputs)
+    shifted = RunLog(log.t + offset, log.u, log.y, log.outputs)
     assert np.array_equal(np.diff(shifted.t), np.diff(log.t))
     a = identify(crane, log, fit="m_load")
     b = identify(crane, shifted, fit="m_load")
@@ -622,7 +622,7 @@ def test_identify_does_not_depend_on_where_the_clock_starts(offset):
 def test_identify_options_are_named_errors(kwargs, error, match):
     crane = crane3d.Crane()
     t, u = crane3d.excitation(T=1.0, dt=0.02)
-    log = crane3d.simulate_measurements(crane, t, u, outputs=("x_M",), noise={"pos": 1e-3})
+    log = crane3d.simulate_run_log(crane, t, u, outputs=("x_M",), noise={"pos": 1e-3})
     with pytest.raises(error, match=match):
         identify(crane, log, **dict(dict(fit="m_load", max_iterations=2), **kwargs))
 
@@ -707,6 +707,8 @@ def check_step(env, obs, reward, terminated, truncated, info):
     assert np.all(np.isfinite(info["state"]))
 
 
+# the settings draw the older pair form of measurement_noise too (it still works, and warns)
+@pytest.mark.filterwarnings("ignore:measurement_noise as a pair:DeprecationWarning")
 @given(kw=env_settings(), data=st.data())
 @bounded(150)
 def test_environment_with_random_settings_and_policies(kw, data):
@@ -729,6 +731,7 @@ def test_environment_with_random_settings_and_policies(kw, data):
             assert env.observation_space.contains(obs)
 
 
+@pytest.mark.filterwarnings("ignore:measurement_noise as a pair:DeprecationWarning")
 @given(
     kw=env_settings(),
     seed=st.integers(0, 1000),

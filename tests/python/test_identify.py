@@ -13,12 +13,12 @@ import crane3d
 from crane3d import (
     IdentifiabilityError,
     IdentificationError,
-    MeasurementError,
-    Measurements,
+    RunLog,
+    RunLogError,
     excitation,
     identify,
-    load_measurements,
-    simulate_measurements,
+    load_run_log,
+    simulate_run_log,
 )
 from crane3d.cli import main
 
@@ -35,7 +35,7 @@ def bdf_log(crane, t, u, outputs=("x_M", "y_M", "beta_x", "beta_y"), x0=None):
     beta = crane3d.sensor_from_state(r.x_eval[:, 2:4])
     cols = {"x_M": r.x_eval[:, 0], "y_M": r.x_eval[:, 1], "xdot_M": r.x_eval[:, 4]}
     cols.update(ydot_M=r.x_eval[:, 5], beta_x=beta[:, 0], beta_y=beta[:, 1])
-    return Measurements(t, u, np.column_stack([cols[n] for n in outputs]), outputs)
+    return RunLog(t, u, np.column_stack([cols[n] for n in outputs]), outputs)
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +63,7 @@ def test_noise_free_data_recover_the_parameters(truth, run10):
 
 def test_noisy_data_within_three_standard_errors(truth, run10):
     t, u = run10
-    data = simulate_measurements(truth, t, u, noise=NOISE, seed=7)
+    data = simulate_run_log(truth, t, u, noise=NOISE, seed=7)
     res = identify(crane3d.Crane(), data, fit=FIT)
     for n, v in TRUTH.items():
         assert abs(res.estimates[n] - v) <= 3 * res.std_errors[n], n
@@ -83,14 +83,14 @@ def test_standard_errors_match_the_spread_over_noise_draws(truth):
     # 30 draws on a 5 s log: the sample standard deviation of each estimate carries a
     # sampling error of about 13%, the test allows 30%
     t, u = excitation(T=5.0, dt=0.01, seed=0)
-    clean = simulate_measurements(truth, t, u)
+    clean = simulate_run_log(truth, t, u)
     rng = np.random.default_rng(11)
     est, se = [], []
     for _ in range(30):
         y = clean.y + rng.normal(0.0, 1.0, clean.y.shape) * np.array(
             [NOISE["pos"], NOISE["pos"], NOISE["angle"], NOISE["angle"]]
         )
-        res = identify(crane3d.Crane(), Measurements(t, u, y, clean.outputs), fit=FIT)
+        res = identify(crane3d.Crane(), RunLog(t, u, y, clean.outputs), fit=FIT)
         est.append([res.estimates[n] for n in FIT])
         se.append([res.std_errors[n] for n in FIT])
     spread = np.std(est, axis=0, ddof=1)
@@ -144,7 +144,7 @@ def test_initial_state_is_fitted_on_request(truth, run10):
 
 def test_progress_and_results(truth, run10):
     t, u = run10
-    data = simulate_measurements(truth, t, u, noise=NOISE, seed=2)
+    data = simulate_run_log(truth, t, u, noise=NOISE, seed=2)
     seen = []
     res = identify(crane3d.Crane(), data, fit=FIT, noise=NOISE, progress=seen.append)
     assert [s["iteration"] for s in seen] == list(range(1, res.iterations + 1))
@@ -158,12 +158,12 @@ def test_progress_and_results(truth, run10):
 
 def test_measurement_files_round_trip(tmp_path, truth, run10):
     t, u = run10
-    data = simulate_measurements(truth, t, u, noise=NOISE, seed=1)
+    data = simulate_run_log(truth, t, u, noise=NOISE, seed=1)
     for name in ("log.csv", "log.npz"):
         path = (
             data.to_csv(tmp_path / name) if name.endswith("csv") else data.to_npz(tmp_path / name)
         )
-        back = load_measurements(path)
+        back = load_run_log(path)
         assert back.outputs == data.outputs
         assert np.array_equal(back.t, data.t) and np.array_equal(back.y, data.y)
         assert np.array_equal(back.u, data.u)
@@ -174,7 +174,7 @@ def test_measurement_files_round_trip(tmp_path, truth, run10):
         for k in range(len(t))
     ]
     (tmp_path / "sub.csv").write_text("\n".join(rows) + "\n")
-    sub = load_measurements(tmp_path / "sub.csv")
+    sub = load_run_log(tmp_path / "sub.csv")
     assert sub.outputs == ("beta_y",) and np.array_equal(
         sub.output("beta_y"), data.output("beta_y")
     )
@@ -203,8 +203,8 @@ def write(tmp_path, text, name="bad.csv"):
     ],
 )
 def test_bad_files_are_named_errors(tmp_path, text, match):
-    with pytest.raises(MeasurementError, match=match):
-        load_measurements(write(tmp_path, text))
+    with pytest.raises(RunLogError, match=match):
+        load_run_log(write(tmp_path, text))
 
 
 def test_bad_arguments(truth, run10):
@@ -220,11 +220,11 @@ def test_bad_arguments(truth, run10):
         identify(truth, data, fit=("c_x",), noise={"x_M": 0.0})
     with pytest.raises(ValueError, match="must stay > 0"):
         identify(truth, data, fit=("m_load",), bounds={"m_load": (-1.0, 5.0)})
-    with pytest.raises(MeasurementError, match="shape"):
-        Measurements(t, u[:-1], data.y, data.outputs)
-    with pytest.raises(MeasurementError, match="unknown output 'alpha_x'"):
-        Measurements(t[:2], u[:2], np.zeros((2, 1)), ("alpha_x",))
-    few = Measurements(t[:3], u[:3], np.zeros((3, 1)), ("x_M",))
+    with pytest.raises(RunLogError, match="shape"):
+        RunLog(t, u[:-1], data.y, data.outputs)
+    with pytest.raises(RunLogError, match="unknown output 'alpha_x'"):
+        RunLog(t[:2], u[:2], np.zeros((2, 1)), ("alpha_x",))
+    few = RunLog(t[:3], u[:3], np.zeros((3, 1)), ("x_M",))
     with pytest.raises(IdentificationError, match="3 residuals, not more than the 5 unknowns"):
         identify(truth, few, fit=FIT, fit_x0=False)
 
@@ -272,7 +272,7 @@ def test_cli_simulate_then_identify(tmp_path, capsys):
     assert main(["simulate", "--format", "measurements", "--excitation", "multisine", "--T", "10",
                  "--samples", "1001", "--noise", "pos=0.5e-3,angle=0.1deg", "--seed", "5",
                  "--out", str(data_dir), "--no-plot", *sets]) == 0  # fmt: skip
-    log = load_measurements(data_dir / "measurements.csv")
+    log = load_run_log(data_dir / "measurements.csv")
     assert log.outputs == ("x_M", "y_M", "beta_x", "beta_y") and len(log) == 1001
     assert main(["identify", str(data_dir / "measurements.csv"), "--out", str(fit_dir)]) == 0
     captured = capsys.readouterr()
@@ -297,7 +297,7 @@ def test_cli_simulate_then_identify(tmp_path, capsys):
     ],
 )
 def test_cli_identify_bad_arguments(tmp_path, capsys, truth, args, code, match):
-    path = simulate_measurements(truth, *excitation(T=2.0)).to_csv(tmp_path / "log.csv")
+    path = simulate_run_log(truth, *excitation(T=2.0)).to_csv(tmp_path / "log.csv")
     out = tmp_path / "out"
     assert main(["identify", str(path), "--out", str(out), *args]) == code
     assert match in capsys.readouterr().err

@@ -15,12 +15,12 @@ import crane3d.cli.transfer
 from crane3d import (
     IdentificationError,
     InsufficientDataError,
-    MeasurementError,
-    Measurements,
+    RunLog,
+    RunLogError,
     excitation,
     identify,
-    load_measurements,
-    simulate_measurements,
+    load_run_log,
+    simulate_run_log,
 )
 from crane3d.cli import main
 
@@ -33,7 +33,7 @@ NOISE = {"pos": 0.5e-3, "angle": np.deg2rad(0.1)}
 def log():
     """3 s at 50 Hz of the lab crane under a multisine, with sensor noise."""
     t, u = excitation(T=3.0, dt=0.02)
-    return simulate_measurements(crane3d.Crane(), t, u, noise=NOISE, seed=3)
+    return simulate_run_log(crane3d.Crane(), t, u, noise=NOISE, seed=3)
 
 
 @pytest.fixture
@@ -64,7 +64,7 @@ def test_max_iterations_range_and_numpy_integers(log):
 def test_a_single_name_is_one_name(log):
     res = identify(crane3d.Crane(), log, fit="m_load")
     assert res.names == ("m_load",)
-    one = Measurements(log.t, log.u, log.output("x_M"), outputs="x_M")
+    one = RunLog(log.t, log.u, log.output("x_M"), outputs="x_M")
     assert one.outputs == ("x_M",) and one.y.shape == (len(log), 1)
     assert log.select("beta_x").outputs == ("beta_x",)
     with pytest.raises(TypeError, match="fit must hold names"):
@@ -101,28 +101,28 @@ def test_constant_forces_and_still_outputs_are_rejected_up_front(no_integration)
     # 5 N against the lab crane's Coulomb friction of 5 N / 7.5 N: nothing moves
     t = np.arange(501) * 0.02
     u = np.full((501, 2), 5.0)
-    still = Measurements(t, u, np.zeros((501, 4)), ("x_M", "y_M", "beta_x", "beta_y"))
+    still = RunLog(t, u, np.zeros((501, 4)), ("x_M", "y_M", "beta_x", "beta_y"))
     with pytest.raises(InsufficientDataError, match="no measured output varies") as e:
         identify(crane3d.Crane(), still)
     assert e.value.reason == "no_variation"
     assert e.value.parameters[:5] == ("m_load", "c_x", "c_y", "fc_x", "fc_y")
     # the same with sensor noise on top: still no motion beyond the noise
     rng = np.random.default_rng(0)
-    noisy = Measurements(t, u, rng.normal(0.0, 1e-3, (501, 4)), still.outputs)
+    noisy = RunLog(t, u, rng.normal(0.0, 1e-3, (501, 4)), still.outputs)
     with pytest.raises(InsufficientDataError, match="no measured output varies"):
         identify(crane3d.Crane(), noisy)
 
 
 @pytest.mark.parametrize("K", [2, 3, 9])
 def test_too_few_samples_are_rejected_up_front(log, no_integration, K):
-    short = Measurements(log.t[:K], log.u[:K], log.y[:K], log.outputs)
+    short = RunLog(log.t[:K], log.u[:K], log.y[:K], log.outputs)
     with pytest.raises(InsufficientDataError, match="too short|not more than") as e:
         identify(crane3d.Crane(), short, fit="m_load")
     assert e.value.reason == "too_few_samples"
 
 
 def test_too_few_samples_for_many_unknowns(log, no_integration):
-    short = Measurements(log.t[:12], log.u[:12], log.y[:12], log.outputs)
+    short = RunLog(log.t[:12], log.u[:12], log.y[:12], log.outputs)
     # 5 parameters and 8 initial states: 13 unknowns need more than 12 samples
     with pytest.raises(InsufficientDataError, match="12 samples is too short to fit 13"):
         identify(crane3d.Crane(), short, fit_x0=True)
@@ -131,7 +131,7 @@ def test_too_few_samples_for_many_unknowns(log, no_integration):
 def test_zero_controls_from_rest_are_rejected_up_front(no_integration):
     t = np.arange(201) * 0.02
     y = np.column_stack([0.1 * np.sin(t), np.zeros_like(t)])  # moves, but nothing drives it
-    data = Measurements(t, np.zeros((201, 2)), y, ("x_M", "beta_x"))
+    data = RunLog(t, np.zeros((201, 2)), y, ("x_M", "beta_x"))
     with pytest.raises(InsufficientDataError, match="controls are zero throughout") as e:
         identify(crane3d.Crane(), data, fit="c_x")
     assert e.value.reason == "no_excitation"
@@ -188,8 +188,8 @@ def test_an_estimate_at_its_bound_is_not_a_success(log):
 def test_encoder_angles_outside_the_domain(log):
     y = log.y.copy()
     y[7, 2] = 3.0  # degrees logged as radians, or a corrupt cell
-    with pytest.raises(MeasurementError, match=r"row 7, column beta_x is 3.*\(-pi/2, pi/2\)") as e:
-        Measurements(log.t, log.u, y, log.outputs)
+    with pytest.raises(RunLogError, match=r"row 7, column beta_x is 3.*\(-pi/2, pi/2\)") as e:
+        RunLog(log.t, log.u, y, log.outputs)
     assert (e.value.column, e.value.row, e.value.value) == ("beta_x", 7, 3.0)
 
 
@@ -197,16 +197,16 @@ def test_encoder_angles_outside_the_domain(log):
 def test_non_physical_positions(log, column, value):
     y = log.y.copy()
     y[4, column] = value
-    with pytest.raises(MeasurementError, match="no crane reaches that") as e:
-        Measurements(log.t, log.u, y, log.outputs)
+    with pytest.raises(RunLogError, match="no crane reaches that") as e:
+        RunLog(log.t, log.u, y, log.outputs)
     assert (e.value.column, e.value.row) == (log.outputs[column], 4)
 
 
 def test_non_physical_controls(log):
     u = log.u.copy()
     u[2, 1] = 1e300
-    with pytest.raises(MeasurementError, match="row 2, column u_y") as e:
-        Measurements(log.t, u, log.y, log.outputs)
+    with pytest.raises(RunLogError, match="row 2, column u_y") as e:
+        RunLog(log.t, u, log.y, log.outputs)
     assert e.value.column == "u_y"
 
 
@@ -218,8 +218,8 @@ def test_a_bad_cell_in_a_file_names_the_file(tmp_path, log):
     cells[5] = "3.0"  # beta_x of sample 4
     text[5] = ",".join(cells)
     path.write_text("\n".join(text) + "\n")
-    with pytest.raises(MeasurementError, match=r"log\.csv: .*row 4, column beta_x") as e:
-        load_measurements(path)
+    with pytest.raises(RunLogError, match=r"log\.csv: .*row 4, column beta_x") as e:
+        load_run_log(path)
     assert e.value.row == 4 and e.value.column == "beta_x"
     del y
 
@@ -231,7 +231,7 @@ def test_short_reprs(log):
     assert "array(" not in text and len(text) < 400
     assert "m_load=" in text and "success=True" in text and "151 samples" in text
     assert repr(log) == (
-        "Measurements(151 samples over 0 .. 3 s, u (K, 2), outputs x_M, y_M, beta_x, beta_y)"
+        "RunLog(151 samples over 0 .. 3 s, u (K, 2), outputs x_M, y_M, beta_x, beta_y)"
     )
 
 
@@ -254,7 +254,7 @@ def _csv_text(log):
 def test_legitimate_csv_variants_are_read(tmp_path, log, name, make):
     path = tmp_path / name
     path.write_bytes(make(_csv_text(log)))
-    back = load_measurements(path)
+    back = load_run_log(path)
     assert back.outputs == log.outputs
     assert np.array_equal(back.t, log.t) and np.array_equal(back.y, log.y)
 
@@ -289,8 +289,8 @@ def _npy_bytes(p):
 def test_unreadable_files_are_measurement_errors(tmp_path, log, capsys, name, make, match):
     path = tmp_path / name
     make(log, path)
-    with pytest.raises(MeasurementError, match=match) as e:
-        load_measurements(path)
+    with pytest.raises(RunLogError, match=match) as e:
+        load_run_log(path)
     assert name in str(e.value)
     out = tmp_path / "out"
     assert main(["identify", str(path), "--out", str(out), "--quiet", "--no-plot"]) == 2
@@ -300,15 +300,15 @@ def test_unreadable_files_are_measurement_errors(tmp_path, log, capsys, name, ma
 
 
 def test_a_directory_is_named_as_such(tmp_path):
-    with pytest.raises(MeasurementError, match="a directory, not a log file"):
-        load_measurements(tmp_path)
-    with pytest.raises(MeasurementError, match="no such file"):
-        load_measurements(tmp_path / "missing.csv")
+    with pytest.raises(RunLogError, match="a directory, not a log file"):
+        load_run_log(tmp_path)
+    with pytest.raises(RunLogError, match="no such file"):
+        load_run_log(tmp_path / "missing.csv")
 
 
 def test_cli_rejects_an_unexcited_log_as_bad_input(tmp_path, capsys):
     t = np.arange(301) * 0.02
-    still = Measurements(t, np.full((301, 2), 5.0), np.zeros((301, 4)), crane3d.SENSOR_NAMES)
+    still = RunLog(t, np.full((301, 2), 5.0), np.zeros((301, 4)), crane3d.SENSOR_NAMES)
     path = still.to_csv(tmp_path / "still.csv")
     out = tmp_path / "out"
     assert main(["identify", str(path), "--out", str(out), "--no-plot"]) == 2

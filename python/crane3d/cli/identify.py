@@ -27,7 +27,7 @@ from .args import (
 
 
 def cmd_identify(args) -> int:
-    from ..identify import MeasurementError, load_measurements
+    from ..identify import RunLogError, load_run_log
 
     fit = tuple(n.strip() for n in args.fit.split(",") if n.strip())
     known = _core.Crane.param_names
@@ -47,8 +47,8 @@ def cmd_identify(args) -> int:
             raise UsageError(f"--noise {key} must be > 0 for weighting, got {v}")
     crane = _make_crane({**_core.Params().to_dict(), **_cli_params(args)})
     try:
-        data = load_measurements(args.data)
-    except MeasurementError as e:
+        data = load_run_log(args.data)
+    except RunLogError as e:
         raise UsageError(str(e)) from None
     fit_x0 = {"positions": None, "all": True, "none": False}[args.fit_x0]
     out = _Outputs(args.out)
@@ -72,7 +72,7 @@ def cmd_identify(args) -> int:
                 rtol=rtol, atol=atol,
                 max_iterations=max_iterations, progress=progress,
             )  # fmt: skip
-        except (InsufficientDataError, MeasurementError) as e:
+        except (InsufficientDataError, RunLogError) as e:
             raise UsageError(_oneline(e)) from None
         except (IdentificationError, DomainError, SolverError) as e:
             raise RunError(_oneline(e)) from None

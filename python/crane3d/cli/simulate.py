@@ -149,7 +149,7 @@ def _build_problem(args) -> dict:
         raise UsageError(f"method must be one of {', '.join(METHODS)}; got {_show(method)}")
     rtol = args.rtol if args.rtol is not None else cfg.get("rtol", sc.rtol)
     rtol = _real("--rtol" if args.rtol is not None else "rtol", rtol, lo=0.0, hi=0.1)
-    if rtol < 1e-14:  # below what double precision can deliver: CVODES would only grind
+    if rtol < 1e-14:  # below what double precision can deliver: the integrator would only grind
         raise UsageError(f"rtol must be >= 1e-14, got {rtol:g}")
     atol = args.atol if args.atol is not None else cfg.get("atol", sc.atol)
     atol = _real("--atol" if args.atol is not None else "atol", atol, lo=0.0, hi=1.0)
@@ -221,13 +221,13 @@ def _measurement_inputs(args, prob, samples: int) -> tuple:
 def _simulate_measurements(prob, inputs, out) -> tuple:
     """The log a crane's sensors would write: controls resampled to the sample times and
     held from each to the next, as a logging drive applies them; outputs with noise."""
-    from ..identify import simulate_measurements
+    from ..identify import simulate_run_log
     from ..integrate import simulate
 
     t, u, noise, seed = inputs
     method = prob["method"]
     try:
-        data = simulate_measurements(
+        data = simulate_run_log(
             prob["crane"], t, u, x0=prob["x0"], noise=noise, seed=seed, method=method,
             rtol=min(prob["rtol"], 1e-10), atol=min(prob["atol"], 1e-12),
         )  # fmt: skip
