@@ -20,28 +20,14 @@ from ..errors import ParameterError
 
 # Bounds that keep a mistyped number from exhausting memory or running for hours; far
 # beyond anything the lab crane needs.
-# Bounds that keep a mistyped number from exhausting memory or running for hours; far
-# beyond anything the lab crane needs.
 MAX_N = 100_000
-
-
 MAX_SAMPLES = 1_000_000
-
-
 MAX_T = 1.0e5
-
-
 MAX_TRANSFER_N = 10_000
-
-
 MAX_TRANSFER_T = 1.0e3
-
-
 MAX_SETTLE = 1.0e3
 
 METHODS = ("dop853", "dopri5", "bdf", "adams")
-
-
 FRICTIONS = ("none", "viscous", "coulomb_viscous")
 
 

@@ -24,11 +24,7 @@ from .layout import (
 from .toolchain import source_file
 
 _STATE_UNITS = ("m", "m", "rad", "rad", "m/s", "m/s", "rad/s", "rad/s")
-
-
 _DER_UNITS = ("m/s", "m/s", "rad/s", "rad/s", "m/s2", "m/s2", "rad/s2", "rad/s2")
-
-
 _STATE_DOCS = (
     "cart position, x (bridge)",
     "cart position, y (along the bridge)",

@@ -24,8 +24,6 @@ from .scenarios import ScenarioSet, _base_params, _check_name, _check_uncertaint
 from .settings import UncertaintyError, _check_settle, _check_target
 
 _MAX_SAMPLES = 10_000_000
-
-
 # Dense-output rows held at once by one evaluation batch (8 doubles each: 128 MB).
 _EVAL_ROWS = 2_000_000
 

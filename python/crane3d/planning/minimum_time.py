@@ -161,24 +161,16 @@ def _check_search(crane, start, target, u_max, per_second, settle, **positive):
 # takes log2(T_max / resolution) trials, each a full plan; 1e-6 is 20 halvings, already
 # far below what N = per_second * T control intervals can resolve.
 _MIN_RELATIVE_RESOLUTION = 1e-6
-
-
 # The most durations a shaped-move scan may try (each one a plan and an evaluation).
 _MAX_SCAN_POINTS = 1000
-
-
 # The most control intervals of a trial plan (as the CLI's --N bound).
 _MAX_TRIAL_INTERVALS = 10_000
-
-
 # How far beyond what the move needs a search may start or reach: T_guess and T_max are
 # limited to this many times (twice the time full force takes to cover the move along
 # its slower axis, plus four pendulum periods). A rest-to-rest move needs about one
 # period more than the full-force time; on the lab crane (1 m, 0.5 m at 30 N) the limit
 # is about 140 s, where the minimum-time search starting at 500 s ran for 150 s.
 _HORIZON_FACTOR = 10.0
-
-
 # Durations up to the default T_max are always allowed, however small the move: 400
 # intervals at the default density, a plan of seconds.
 _HORIZON_FLOOR = 20.0

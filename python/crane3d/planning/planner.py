@@ -55,7 +55,7 @@ def optimize_transfer(
     of rope length and 3 of anything else by default) and objective="mean" minimises their
     mean, "worst" their maximum. The scenarios run in parallel in C++; the optimiser is
     Gauss-Newton with bounds (then SLSQP on the epigraph form for "worst"), which the
-    stacked least-squares structure allows (see crane3d.robust.robust_plan); max_iter
+    stacked least-squares structure allows (see crane3d.planning.robust.robust_plan); max_iter
     bounds its Gauss-Newton evaluations, rtol the scenarios' DOP853 tolerance (default 1e-6
     there, 1e-8 for the nominal plan); method, atol and tol apply to the nominal plan only.
     The default start is the ZVD-shaped move, itself robust to the rope length. A trial

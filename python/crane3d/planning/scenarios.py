@@ -17,20 +17,12 @@ from .settings import UncertaintyError
 # Params fields that a set may vary: the real-valued ones (friction and actuator pick a
 # model, they are not a quantity with an error band).
 _NUMERIC = tuple(k for k, v in Params().to_dict().items() if isinstance(v, float))
-
-
 # The pendulum frequency sqrt(g / l) sets how the residual sway varies along the rope
 # length, and a plan swings most between its scenarios: over rope 0.4-0.6 m x payload
 # 0.5-1.5 kg (T = 5 s, N = 100) 5 levels left 0.098 deg at worst, 7 levels 0.095 deg.
 _DEFAULT_LEVELS = {"rope_length": 7}
-
-
 _OTHER_LEVELS = 3
-
-
 _MAX_SCENARIOS = 1000
-
-
 # Evaluation sets are cheaper per crane (one simulation) and run in bounded batches.
 _MAX_EVALUATION = 20_000
 

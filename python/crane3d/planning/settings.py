@@ -34,7 +34,6 @@ class PlanningSettingError(ValueError):
 
 
 # The longest settling window an evaluation takes [s] (as the CLI's --settle).
-# The longest settling window an evaluation takes [s] (as the CLI's --settle).
 _MAX_SETTLE = 1.0e3
 
 
