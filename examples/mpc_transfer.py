@@ -34,7 +34,7 @@ import crane3d
 TARGET = np.array([1.0, 0.5])
 DT = 0.05
 U_MAX = 30.0
-NOISE = (5e-4, np.radians(0.1))
+NOISE = {"pos": 5e-4, "angle": np.radians(0.1)}
 
 
 def rope_angle_deg(x: np.ndarray) -> np.ndarray:

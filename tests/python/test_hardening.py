@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import crane3d
-import crane3d.planning.planner
+import crane3d.planning.optimal
 import crane3d.planning.result
 from crane3d import _core
 
@@ -275,7 +275,7 @@ def no_work(monkeypatch):
         raise AssertionError("validation must come before any simulation or optimisation")
 
     monkeypatch.setattr(crane3d.planning.result, "simulate", boom)
-    monkeypatch.setattr(crane3d.planning.planner, "_nominal_plan", boom)
+    monkeypatch.setattr(crane3d.planning.optimal, "_nominal_plan", boom)
 
 
 @pytest.mark.parametrize("fn", ["optimize_transfer", "baseline_transfer", "compare_transfers"])

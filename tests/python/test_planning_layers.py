@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import crane3d.planning
@@ -91,3 +92,22 @@ def test_each_layer_imports_in_a_fresh_interpreter(module):
         timeout=120,
     )
     assert r.returncode == 0, r.stderr
+
+
+def test_the_facade_is_the_two_planners():
+    # optimize_transfer keeps its signature over optimal_transfer and robust_transfer,
+    # which take only their own arguments: the same plans, to the bit
+    from crane3d.planning import optimal_transfer, optimize_transfer, robust_transfer
+
+    crane = crane3d.Crane()
+    kw = dict(target=(0.3, 0.0), T=2.0, N=10, settle=0.5)
+    a, b = optimize_transfer(crane, **kw), optimal_transfer(crane, **kw)
+    assert a.method == b.method == "optimal (SQP)"
+    assert np.array_equal(a.U, b.U) and a.J == b.J
+    rope = {"rope_length": (0.45, 0.55)}
+    a = optimize_transfer(crane, **kw, uncertainty=rope, samples=2, objective="worst")
+    b = robust_transfer(crane, rope, **kw, samples=2, objective="worst")
+    assert a.method == b.method == "robust (worst)" and len(b.scenarios) == 2
+    assert np.array_equal(a.U, b.U) and np.array_equal(a.scenario_J, b.scenario_J)
+    with pytest.raises(TypeError):
+        robust_transfer(crane, rope, tol=1e-6)  # the nominal plan's setting is not taken

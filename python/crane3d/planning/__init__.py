@@ -16,9 +16,10 @@ from .evaluation import (
     sensitivity_curve,
 )
 from .minimum_time import MinimumTimeResult, minimum_time_transfer, shortest_shaped_transfer
+from .optimal import optimal_transfer
 from .planner import compare_transfers, optimize_transfer
 from .result import TransferComparison, TransferResult, measure_transfer
-from .robust import robust_plan
+from .robust import robust_plan, robust_transfer
 from .scenarios import ScenarioSet, evaluation_grid, scenario_set
 from .settings import (
     PlanningSettingError,
@@ -74,9 +75,11 @@ __all__ = [
     "minimum_time_study",
     "minimum_time_transfer",
     "monte_carlo",
+    "optimal_transfer",
     "optimize_transfer",
     "robust_comparison",
     "robust_plan",
+    "robust_transfer",
     "scenario_set",
     "sensitivity_curve",
     "shortest_shaped_transfer",

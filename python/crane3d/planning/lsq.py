@@ -1,15 +1,69 @@
-"""The least-squares problem both planners solve: the scaled terminal residuals of a set of
-cranes (one crane for the nominal plan) and their Jacobian in z = U / u_max, from one
-ensemble call per new z."""
+"""The least-squares problem both planners solve: the request as states and grids
+(TransferProblem), and the scaled terminal residuals of a set of cranes (one crane for the
+nominal plan) with their Jacobian in z = U / u_max, from one ensemble call per new z."""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from .. import _core
+from .._core import Crane
+from .result import _check_request
 from .settings import TransferInfeasibleError
+from .shaping import baseline_transfer
+
+# The terminal state's scale in J: 1 mm, 1 mrad, 1 mm/s on positions, angles and
+# velocities, 5 mrad/s on the rope's angular velocities (a load at rest over the target).
+SCALE = np.array([1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 5e-3, 5e-3])
+
+
+@dataclass
+class TransferProblem:
+    """A checked request as the planners take it: the cart's start and target [m], the
+    control grid, the start and target states, the bound per axis and the start z0 =
+    U / u_max (N * 2,)."""
+
+    start: np.ndarray
+    target: np.ndarray
+    t_grid: np.ndarray
+    x0: np.ndarray
+    x_ref: np.ndarray
+    u_max: np.ndarray
+    z0: np.ndarray
+
+    @property
+    def N(self) -> int:
+        return len(self.t_grid) - 1
+
+    def controls(self, z) -> np.ndarray:
+        return z.reshape(self.N, 2) * self.u_max
+
+
+def transfer_problem(
+    crane: Crane, start, target, T: float, N: int, u_max: np.ndarray, initial, shaper=None
+) -> TransferProblem:
+    """The request checked against the model (TransferInfeasibleError if no admissible
+    control reaches the target in T), and the start: `initial` (N, 2), else the baseline
+    shaped by `shaper` (unshaped where T is shorter than the shaper)."""
+    start, target = _check_request(crane, start, target, T, N, u_max)
+    t_grid = np.linspace(0.0, T, N + 1)
+    x0 = np.zeros(8)
+    x0[:2] = start
+    x_ref = np.zeros(8)
+    x_ref[:2] = target
+    if initial is None:
+        try:
+            initial = baseline_transfer(crane, start, target, T, N, u_max, shaper, settle=0.1).U
+        except TransferInfeasibleError:  # T shorter than the shaper: start unshaped
+            initial = baseline_transfer(crane, start, target, T, N, u_max, settle=0.1).U
+    initial = np.asarray(initial, dtype=float)
+    if initial.shape != (N, 2):
+        raise ValueError(f"initial must have shape ({N}, 2), got {initial.shape}")
+    z0 = np.clip(initial / u_max, -1.0, 1.0).ravel()
+    return TransferProblem(start, target, t_grid, x0, x_ref, u_max, z0)
 
 
 class _EnsembleLSQ:

@@ -1,5 +1,5 @@
 """The optimal transfer on the nominal model: SQP, then Gauss-Newton on the terminal
-state's sensitivities (see _nominal_plan)."""
+state's sensitivities (optimal_transfer; the method is _nominal_plan's)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,41 @@ import numpy as np
 from scipy.optimize import least_squares, minimize
 from threadpoolctl import threadpool_limits
 
-from .lsq import _EnsembleLSQ
+from .._core import Crane
+from .lsq import SCALE, _EnsembleLSQ, transfer_problem
+from .result import OPTIMAL, TransferResult, _measure
+from .settings import _bounds, _check_effort, _check_settings
+
+
+def optimal_transfer(
+    crane: Crane,
+    start=(0.0, 0.0),
+    target=(1.0, 0.5),
+    T: float = 5.0,
+    N: int = 50,
+    u_max=None,
+    settle: float = 5.0,
+    initial: np.ndarray | None = None,
+    max_iter: int = 400,
+    tol: float = 1e-10,
+    effort_weight: float = 1e-4,
+    progress: bool = False,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    method: str = "dop853",
+) -> TransferResult:
+    """The optimal transfer on `crane` itself: optimize_transfer without uncertainty, with
+    only the arguments that apply (see its docstring for J and the method). Starts from
+    the unshaped baseline unless `initial` (N, 2) is given."""
+    _check_settings(T, N, settle)
+    _check_effort(max_iter, tol, effort_weight)
+    u_max = _bounds(crane, u_max)
+    p = transfer_problem(crane, start, target, T, N, u_max, initial)
+    z, info = _nominal_plan(
+        crane, p.x0, p.t_grid, p.x_ref, SCALE, u_max, p.z0, effort_weight, max_iter, tol,
+        method, rtol, atol, progress,
+    )  # fmt: skip
+    return _measure(crane, OPTIMAL, p.start, p.target, p.t_grid, p.controls(z), settle, **info)
 
 
 def _nominal_plan(

@@ -1,17 +1,17 @@
-"""optimize_transfer, the one entry to the planners: the nominal optimum (crane3d.planning.
-optimal), or with uncertainty= the robust one (crane3d.planning.robust); and
-compare_transfers, the optimum next to the baselines."""
+"""optimize_transfer, the one entry to the planners with the signature it always had: the
+nominal optimum (optimal_transfer), or with uncertainty= the robust one (robust_transfer),
+each of which takes only the arguments that apply to it; and compare_transfers, the
+optimum next to the baselines."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from .._core import Crane
-from .optimal import _nominal_plan
-from .result import OPTIMAL, TransferComparison, TransferResult, _check_request, _measure
-from .robust import robust_plan
-from .scenarios import scenario_set
-from .settings import TransferInfeasibleError, _bounds, _check_effort, _check_settings
+from .optimal import optimal_transfer
+from .result import TransferComparison, TransferResult
+from .robust import robust_transfer
+from .settings import _bounds, _check_effort, _check_settings
 from .shaping import baseline_transfer
 
 
@@ -61,87 +61,27 @@ def optimize_transfer(
     The default start is the ZVD-shaped move, itself robust to the rope length. A trial
     point at which any scenario fails (the load swung towards
     the horizontal, a solver giving up) is rejected like a step that raised the cost. The
-    result is measured on `crane` (the nominal one), and carries the scenario set."""
+    result is measured on `crane` (the nominal one), and carries the scenario set.
+
+    crane3d.planning.optimal_transfer and robust_transfer are the two planners with only
+    the arguments each takes; this facade checks what both share and hands on."""
     _check_settings(T, N, settle)
     _check_effort(max_iter, tol, effort_weight)
-    u_max = _bounds(crane, u_max)
+    _bounds(crane, u_max)
     if objective not in ("mean", "worst"):
         raise ValueError(f"objective must be 'mean' or 'worst', got {objective!r}")
-    scenarios = None
     if uncertainty is not None:
-        scenarios = scenario_set(crane, uncertainty, samples)  # named errors before any work
-    elif samples is not None or objective != "mean":
+        return robust_transfer(
+            crane, uncertainty, start, target, T, N, u_max, settle, initial, samples, objective,
+            max_iter, effort_weight, 1e-6 if rtol is None else rtol, progress,
+        )  # fmt: skip
+    if samples is not None or objective != "mean":
         which = "samples" if samples is not None else "objective"
         raise ValueError(f"{which} applies to a robust plan only: give uncertainty too")
-    start, target = _check_request(crane, start, target, T, N, u_max)
-    t_grid = np.linspace(0.0, T, N + 1)
-    x0 = np.zeros(8)
-    x0[:2] = start
-    x_ref = np.zeros(8)
-    x_ref[:2] = target
-    scale = np.array([1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 5e-3, 5e-3])
-    if initial is None:
-        shaper = "zvd" if scenarios is not None else None
-        try:
-            initial = baseline_transfer(crane, start, target, T, N, u_max, shaper, settle=0.1).U
-        except TransferInfeasibleError:  # T shorter than the shaper: start unshaped
-            initial = baseline_transfer(crane, start, target, T, N, u_max, settle=0.1).U
-    initial = np.asarray(initial, dtype=float)
-    if initial.shape != (N, 2):
-        raise ValueError(f"initial must have shape ({N}, 2), got {initial.shape}")
-    z0 = np.clip(initial / u_max, -1.0, 1.0).ravel()
-    if scenarios is not None:
-        z, info = robust_plan(
-            scenarios,
-            x0,
-            t_grid,
-            x_ref,
-            scale,
-            u_max,
-            z0,
-            effort_weight,
-            objective,
-            max_iter,
-            1e-6 if rtol is None else rtol,
-            progress,
-        )
-        return _measure(
-            crane,
-            f"robust ({objective})",
-            start,
-            target,
-            t_grid,
-            z.reshape(N, 2) * u_max,
-            settle,
-            scenarios=scenarios,
-            **info,
-        )
-    z, info = _nominal_plan(
-        crane,
-        x0,
-        t_grid,
-        x_ref,
-        scale,
-        u_max,
-        z0,
-        effort_weight,
-        max_iter,
-        tol,
-        method,
-        1e-8 if rtol is None else rtol,
-        atol,
-        progress,
-    )
-    return _measure(
-        crane,
-        OPTIMAL,
-        start,
-        target,
-        t_grid,
-        z.reshape(N, 2) * u_max,
-        settle,
-        **info,
-    )
+    return optimal_transfer(
+        crane, start, target, T, N, u_max, settle, initial, max_iter, tol, effort_weight,
+        progress, 1e-8 if rtol is None else rtol, atol, method,
+    )  # fmt: skip
 
 
 def compare_transfers(

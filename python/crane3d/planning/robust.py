@@ -11,13 +11,55 @@ import numpy as np
 from scipy.optimize import least_squares, minimize
 from threadpoolctl import threadpool_limits
 
-from .lsq import _EnsembleLSQ
-from .scenarios import ScenarioSet
-from .settings import TransferInfeasibleError, _check_plan_settings
+from .._core import Crane
+from .lsq import SCALE, _EnsembleLSQ, transfer_problem
+from .result import TransferResult, _measure
+from .scenarios import ScenarioSet, scenario_set
+from .settings import TransferInfeasibleError, _bounds, _check_plan_settings, _check_settings
 
 # SLSQP iterations of the worst-case refinement: on 21 scenarios at T = 5 s, 60 took the
 # largest scenario cost from 2.9 to 1.56 in 6 s, 200 only to 1.46 in 26 s.
 _EPIGRAPH_ITERATIONS = 60
+
+
+def robust_transfer(
+    crane: Crane,
+    uncertainty: dict,
+    start=(0.0, 0.0),
+    target=(1.0, 0.5),
+    T: float = 5.0,
+    N: int = 50,
+    u_max=None,
+    settle: float = 5.0,
+    initial: np.ndarray | None = None,
+    samples=None,
+    objective: str = "mean",
+    max_iter: int = 400,
+    effort_weight: float = 1e-4,
+    rtol: float = 1e-6,
+    progress: bool = False,
+) -> TransferResult:
+    """One plan for every crane of scenario_set(crane, uncertainty, samples): the mean
+    ("mean") or the largest ("worst") of their terminal costs, plus the effort, minimised
+    (robust_plan). optimize_transfer with uncertainty=, with only the arguments that
+    apply; starts from the ZVD-shaped move (itself robust to the rope length) unless
+    `initial` (N, 2) is given. rtol: the scenarios' DOP853 tolerance. Measured on `crane`
+    (the nominal one); the result carries the scenario set."""
+    _check_settings(T, N, settle)
+    _check_plan_settings(max_iter, effort_weight)
+    u_max = _bounds(crane, u_max)
+    if objective not in ("mean", "worst"):
+        raise ValueError(f"objective must be 'mean' or 'worst', got {objective!r}")
+    scenarios = scenario_set(crane, uncertainty, samples)  # named errors before any work
+    p = transfer_problem(crane, start, target, T, N, u_max, initial, shaper="zvd")
+    z, info = robust_plan(
+        scenarios, p.x0, p.t_grid, p.x_ref, SCALE, u_max, p.z0, effort_weight, objective,
+        max_iter, rtol, progress,
+    )  # fmt: skip
+    return _measure(
+        crane, f"robust ({objective})", p.start, p.target, p.t_grid, p.controls(z), settle,
+        scenarios=scenarios, **info,
+    )  # fmt: skip
 
 
 def robust_plan(
