@@ -1,7 +1,9 @@
 """crane3d: the fast, verified dynamics core for 3D overhead (gantry) cranes.
 
-The model (state equations, analytic Jacobians, adjoint) and the CVODES integration are
-C++ (include/crane3d/); this package is their NumPy interface.
+The model (state equations, analytic Jacobians, adjoint) and its integration (CVODES, and
+the explicit Runge-Kutta methods with their discrete adjoint) are C++ (include/crane3d/);
+this package is their NumPy interface, with the planners, the controllers, identification
+and the bridges on top.
 
     >>> import crane3d
     >>> crane = crane3d.Crane()                       # lab crane
@@ -9,6 +11,9 @@ C++ (include/crane3d/); this package is their NumPy interface.
     (8,)
 """
 
+# the modules the planners lived in before crane3d.planning, as attributes too
+from . import robust as robust
+from . import transfer as transfer
 from ._core import (
     Crane,
     FrozenParams,
@@ -38,12 +43,12 @@ from .identify import (
     IdentificationError,
     IdentificationResult,
     InsufficientDataError,
-    MeasurementError,
-    Measurements,
+    RunLog,
+    RunLogError,
     excitation,
     identify,
-    load_measurements,
-    simulate_measurements,
+    load_run_log,
+    simulate_run_log,
 )
 from .integrate import (
     GradientResult,
@@ -58,7 +63,7 @@ from .integrate import (
 )
 from .mpc import MPC, MPCStats
 from .names import INPUT_NAMES, SENSOR_NAMES, STATE_NAMES
-from .robust import (
+from .planning import (
     ExecutorResultError,
     MinimumTimeResult,
     MonteCarloResult,
@@ -66,25 +71,33 @@ from .robust import (
     RobustnessReport,
     ScenarioSet,
     SensitivityCurve,
+    TransferComparison,
+    TransferInfeasibleError,
+    TransferResult,
     UncertaintyError,
+    baseline_transfer,
+    compare_transfers,
     evaluate_plan,
     evaluation_grid,
+    measure_transfer,
     minimum_time_transfer,
     monte_carlo,
+    optimize_transfer,
     scenario_set,
     sensitivity_curve,
     shortest_shaped_transfer,
 )
 from .scipy_interface import ivp_functions, piecewise_constant
-from .transfer import (
-    TransferComparison,
-    TransferInfeasibleError,
-    TransferResult,
-    baseline_transfer,
-    compare_transfers,
-    measure_transfer,
-    optimize_transfer,
-)
+
+
+def __getattr__(name: str):
+    # the names crane3d.identify had before "run log" (Measurements, ...): they warn
+    from .identify import _DEPRECATED, _renamed
+
+    if name in _DEPRECATED:
+        return _renamed(name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "__version__",
@@ -119,12 +132,12 @@ __all__ = [
     "IdentificationError",
     "IdentificationResult",
     "InsufficientDataError",
-    "MeasurementError",
-    "Measurements",
+    "RunLogError",
+    "RunLog",
     "excitation",
     "identify",
-    "load_measurements",
-    "simulate_measurements",
+    "load_run_log",
+    "simulate_run_log",
     "ivp_functions",
     "piecewise_constant",
     "TransferComparison",
