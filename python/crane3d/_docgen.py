@@ -1,5 +1,5 @@
 """The parameter table of docs/model.md, generated from the field table of the C++ core
-(Params.fields(), i.e. visitFields in include/crane3d/params.hpp).
+(Params.fields(), i.e. visitFields in include/crane3d/model/params.hpp).
 
     python -m crane3d._docgen docs/model.md     # rewrite the table in place
 """

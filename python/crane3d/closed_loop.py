@@ -5,7 +5,7 @@ measures, y = (x_M, y_M, beta_x, beta_y) (``crane3d.sensor_from_state``, eq. (4)
 the true state or an extended Kalman filter's estimate of it (``feedback=``), and the
 plant is advanced by the C++ discrete-time model ``Crane.step`` with u held over the
 sample: a digital controller with a zero-order hold. The same loop in C++ is
-``crane3d::simulateClosedLoop`` (include/crane3d/closed_loop.hpp).
+``crane3d::simulateClosedLoop`` (include/crane3d/control/closed_loop.hpp).
 """
 
 from __future__ import annotations

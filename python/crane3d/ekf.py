@@ -2,7 +2,7 @@
 
 The crane measures y = (x_M, y_M, beta_x, beta_y) and no velocity; a state-feedback
 controller (an LQR, crane3d.control) needs all eight states. `Ekf` is the filter inside
-`crane3d.MPC` (include/crane3d/ekf.hpp): predict on the discrete step x+ = Phi(x, u, dt)
+`crane3d.MPC` (include/crane3d/control/ekf.hpp): predict on the discrete step x+ = Phi(x, u, dt)
 with its sensitivities, update with the measurement Jacobian of eq. (4), Joseph form.
 
     >>> import crane3d

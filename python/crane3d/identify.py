@@ -13,7 +13,7 @@ sample, and measured outputs y among the cart positions ``x_M``, ``y_M``, their 
 ``identify`` fits chosen ``Params`` fields (and optionally the initial state) by weighted
 least squares on residuals taken at the sample times. The residuals, their Jacobian
 dr/dp, dr/dx0 (forward sensitivities of the explicit Runge-Kutta scheme) and the states
-come from the C++ core (include/crane3d/measurements.hpp) in one call per evaluation.
+come from the C++ core (include/crane3d/identification/measurements.hpp) in one call per evaluation.
 
 ``method``: 'dop853' (the default, the fastest here) or 'dopri5' differentiate the
 explicit scheme (exact for the computed residuals); 'bdf' or 'adams' integrate CVODES'

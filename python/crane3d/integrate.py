@@ -1,6 +1,6 @@
 """Simulation, costs and adjoint gradients over piecewise-constant controls.
 
-Thin NumPy front end of the C++ integration layer (include/crane3d/integrate.hpp: CVODES'
+Thin NumPy front end of the C++ integration layer (include/crane3d/sim/integrate.hpp: CVODES'
 BDF and Adams, and the explicit DOP853 and DOPRI5 with their discrete adjoint): inputs are
 checked and converted here, everything numerical happens in C++ with the GIL released.
 """

@@ -2,7 +2,7 @@
 
 `MPC` is a controller(t, y) -> u for y = (x_M, y_M, beta_x, beta_y): an extended Kalman
 filter on the discrete step infers the velocities, and box-constrained DDP over the full
-model (include/crane3d/mpc.hpp, where the method and its choice are described) plans N
+model (include/crane3d/control/mpc.hpp, where the method and its choice are described) plans N
 intervals of dt ahead from the estimate. Everything runs in C++ with the GIL released.
 
     >>> import crane3d

@@ -28,7 +28,7 @@ def source_file(fmi_version: str = "2.0") -> Path:
 
 
 def crane3d_include_dir() -> Path:
-    """The directory holding crane3d/model.hpp: the copy installed with the package (a
+    """The directory holding crane3d/model/crane.hpp: the copy installed with the package (a
     wheel), else the source tree's include/ (an editable install), else $CRANE3D_INCLUDE."""
     candidates = []
     env = os.environ.get("CRANE3D_INCLUDE")
@@ -36,7 +36,7 @@ def crane3d_include_dir() -> Path:
         candidates.append(Path(env))
     candidates += [_package_dir() / "include", _package_dir().parents[1] / "include"]
     for c in candidates:
-        if (c / "crane3d" / "model.hpp").is_file():
+        if (c / "crane3d" / "model" / "crane.hpp").is_file():
             return c
     raise FMUBuildError(
         "the crane3d C++ headers were not found (looked in "

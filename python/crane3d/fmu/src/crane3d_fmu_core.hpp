@@ -23,7 +23,7 @@
 #include <string>
 
 #include "crane3d/crane3d.hpp"
-#include "crane3d/integration/erk.hpp"
+#include "crane3d/sim/erk/integrator.hpp"
 #include "crane3d_fmu_config.h"
 
 namespace {
