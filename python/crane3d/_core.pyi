@@ -463,10 +463,10 @@ class SolverOptions:
     def atol(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
         ...
     @property
-    def atol_state(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[8, 1]"] | None:
+    def atol_state(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"] | None:
         ...
     @atol_state.setter
-    def atol_state(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[8, 1]"] | None) -> None:
+    def atol_state(self, arg0: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"] | None) -> None:
         ...
     @property
     def checkpoint_steps(self) -> int:
