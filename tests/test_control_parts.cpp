@@ -101,4 +101,5 @@ TEST_CASE("DARE: a damped oscillator pair: residual zero, A - B K stable", "[con
   const Eigen::Vector2d Bu(0.0, 1.0);
   const auto u = crane3d::solveDare<2, 1>(Au, Bu, Q, R, 1e-13, 5000);
   CHECK_FALSE(u.converged);
+  CHECK_FALSE(u.finite);
 }

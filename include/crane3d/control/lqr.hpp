@@ -12,6 +12,7 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <cmath>
 
 namespace crane3d {
 
@@ -41,11 +42,14 @@ DareSolution<NX, NU> solveDare(const Eigen::Matrix<double, NX, NX>& A,
     const double change = (next - P).norm();
     P = next;
     s.iterations = it + 1;
-    if (!P.allFinite()) {
+    // the norm squares the entries: past ~1e154 it is inf while P is still finite, and
+    // the relative test would pass on a diverging iteration
+    const double scale = P.norm();
+    if (!P.allFinite() || !std::isfinite(scale)) {
       s.finite = false;
       break;
     }
-    if (change <= rtol * P.norm()) {
+    if (change <= rtol * scale) {
       s.converged = true;
       break;
     }
