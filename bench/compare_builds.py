@@ -6,7 +6,8 @@ OLD_BUILD and NEW_BUILD are CMake build directories with `bench/crane3d_bench_mo
 `bench/crane3d_bench_integration` (for instance the previous commit in a git worktree and
 this one). The two builds run alternately, round after round, so that the machine's load
 drifts over both alike; the table gives each benchmark's median time per build and the
-ratio new / old of the medians. Exits with status 1 when a ratio exceeds --limit.
+ratio new / old of the medians (CPU time: the benchmarks are single-threaded). Exits with
+status 1 when a ratio exceeds --limit.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ def run(binary: Path, pattern: str, min_time: float) -> dict[str, float]:
             str(binary),
             f"--benchmark_filter={pattern}",
             "--benchmark_format=json",
-            f"--benchmark_min_time={min_time}s",
+            f"--benchmark_min_time={min_time}",  # a plain double: Debian 12's Google Benchmark
         ],
         check=True,
         capture_output=True,
@@ -46,7 +47,9 @@ def run(binary: Path, pattern: str, min_time: float) -> dict[str, float]:
     times = {}
     for b in json.loads(out)["benchmarks"]:
         scale = {"ns": 1e-9, "us": 1e-6, "ms": 1e-3, "s": 1.0}[b["time_unit"]]
-        times[b["name"]] = b["real_time"] * scale
+        # CPU time: these benchmarks run on one thread, and on a shared machine the wall
+        # clock also counts the other processes' turns
+        times[b["name"]] = b["cpu_time"] * scale
     return times
 
 

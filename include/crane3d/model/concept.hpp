@@ -86,23 +86,22 @@ struct HasCalc<M, std::void_t<decltype(std::declval<const M&>().calc(
 template <class M, class = void>
 struct HasCalcDiff : std::false_type {};
 template <class M>
-struct HasCalcDiff<M, std::void_t<decltype(std::declval<const M&>().calcDiff(
-                          std::declval<typename M::Data&>(), std::declval<const StateOf<M>&>(),
-                          std::declval<const ControlOf<M>&>()),
-                                           std::declval<const M&>().calcDiffParams(
-                                               std::declval<typename M::Data&>(),
-                                               std::declval<const StateOf<M>&>(),
-                                               std::declval<const ControlOf<M>&>()))>>
-    : std::true_type {};
+struct HasCalcDiff<
+    M,
+    std::void_t<decltype(std::declval<const M&>().calcDiff(std::declval<typename M::Data&>(),
+                                                           std::declval<const StateOf<M>&>(),
+                                                           std::declval<const ControlOf<M>&>()),
+                         std::declval<const M&>().calcDiffParams(
+                             std::declval<typename M::Data&>(), std::declval<const StateOf<M>&>(),
+                             std::declval<const ControlOf<M>&>()))>> : std::true_type {};
 template <class M, class = void>
 struct HasTryCalc : std::false_type {};
 template <class M>
-struct HasTryCalc<
-    M, std::enable_if_t<std::is_same_v<
-           decltype(std::declval<const M&>().tryCalc(std::declval<typename M::Data&>(),
-                                                     std::declval<const StateOf<M>&>(),
-                                                     std::declval<const ControlOf<M>&>())),
-           DomainStatus>>> : std::true_type {};
+struct HasTryCalc<M, std::enable_if_t<std::is_same_v<decltype(std::declval<const M&>().tryCalc(
+                                                         std::declval<typename M::Data&>(),
+                                                         std::declval<const StateOf<M>&>(),
+                                                         std::declval<const ControlOf<M>&>())),
+                                                     DomainStatus>>> : std::true_type {};
 template <class M, class = void>
 struct HasVjp : std::false_type {};
 template <class M>
@@ -115,11 +114,10 @@ template <class M, class = void>
 struct HasSensor : std::false_type {};
 template <class M>
 struct HasSensor<
-    M, std::enable_if_t<std::is_same_v<
-           decltype(std::declval<const M&>().sensor(
-               std::declval<const StateOf<M>&>(),
-               std::declval<Eigen::Matrix<double, M::ny, M::nx>*>())),
-           SensorOf<M>>>> : std::true_type {};
+    M, std::enable_if_t<std::is_same_v<decltype(std::declval<const M&>().sensor(
+                                           std::declval<const StateOf<M>&>(),
+                                           std::declval<Eigen::Matrix<double, M::ny, M::nx>*>())),
+                                       SensorOf<M>>>> : std::true_type {};
 template <class M, class = void>
 struct HasNames : std::false_type {};
 template <class M>
@@ -186,8 +184,7 @@ constexpr bool requireModel() {
                   "model: a Params type, params(), setParams(const Params&), paramVector()");
     return detail::HasCalc<M>::value && detail::HasCalcDiff<M>::value &&
            detail::HasTryCalc<M>::value && detail::HasVjp<M>::value &&
-           detail::HasSensor<M>::value && detail::HasNames<M>::value &&
-           detail::HasParams<M>::value;
+           detail::HasSensor<M>::value && detail::HasNames<M>::value && detail::HasParams<M>::value;
   }
   return false;
 }

@@ -131,7 +131,7 @@ inline ResidualResult measurementResiduals(const CraneModel& model, const State&
 
 // x+ = Phi(x, u, dt) with dx+/dx, dx+/du (and dx+/dp) by forward sensitivities.
 inline StepResult step(const CraneModel& model, const State& x, const Control& u, double dt,
-                            const SolverOptions& o, StepSensitivity which) {
+                       const SolverOptions& o, StepSensitivity which) {
   Eigen::VectorXd t(2);
   t << 0.0, dt;
   const RowMatrixX2 U = u.transpose();
@@ -148,8 +148,7 @@ inline StepResult step(const CraneModel& model, const State& x, const Control& u
                                    if (!sens) return;
                                    r.dx_dx = S.leftCols(kNx);
                                    r.dx_du = S.middleCols(kNx, kNu);
-                                   if (which == StepSensitivity::all)
-                                     r.dx_dp = S.rightCols(kNp);
+                                   if (which == StepSensitivity::all) r.dx_dp = S.rightCols(kNp);
                                  });
   return r;
 }
