@@ -7,6 +7,7 @@
 #include <Eigen/Dense>
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <string>
 #include <tuple>
 #include <unsupported/Eigen/AutoDiff>
 #include <unsupported/Eigen/MatrixFunctions>
@@ -105,8 +106,19 @@ TEMPLATE_LIST_TEST_CASE(
   CHECK((wx - wx_ref).norm() <= 1e-12 * (1 + wx_ref.norm()));
   CHECK((wu - wu_ref).norm() <= 1e-12 * (1 + wu_ref.norm()));
   CHECK((wp - wp_ref).norm() <= 1e-12 * (1 + wp_ref.norm()));
-  CHECK(M::stateNames().size() == static_cast<std::size_t>(nx));
-  CHECK(M::paramNames().size() == static_cast<std::size_t>(np));
+  // every name given and none twice (the sizes are fixed by the arrays' types)
+  auto distinct = [](const auto& names) {
+    for (std::size_t i = 0; i < names.size(); ++i) {
+      if (names[i] == nullptr || std::string(names[i]).empty()) return false;
+      for (std::size_t j = 0; j < i; ++j)
+        if (std::string(names[i]) == names[j]) return false;
+    }
+    return true;
+  };
+  CHECK(distinct(M::stateNames()));
+  CHECK(distinct(M::inputNames()));
+  CHECK(distinct(M::sensorNames()));
+  CHECK(distinct(M::paramNames()));
 }
 
 TEST_CASE("oscillator: calcDiffParams agrees with automatic differentiation in (m, c, k)",
