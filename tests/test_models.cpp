@@ -68,7 +68,9 @@ TEMPLATE_LIST_TEST_CASE(
     "[models]", Models) {
   using M = TestType;
   constexpr int nx = M::nx, nu = M::nu, np = M::np;
-  using AD = Eigen::AutoDiffScalar<Eigen::VectorXd>;
+  // fixed-size derivatives: a dynamic vector would be empty in the cast parameters, and
+  // Eigen asserts on mixing sizes in a debug build
+  using AD = Eigen::AutoDiffScalar<Eigen::Matrix<double, nx + nu, 1>>;
   const M model;
   const auto x = Point<M>::x();
   const auto u = Point<M>::u();
