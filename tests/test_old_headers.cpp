@@ -27,10 +27,18 @@
 #include "crane3d/sensors.hpp"
 #include "crane3d/sundials_fixed.hpp"
 
+#include <type_traits>
+
 TEST_CASE("old include paths: the forwarding headers give the same names", "[layout]") {
-  // one name from each layer, reached through the old paths only
+  // one name from each layer, reached through the old paths only; compared as types, so
+  // that this file does not instantiate the integrators again (they are the costly part of
+  // every test file's compile)
+  STATIC_REQUIRE(std::is_same_v<crane3d::Stepper, crane3d::StepperOf<crane3d::CraneModel>>);
+  STATIC_REQUIRE(std::is_same_v<crane3d::Ekf, crane3d::EkfOf<crane3d::CraneModel>>);
+  STATIC_REQUIRE(std::is_same_v<crane3d::Trajectory, crane3d::TrajectoryOf<crane3d::CraneModel>>);
+  STATIC_REQUIRE(std::is_class_v<crane3d::Mpc>);
+  STATIC_REQUIRE(std::is_class_v<crane3d::detail::Session>);
   const crane3d::CraneModel model;
-  const crane3d::Stepper stepper(model, 0.02, crane3d::controllerStepOptions());
-  CHECK(stepper.dt() == 0.02);
+  CHECK(model.params().vector().size() == crane3d::CraneModel::np);
   CHECK(crane3d::erk::Dop853Tableau::kStages == 12);
 }
