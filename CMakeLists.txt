@@ -32,7 +32,29 @@ endif()
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
 
+# A build from pip (SKBUILD): scikit-build-core puts the build environment's site-packages on
+# CMAKE_PREFIX_PATH, where the build requirements' CMake packages are, though not where
+# CMake looks for them: cmeel-eigen keeps Eigen's in cmeel.prefix/, and sundials4py its
+# SUNDIALS in lib64/, which CMake does not search on Debian and its derivatives. The
+# requirement's SUNDIALS (static) is taken unless the build is given another with
+# SUNDIALS_DIR or SUNDIALS_ROOT (the system's, say).
+if(SKBUILD)
+  foreach(_crane3d_p IN LISTS CMAKE_PREFIX_PATH)
+    if(IS_DIRECTORY "${_crane3d_p}/cmeel.prefix")
+      list(APPEND CMAKE_PREFIX_PATH "${_crane3d_p}/cmeel.prefix")
+    endif()
+    if(NOT SUNDIALS_DIR AND NOT DEFINED SUNDIALS_ROOT AND NOT DEFINED ENV{SUNDIALS_ROOT}
+       AND NOT DEFINED ENV{SUNDIALS_DIR}
+       AND EXISTS "${_crane3d_p}/lib64/cmake/sundials/SUNDIALSConfig.cmake")
+      set(SUNDIALS_DIR "${_crane3d_p}/lib64/cmake/sundials" CACHE PATH "SUNDIALS' CMake package")
+    endif()
+  endforeach()
+  unset(_crane3d_p)
+endif()
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+get_target_property(CRANE3D_EIGEN_INCLUDE_DIR Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
+list(GET CRANE3D_EIGEN_INCLUDE_DIR 0 CRANE3D_EIGEN_INCLUDE_DIR)
+message(STATUS "crane3d: Eigen ${Eigen3_VERSION} from ${CRANE3D_EIGEN_INCLUDE_DIR}")
 find_package(Threads REQUIRED)  # crane3d/batch.hpp: batches and ensembles on threads
 
 # --- the header-only core -----------------------------------------------------------
@@ -47,8 +69,30 @@ target_compile_features(crane3d INTERFACE cxx_std_17)
 # --- the CVODES integration layer (header-only too; links SUNDIALS) --------------------
 if(CRANE3D_WITH_CVODES)
   include(cmake/crane3dSundials.cmake)
-  crane3d_find_sundials(REQUIRED)
-  message(STATUS "crane3d: SUNDIALS ${SUNDIALS_VERSION} from ${SUNDIALS_DIR}")
+  crane3d_find_sundials()
+  if(NOT CRANE3D_SUNDIALS_FOUND)
+    if(SKBUILD)
+      string(CONCAT _crane3d_hint "On CPython 3.12+ for Linux x86_64 a build by pip fetches "
+        "SUNDIALS 7 itself (the sundials4py requirement); here, install SUNDIALS (Debian: "
+        "apt-get install libsundials-dev) or give one: SUNDIALS_ROOT=<its prefix> pip install "
+        "..., or pip's -Ccmake.define.SUNDIALS_DIR=<the directory of SUNDIALSConfig.cmake>.")
+    else()
+      string(CONCAT _crane3d_hint "Install SUNDIALS (Debian: apt-get install libsundials-dev), "
+        "give one with -DSUNDIALS_DIR=<the directory of SUNDIALSConfig.cmake>, or configure "
+        "with -DCRANE3D_WITH_CVODES=OFF for the core without CVODES.")
+    endif()
+    message(FATAL_ERROR "crane3d: ${CRANE3D_SUNDIALS_MESSAGE}. ${_crane3d_hint}")
+  endif()
+  # which SUNDIALS this is, as the build's log shows it (a wheel's own says where its solver
+  # came from); SUNDIALS_DIR and SUNDIALS_ROOT are CMake's own ways of choosing one
+  if(CRANE3D_SUNDIALS_PYTHON)
+    set(_crane3d_origin "the sundials4py wheel's")
+  else()
+    set(_crane3d_origin "a")
+  endif()
+  message(STATUS "crane3d: CVODES from ${_crane3d_origin} SUNDIALS ${SUNDIALS_VERSION}, "
+    "${CRANE3D_SUNDIALS_LINKAGE} libraries, in ${SUNDIALS_DIR}")
+  unset(_crane3d_origin)
   add_library(crane3d_cvodes INTERFACE)
   add_library(crane3d::cvodes ALIAS crane3d_cvodes)
   set_target_properties(crane3d_cvodes PROPERTIES EXPORT_NAME cvodes)
@@ -104,9 +148,16 @@ if(CRANE3D_INSTALL)
 endif()
 
 # The FMU export (python/crane3d/fmu.py) compiles the core when it runs: a wheel carries the
-# headers inside the package, where it looks for them.
+# headers inside the package, where it looks for them, and the Eigen the module was compiled
+# with (its Eigen/ headers only), so that an FMU builds where no
+# Eigen is installed and from the same Eigen as the module.
 if(SKBUILD)
   install(DIRECTORY include/crane3d DESTINATION crane3d/include)
+  install(DIRECTORY "${CRANE3D_EIGEN_INCLUDE_DIR}/Eigen" DESTINATION crane3d/include/eigen3)
+  file(WRITE "${CMAKE_CURRENT_BINARY_DIR}/EIGEN_VERSION"
+    "Eigen ${Eigen3_VERSION}'s headers, unmodified, the ones crane3d._core was compiled with; "
+    "each file states its licence (MPL-2.0 for most)\n")
+  install(FILES "${CMAKE_CURRENT_BINARY_DIR}/EIGEN_VERSION" DESTINATION crane3d/include/eigen3)
 endif()
 
 if(CRANE3D_BUILD_APPS)

@@ -4,12 +4,21 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source .ci/ccache.sh
+# each part's wall time, printed when the next starts (and a summary at the end)
+times=()
+section() {
+  if [ -n "${section_name:-}" ]; then times+=("$(printf '%5d s  %s' $((SECONDS - section_start)) "$section_name")"); fi
+  section_name=$1
+  section_start=$SECONDS
+  [ -z "$1" ] || echo "== $1"
+}
+section "set up and build (build/)"
 bash .ci/build.sh
 
-echo "== unit tests (ctest)"
+section "unit tests (ctest)"
 ctest --test-dir build --output-on-failure --parallel 2
 
-echo "== installed package: find_package(crane3d) from a consumer project"
+section "installed package: find_package(crane3d) from a consumer project"
 rm -rf build/prefix build/consumer
 cmake --install build --prefix build/prefix >/dev/null
 cmake -S tests/consumer -B build/consumer -G Ninja -DCMAKE_BUILD_TYPE=Release \
@@ -19,35 +28,35 @@ cmake --build build/consumer >/dev/null
 ./build/consumer/crane3d_consumer_mpc
 ./build/consumer/crane3d_consumer_gradient
 
-echo "== the core without SUNDIALS (-DCRANE3D_WITH_CVODES=OFF, build-core/)"
+section "the core without SUNDIALS (-DCRANE3D_WITH_CVODES=OFF, build-core/)"
 bash .ci/core_only.sh
 
-echo "== the CVODES tests against SUNDIALS 7 (build-sundials7/)"
+section "the C++ suite against SUNDIALS 7 (build-sundials7/)"
 bash .ci/sundials7.sh
 
-echo "== the closed-loop example src/lqr_transfer, against the installed package"
+section "the closed-loop example src/lqr_transfer, against the installed package"
 rm -rf build/lqr
 cmake -S src/lqr_transfer -B build/lqr -G Ninja -DCMAKE_BUILD_TYPE=Release \
   -DCMAKE_PREFIX_PATH="$PWD/build/prefix" >/dev/null
 cmake --build build/lqr >/dev/null
 ./build/lqr/lqr_transfer
 
-echo "== leak check of the integration layer (valgrind)"
+section "leak check of the integration layer (valgrind)"
 valgrind --quiet --leak-check=full --errors-for-leak-kinds=definite,indirect,possible \
   --error-exitcode=1 ./build/tests/crane3d_cvodes_tests "[memcheck]"
 
-echo "== sanitizers: ASan + UBSan build of the C++ tests, bounded fuzz pass (build-asan/)"
+section "sanitizers: ASan + UBSan build of the C++ tests, bounded fuzz pass (build-asan/)"
 bash .ci/sanitize.sh
 
-echo "== Python tests (pytest)"
+section "Python tests (pytest)"
 .venv/bin/python -m pytest -q -p no:cacheprovider
 
-echo "== type stub of crane3d._core (stubtest against the module, and regenerated)"
+section "type stub of crane3d._core (stubtest against the module, and regenerated)"
 .venv/bin/python -m mypy.stubtest crane3d._core --mypy-config-file pyproject.toml \
   --allowlist .ci/stubtest-allowlist.txt --ignore-unused-allowlist
 bash .ci/stubs.sh --check
 
-echo "== pip install . into a fresh venv, then the README's examples"
+section "pip install . into a fresh venv (the system's SUNDIALS 6.4), then the README's examples"
 rm -rf build/venv-fresh
 "${PYTHON:-python3}" -m venv build/venv-fresh
 build/venv-fresh/bin/pip install -q --disable-pip-version-check . >/dev/null
@@ -55,9 +64,14 @@ build/venv-fresh/bin/pip install -q --disable-pip-version-check . >/dev/null
 # the FMU sources and the core's headers travel in the wheel (crane3d fmu compiles them)
 build/venv-fresh/bin/python -c "import crane3d.fmu as f; f.crane3d_include_dir(); assert f.source_file('2.0').is_file() and f.source_file('3.0').is_file()"
 
-echo "== formatting (clang-format, ruff)"
+section "the sdist and the manylinux wheels on Python 3.11-3.13, each in a new venv (build-wheel/)"
+bash .ci/wheel.sh
+
+section "formatting (clang-format, ruff)"
 files=$(git ls-files '*.hpp' '*.cpp')
 clang-format --dry-run --Werror $files
 .venv/bin/ruff check -q python tests/python bench
 .venv/bin/ruff format -q --check python tests/python bench
-echo "all checks passed"
+section ""
+printf '%s\n' "${times[@]}"
+echo "all checks passed in $((SECONDS / 60)) min $((SECONDS % 60)) s"

@@ -7,7 +7,9 @@
 #   matrix and linear solver, each as the package's shared library where it has one, else
 #   its static one (a static-only install, such as the one inside the sundials4py wheel,
 #   has the _static targets only). Sets CRANE3D_SUNDIALS_FOUND and, when SUNDIALS is
-#   missing or unsuitable, CRANE3D_SUNDIALS_MESSAGE. Without REQUIRED it fails quietly.
+#   missing or unsuitable, CRANE3D_SUNDIALS_MESSAGE; once found, CRANE3D_SUNDIALS_LINKAGE
+#   (shared or static) and CRANE3D_SUNDIALS_PYTHON (a build for the Python module, see
+#   below). Without REQUIRED it fails quietly.
 #
 # A static SUNDIALS built for its Python module (the wheel's) leaves a few clean-up functions
 # undefined: crane3d::sundials then brings no-op definitions of them as a source of its own
@@ -23,18 +25,28 @@ macro(crane3d_find_sundials)
   set(_crane3d_sundials_components cvodes nvecserial sunmatrixdense sunlinsoldense)
   set(CRANE3D_SUNDIALS_FOUND FALSE)
   set(CRANE3D_SUNDIALS_MESSAGE "")
-  find_package(SUNDIALS 7 CONFIG QUIET COMPONENTS ${_crane3d_sundials_components})
-  if(NOT SUNDIALS_FOUND)
-    if("${ARGN}" STREQUAL "REQUIRED")
-      find_package(SUNDIALS 6.4 CONFIG REQUIRED COMPONENTS ${_crane3d_sundials_components})
-    else()
-      find_package(SUNDIALS 6.4 CONFIG QUIET COMPONENTS ${_crane3d_sundials_components})
+  if(SUNDIALS_DIR AND EXISTS "${SUNDIALS_DIR}/SUNDIALSConfig.cmake")
+    # one chosen with SUNDIALS_DIR is the one taken: a search for a version it does not have
+    # would go on to other places and might take another SUNDIALS there; its version is
+    # checked below instead
+    find_package(SUNDIALS CONFIG QUIET COMPONENTS ${_crane3d_sundials_components})
+  else()
+    find_package(SUNDIALS 7 CONFIG QUIET COMPONENTS ${_crane3d_sundials_components})
+    if(NOT SUNDIALS_FOUND)
+      if("${ARGN}" STREQUAL "REQUIRED")
+        find_package(SUNDIALS 6.4 CONFIG REQUIRED COMPONENTS ${_crane3d_sundials_components})
+      else()
+        find_package(SUNDIALS 6.4 CONFIG QUIET COMPONENTS ${_crane3d_sundials_components})
+      endif()
     endif()
   endif()
   if(NOT SUNDIALS_FOUND)
     set(CRANE3D_SUNDIALS_MESSAGE
       "SUNDIALS 6.4+ or 7.x (CVODES, nvecserial, sunmatrixdense, sunlinsoldense) not found")
-  elseif(SUNDIALS_VERSION VERSION_GREATER_EQUAL 8)
+    if(SUNDIALS_DIR)
+      string(APPEND CRANE3D_SUNDIALS_MESSAGE " in SUNDIALS_DIR=${SUNDIALS_DIR}")
+    endif()
+  elseif(SUNDIALS_VERSION VERSION_LESS 6.4 OR SUNDIALS_VERSION VERSION_GREATER_EQUAL 8)
     # a later major version may change the C API again; the headers refuse it too
     string(CONCAT CRANE3D_SUNDIALS_MESSAGE "SUNDIALS ${SUNDIALS_VERSION} found in "
       "${SUNDIALS_DIR}: crane3d::cvodes supports SUNDIALS 6.4+ and 7.x")
@@ -74,6 +86,14 @@ macro(crane3d_find_sundials)
       if(_crane3d_python)
         set_property(TARGET crane3d::sundials PROPERTY
           INTERFACE_SOURCES "${_crane3d_sundials_module_dir}/sundials_python_hooks.cpp")
+        set(CRANE3D_SUNDIALS_PYTHON TRUE)
+      else()
+        set(CRANE3D_SUNDIALS_PYTHON FALSE)
+      endif()
+      if(_crane3d_type STREQUAL "STATIC_LIBRARY")
+        set(CRANE3D_SUNDIALS_LINKAGE static)
+      else()
+        set(CRANE3D_SUNDIALS_LINKAGE shared)
       endif()
       set(CRANE3D_SUNDIALS_FOUND TRUE)
       unset(_crane3d_type)

@@ -113,11 +113,13 @@ def crane3d_include_dir() -> Path:
 
 
 def eigen_include_dir() -> Path:
-    """Eigen 3: $EIGEN3_INCLUDE_DIR, pkg-config's eigen3, or the usual system places."""
+    """Eigen 3: $EIGEN3_INCLUDE_DIR, the copy a wheel installs with the package (the Eigen
+    the module was compiled with), pkg-config's eigen3, or the usual system places."""
     candidates = []
     env = os.environ.get("EIGEN3_INCLUDE_DIR")
     if env:
         candidates.append(Path(env))
+    candidates.append(_package_dir() / "include" / "eigen3")
     if shutil.which("pkg-config"):
         try:
             out = subprocess.run(
