@@ -179,4 +179,10 @@ if(CRANE3D_BUILD_BENCH)
 endif()
 if(CRANE3D_BUILD_PYTHON)
   add_subdirectory(bindings)
+  # A static SUNDIALS stays private to the module: its symbols are not exported, so another
+  # SUNDIALS in the same process (sundials4py's, a host program's) neither takes the
+  # module's calls nor is taken by them.
+  if(CMAKE_SYSTEM_NAME STREQUAL "Linux" AND CRANE3D_SUNDIALS_LINKAGE STREQUAL "static")
+    target_link_options(_core PRIVATE "LINKER:--exclude-libs,ALL")
+  endif()
 endif()

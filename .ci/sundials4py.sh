@@ -10,7 +10,7 @@ sundials4py_unpack() {
   local d=build-sundials7 pip="${PIP:-.venv/bin/pip}" version wheel config
   version=$(sed -n 's/.*"sundials4py==\([0-9.]*\)[;"].*/\1/p' pyproject.toml)
   [ -n "$version" ] || { echo "sundials4py: no sundials4py==X.Y.Z requirement in pyproject.toml" >&2; return 1; }
-  wheel=$(find "$d/wheel" -maxdepth 1 -name "sundials4py-$version-*.whl" 2>/dev/null | head -n 1)
+  wheel=$(find "$d/wheel" -maxdepth 1 -name "sundials4py-$version-*.whl" 2>/dev/null | head -n 1 || true)
   if [ -z "$wheel" ]; then
     "$pip" download -q --disable-pip-version-check --no-deps --python-version 3.12 \
       --only-binary=:all: "sundials4py==$version" -d "$d/wheel"

@@ -50,11 +50,12 @@ valgrind --quiet --leak-check=full --errors-for-leak-kinds=definite,indirect,pos
   --error-exitcode=1 "$B/tests/crane3d_cvodes_tests" "[memcheck]" >/dev/null
 
 # the installed package: its crane3dConfig.cmake finds SUNDIALS 7 (static, with the hooks the
-# Python build of it needs) as the build did
+# Python build of it needs) as the build did, given as SUNDIALS_DIR (under lib64/, where CMake
+# does not look on Debian)
 rm -rf "$B/prefix" "$B/consumer"
 cmake --install "$B" --prefix "$B/prefix" >/dev/null
 cmake -S tests/consumer -B "$B/consumer" -G Ninja -DCMAKE_BUILD_TYPE=Release \
-  -DCMAKE_PREFIX_PATH="$PWD/$B/prefix;$prefix" >/dev/null
+  -DCMAKE_PREFIX_PATH="$PWD/$B/prefix" -DSUNDIALS_DIR="$sundials_dir" >/dev/null
 cmake --build "$B/consumer" >/dev/null
 [ -x "$B/consumer/crane3d_consumer_gradient" ] ||
   { echo "sundials7: the consumer found no crane3d::cvodes" >&2; exit 1; }

@@ -127,16 +127,23 @@ for v in "${PYTHONS[@]}"; do
   fi
   rm -rf "$E/raw" "$E/dist"
   start=$SECONDS
-  "$E/build-env/bin/pip" wheel -v "${PIPQ[@]}" --no-build-isolation --no-deps -w "$E/raw" "$src" \
+  "$E/build-env/bin/pip" wheel -v --disable-pip-version-check --no-build-isolation --no-deps -w "$E/raw" "$src" \
     "-Cbuild-dir=$PWD/$E/cmake" "${args[@]}" >"$E/build.log" 2>&1 ||
     { tail -n 60 "$E/build.log" >&2; fail "Python $v: the wheel did not build (log: $E/build.log)"; }
   build_s=$((SECONDS - start))
-  sed -n 's/^ *\(crane3d: .*\)$/\1/p' "$E/build.log"
-  grep -q "crane3d: CVODES from the sundials4py wheel's SUNDIALS 7\.[0-9.]*, static libraries, in $(realpath "$sundials_dir")\$" "$E/build.log" ||
-    grep -q "crane3d: CVODES from the sundials4py wheel's SUNDIALS 7\.[0-9.]*, static libraries, in $sundials_dir\$" "$E/build.log" ||
-    fail "Python $v: the build did not link the static SUNDIALS 7 of $sundials_dir (log: $E/build.log)"
-  grep -q "crane3d: Eigen 3\.[0-9.]* from .*/cmeel\.prefix/include/eigen3\$" "$E/build.log" ||
-    fail "Python $v: the build did not take Eigen from the cmeel-eigen requirement (log: $E/build.log)"
+  # what the build says it took (the last configure's lines)
+  said_sundials=$(grep -o 'crane3d: CVODES from .*' "$E/build.log" | tail -n 1)
+  said_eigen=$(grep -o 'crane3d: Eigen .*' "$E/build.log" | tail -n 1)
+  echo "$said_eigen"
+  echo "$said_sundials"
+  case "$said_sundials" in
+  "crane3d: CVODES from the sundials4py wheel's SUNDIALS 7."*", static libraries, in $sundials_dir") ;;
+  *) fail "Python $v: the build did not link the static SUNDIALS 7 of $sundials_dir (log: $E/build.log)" ;;
+  esac
+  case "$said_eigen" in
+  "crane3d: Eigen 3."*" from $PWD/$E/build-env/"*"/cmeel.prefix/include/eigen3") ;;
+  *) fail "Python $v: the build did not take Eigen from the cmeel-eigen requirement (log: $E/build.log)" ;;
+  esac
 
   PATH="$PWD/$W/tools/bin:$PATH" "$W/tools/bin/auditwheel" repair -w "$E/dist" "$E"/raw/*.whl >"$E/repair.log" 2>&1 ||
     { cat "$E/repair.log" >&2; fail "Python $v: auditwheel repair failed"; }
@@ -200,8 +207,10 @@ for v in "${PYTHONS[@]}"; do
   part "Python $v: fresh venv"
   E="$W/py$v"
   rm -rf "$E/venv" "$E/run"
+  start=$SECONDS
   "${PY[$v]}" -m venv "$E/venv"
   "$E/venv/bin/pip" install "${PIPQ[@]}" "${WHEEL[$v]}[fmu]"
+  echo "wheel: installed with its dependencies and fmpy in $((SECONDS - start)) s"
   mkdir -p "$E/run"
   venv=$(cd "$E/venv" && pwd)
   (
@@ -226,9 +235,10 @@ for what, path in [
         sys.exit(f"wheel: {what} comes from {path}, not from the venv {venv}")
 print(f"wheel: crane3d {crane3d.__version__} from {Path(crane3d.__file__).parent}")
 EOF
-    bare python ../../../tests/python/readme_examples.py
+    bare python ../../../tests/python/readme_examples.py >readme.log
+    tail -n 1 readme.log
     bare crane3d --help >/dev/null
-    bare crane3d simulate --method bdf --T 2 --N 20 --samples 41 --no-plot --out sim
+    bare crane3d simulate --method bdf --T 2 --N 20 --samples 41 --no-plot --out sim >simulate.log
     [ "$(wc -l <sim/trajectory.csv)" = 42 ] || fail "Python $v: crane3d simulate wrote no 41-row trajectory"
     bare crane3d fmu --out crane.fmu --quiet
     bare python - <<'EOF'
