@@ -43,10 +43,14 @@ if(SKBUILD)
     if(IS_DIRECTORY "${_crane3d_p}/cmeel.prefix")
       list(APPEND CMAKE_PREFIX_PATH "${_crane3d_p}/cmeel.prefix")
     endif()
-    if(NOT SUNDIALS_DIR AND NOT DEFINED SUNDIALS_ROOT AND NOT DEFINED ENV{SUNDIALS_ROOT}
-       AND NOT DEFINED ENV{SUNDIALS_DIR}
-       AND EXISTS "${_crane3d_p}/lib64/cmake/sundials/SUNDIALSConfig.cmake")
-      set(SUNDIALS_DIR "${_crane3d_p}/lib64/cmake/sundials" CACHE PATH "SUNDIALS' CMake package")
+    # a SUNDIALS_DIR cached by an earlier build in this directory may have gone with that
+    # build's isolated environment: it is replaced then, and kept while it is there
+    if(EXISTS "${_crane3d_p}/lib64/cmake/sundials/SUNDIALSConfig.cmake"
+       AND NOT (SUNDIALS_DIR AND EXISTS "${SUNDIALS_DIR}/SUNDIALSConfig.cmake")
+       AND NOT DEFINED SUNDIALS_ROOT AND NOT DEFINED ENV{SUNDIALS_ROOT}
+       AND NOT DEFINED ENV{SUNDIALS_DIR})
+      set(SUNDIALS_DIR "${_crane3d_p}/lib64/cmake/sundials" CACHE PATH "SUNDIALS' CMake package"
+        FORCE)
     endif()
   endforeach()
   unset(_crane3d_p)
