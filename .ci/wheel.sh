@@ -13,7 +13,8 @@
 #     fmpy) run with the system's Eigen and SUNDIALS development files hidden (a mount
 #     namespace covers them);
 #  4. the Python test suite against the SUNDIALS 7 wheel of $SUITE_PYTHON (3.12).
-# Each part is timed. WHEEL_PYTHONS overrides the versions (e.g. "3.12").
+# Each part is timed. WHEEL_PYTHONS overrides the versions (e.g. "3.12"), SUITE_PYTHON the one
+# the suite runs on.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source .ci/ccache.sh
@@ -76,10 +77,10 @@ venv_with() {  # python, venv dir, requirement...
 
 # --- 1. the sdist ----------------------------------------------------------------------------
 part "the sdist"
-py311=${PY[${PYTHONS[0]}]}
+tools_py=${PY[${PYTHONS[0]}]}
 # build (the frontend), scikit-build-core to make the sdist without an isolated environment,
 # auditwheel and patchelf (which auditwheel runs)
-venv_with "$py311" "$W/tools" "build>=1.2" "scikit-build-core>=0.10" "auditwheel>=6.8" patchelf
+venv_with "$tools_py" "$W/tools" "build>=1.2" "scikit-build-core>=0.10" "auditwheel>=6.8" patchelf
 rm -rf "$W/sdist"
 "$W/tools/bin/python" -m build --sdist --no-isolation --skip-dependency-check --outdir "$W/sdist" . >"$W/sdist.log" 2>&1 ||
   { cat "$W/sdist.log" >&2; fail "the sdist could not be made"; }
@@ -203,20 +204,20 @@ bare() {
 }
 export HIDDEN
 HIDDEN=$(printf '%s\n' "${hidden[@]}")
-for v in "${PYTHONS[@]}"; do
-  part "Python $v: fresh venv"
-  E="$W/py$v"
+# One Python's check, its output in $E/venv.log. The three run side by side: most of their
+# time is pip unpacking NumPy, SciPy and Matplotlib, and the compiler building the FMU.
+check_venv() {
+  local v=$1 E="$W/py$1" venv start=$SECONDS
   rm -rf "$E/venv" "$E/run"
-  start=$SECONDS
   "${PY[$v]}" -m venv "$E/venv"
-  "$E/venv/bin/pip" install "${PIPQ[@]}" "${WHEEL[$v]}[fmu]"
-  echo "wheel: installed with its dependencies and fmpy in $((SECONDS - start)) s"
+  # --no-compile: the modules are compiled when first imported instead, only those used
+  "$E/venv/bin/pip" install "${PIPQ[@]}" --no-compile "${WHEEL[$v]}[fmu]"
+  echo "wheel: Python $v: installed with its dependencies and fmpy in $((SECONDS - start)) s"
   mkdir -p "$E/run"
   venv=$(cd "$E/venv" && pwd)
-  (
-    cd "$E/run"
-    export PATH="$venv/bin:$PATH"
-    bare python - "$venv" <<'EOF'
+  cd "$E/run"
+  export PATH="$venv/bin:$PATH"
+  bare python - "$venv" <<'PY'
 import sys
 from pathlib import Path
 
@@ -234,25 +235,41 @@ for what, path in [
     if venv not in Path(path).resolve().parents:
         sys.exit(f"wheel: {what} comes from {path}, not from the venv {venv}")
 print(f"wheel: crane3d {crane3d.__version__} from {Path(crane3d.__file__).parent}")
-EOF
-    bare python ../../../tests/python/readme_examples.py >readme.log
-    tail -n 1 readme.log
-    bare crane3d --help >/dev/null
-    bare crane3d simulate --method bdf --T 2 --N 20 --samples 41 --no-plot --out sim >simulate.log
-    [ "$(wc -l <sim/trajectory.csv)" = 42 ] || fail "Python $v: crane3d simulate wrote no 41-row trajectory"
-    bare crane3d fmu --out crane.fmu --quiet
-    bare python - <<'EOF'
+PY
+  bare python ../../../tests/python/readme_examples.py >readme.log
+  tail -n 1 readme.log
+  bare crane3d --help >/dev/null
+  bare crane3d simulate --method bdf --T 2 --N 20 --samples 41 --no-plot --out sim >simulate.log
+  [ "$(wc -l <sim/trajectory.csv)" = 42 ] || { echo "crane3d simulate wrote no 41-row trajectory" >&2; return 1; }
+  bare crane3d fmu --out crane.fmu --quiet
+  bare python - <<'PY'
 import fmpy
 import numpy as np
 
-r = fmpy.simulate_fmu("crane.fmu", stop_time=2.0, output=["x_M", "beta_x"],
-                      input=np.array([(0.0, 10.0, 0.0)], dtype=[("time", float), ("u_x", float), ("u_y", float)]))
-# 10 N on the bridge from rest: the cart moves forward and the load swings back
-assert r["x_M"][-1] > 0.05 and np.all(np.isfinite(r["beta_x"])), (r["x_M"][-1], r["beta_x"][-1])
-print(f"wheel: the FMU ran in fmpy, x_M(2 s) = {r['x_M'][-1]:.4f} m")
-EOF
-  ) || fail "Python $v: the installed wheel failed (in $E/run)"
+import crane3d
+
+u = np.array([(0.0, 10.0, 0.0)], dtype=[("time", float), ("u_x", float), ("u_y", float)])
+r = fmpy.simulate_fmu("crane.fmu", stop_time=2.0, output=["x_M", "alpha_x"], input=u)
+# the same move by the module (the FMU steps with DOP853 at rtol 1e-8 too)
+ref = crane3d.simulate(crane3d.Crane(), np.zeros(8), [0.0, 2.0], [[10.0, 0.0]], method="dop853")
+got, want = (r["x_M"][-1], r["alpha_x"][-1]), (ref.x[-1, 0], ref.x[-1, 2])
+assert np.allclose(got, want, rtol=1e-5, atol=1e-7), (got, want)
+print(f"wheel: the FMU ran in fmpy: x_M(2 s) = {got[0]:.6f} m, as the module computes it")
+PY
+  echo "wheel: Python $v: the installed wheel's checks took $((SECONDS - start)) s"
+}
+part "Python ${PYTHONS[*]}: the wheels in new venvs (side by side)"
+declare -A JOB
+for v in "${PYTHONS[@]}"; do
+  (check_venv "$v") >"$W/py$v/venv.log" 2>&1 &
+  JOB[$v]=$!
 done
+failed=()
+for v in "${PYTHONS[@]}"; do
+  wait "${JOB[$v]}" || failed+=("$v")
+  cat "$W/py$v/venv.log"
+done
+[ ${#failed[@]} = 0 ] || fail "Python ${failed[*]}: the installed wheel failed (logs: $W/py*/venv.log)"
 
 # --- 4. the Python suite against a SUNDIALS 7 wheel --------------------------------------------
 if [ -n "${WHEEL[$SUITE_PYTHON]:-}" ]; then
