@@ -151,10 +151,10 @@ if(CRANE3D_INSTALL)
     DESTINATION ${CRANE3D_CMAKE_DIR})
 endif()
 
-# The FMU export (python/crane3d/fmu.py) compiles the core when it runs: a wheel carries the
+# The FMU export (python/crane3d/fmu/) compiles the core when it runs: a wheel carries the
 # headers inside the package, where it looks for them, and the Eigen the module was compiled
-# with (its Eigen/ headers only), so that an FMU builds where no
-# Eigen is installed and from the same Eigen as the module.
+# with (its Eigen/ headers only), so that an FMU builds where no Eigen is installed and from
+# the same Eigen as the module.
 if(SKBUILD)
   install(DIRECTORY include/crane3d DESTINATION crane3d/include)
   install(DIRECTORY "${CRANE3D_EIGEN_INCLUDE_DIR}/Eigen" DESTINATION crane3d/include/eigen3)

@@ -94,8 +94,8 @@ tar -tzf "$sdist" | sed -n "s|^$name/||p" | grep -v -e '/$' -e '^PKG-INFO$' | so
 extra=$(comm -23 "$W/sdist.files" "$W/tree.files")
 [ -z "$extra" ] || fail "the sdist holds files that are not the source tree's: $(echo "$extra" | head -n 5)"
 for f in pyproject.toml CMakeLists.txt cmake/crane3dSundials.cmake cmake/sundials_python_hooks.cpp \
-  include/crane3d/model.hpp bindings/module.cpp python/crane3d/__init__.py \
-  python/crane3d/fmu_src/crane3d_fmu.cpp README.md; do
+  include/crane3d/model/crane.hpp bindings/module.cpp python/crane3d/__init__.py \
+  python/crane3d/fmu/src/fmi2.cpp README.md; do
   grep -qxF "$f" "$W/sdist.files" || fail "the sdist lacks $f"
 done
 echo "wheel: $sdist, $(wc -l <"$W/sdist.files") files, $(du -k "$sdist" | cut -f1) KiB"
