@@ -37,17 +37,17 @@ if [ ! -x .venv/bin/python ]; then
   echo "setup: creating .venv"
   "$PY" -m venv .venv
 fi
-# hypothesis: property-based tests; mypy (stubtest) and pybind11-stubgen (pinned, so the
+# hypothesis: property-based tests; pytest-xdist: the suite on both cores; mypy (stubtest) and pybind11-stubgen (pinned, so the
 # committed stub is reproducible): the type stub of crane3d._core. casadi and control: the
 # optional bridges crane3d.casadi and crane3d.control, tested in CI; distributed: the Dask
 # executor crane3d.monte_carlo is tested on. fmpy: the FMI headers
 # `crane3d fmu` compiles against, and the host that tests the FMU. gymnasium: the optional
 # environment crane3d.envs.
 STUBGEN_VERSION=3.0.0
-PIP_REQS=("pybind11>=2.12" "scikit-build-core>=0.10" numpy scipy matplotlib pillow pytest ruff
+PIP_REQS=("pybind11>=2.12" "scikit-build-core>=0.10" numpy scipy matplotlib pillow pytest pytest-xdist ruff
   hypothesis mypy "pybind11-stubgen==$STUBGEN_VERSION" "casadi>=3.6" "control>=0.10" fmpy threadpoolctl "distributed>=2024.1"
   "gymnasium>=1.0")
-if ! .venv/bin/python -c "import pybind11, scikit_build_core, numpy, scipy, matplotlib, PIL, pytest, hypothesis, mypy.stubtest, casadi, control, fmpy, threadpoolctl, distributed, gymnasium" 2>/dev/null ||
+if ! .venv/bin/python -c "import pybind11, scikit_build_core, numpy, scipy, matplotlib, PIL, pytest, xdist, hypothesis, mypy.stubtest, casadi, control, fmpy, threadpoolctl, distributed, gymnasium" 2>/dev/null ||
   [ "$(.venv/bin/python -c "import importlib.metadata as m; print(m.version('pybind11-stubgen'))" 2>/dev/null)" != "$STUBGEN_VERSION" ] ||
   [ ! -x .venv/bin/ruff ]; then
   echo "setup: installing Python packages ${PIP_REQS[*]}"

@@ -1,4 +1,4 @@
-# Sourced by sundials7.sh and wheel.sh: SUNDIALS 7 from the sundials4py wheel on PyPI, which
+# Sourced by sanitize.sh and wheel.sh: SUNDIALS 7 from the sundials4py wheel on PyPI, which
 # carries its static, position-independent libraries, headers and CMake package. The wheel is
 # downloaded once into build-sundials7/wheel with the venv's pip (one already there is
 # reused) and unpacked into build-sundials7/sundials (again only when the wheel differs from

@@ -31,9 +31,6 @@ cmake --build build/consumer >/dev/null
 section "the core without SUNDIALS (-DCRANE3D_WITH_CVODES=OFF, build-core/)"
 bash .ci/core_only.sh
 
-section "the C++ suite against SUNDIALS 7 (build-sundials7/)"
-bash .ci/sundials7.sh
-
 section "the closed-loop example src/lqr_transfer, against the installed package"
 rm -rf build/lqr
 cmake -S src/lqr_transfer -B build/lqr -G Ninja -DCMAKE_BUILD_TYPE=Release \
@@ -45,24 +42,16 @@ section "leak check of the integration layer (valgrind)"
 valgrind --quiet --leak-check=full --errors-for-leak-kinds=definite,indirect,possible \
   --error-exitcode=1 ./build/tests/crane3d_cvodes_tests "[memcheck]"
 
-section "sanitizers: ASan + UBSan build of the C++ tests, bounded fuzz pass (build-asan/)"
+section "sanitizers: ASan + UBSan build of the C++ tests on SUNDIALS 7, bounded fuzz pass (build-asan/)"
 bash .ci/sanitize.sh
 
-section "Python tests (pytest)"
-.venv/bin/python -m pytest -q -p no:cacheprovider
+section "Python tests (pytest, SUNDIALS 6.4, on both cores)"
+.venv/bin/python -m pytest -q -p no:cacheprovider -n 2
 
 section "type stub of crane3d._core (stubtest against the module, and regenerated)"
 .venv/bin/python -m mypy.stubtest crane3d._core --mypy-config-file pyproject.toml \
   --allowlist .ci/stubtest-allowlist.txt --ignore-unused-allowlist
 bash .ci/stubs.sh --check
-
-section "pip install . into a fresh venv (the system's SUNDIALS 6.4), then the README's examples"
-rm -rf build/venv-fresh
-"${PYTHON:-python3}" -m venv build/venv-fresh
-build/venv-fresh/bin/pip install -q --disable-pip-version-check . >/dev/null
-(cd build && venv-fresh/bin/python ../tests/python/readme_examples.py)
-# the FMU sources and the core's headers travel in the wheel (crane3d fmu compiles them)
-build/venv-fresh/bin/python -c "import crane3d.fmu as f; f.crane3d_include_dir(); assert f.source_file('2.0').is_file() and f.source_file('3.0').is_file()"
 
 section "the sdist and the manylinux wheels on Python 3.11-3.13, each in a new venv (build-wheel/)"
 bash .ci/wheel.sh

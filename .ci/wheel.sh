@@ -276,10 +276,10 @@ if [ -n "${WHEEL[$SUITE_PYTHON]:-}" ]; then
   part "Python $SUITE_PYTHON: the Python test suite against the wheel (SUNDIALS 7)"
   E="$W/py$SUITE_PYTHON"
   # the extras the suite tests, as setup.sh installs them into .venv
-  "$E/venv/bin/pip" install "${PIPQ[@]}" pytest hypothesis pillow "casadi>=3.6" "control>=0.10" \
+  "$E/venv/bin/pip" install "${PIPQ[@]}" pytest pytest-xdist hypothesis pillow "casadi>=3.6" "control>=0.10" \
     "distributed>=2024.1" "gymnasium>=1.0"
   venv=$(cd "$E/venv" && pwd)
-  PATH="$venv/bin:$PATH" "$venv/bin/python" -m pytest -q -p no:cacheprovider tests/python
+  PATH="$venv/bin:$PATH" "$venv/bin/python" -m pytest -q -p no:cacheprovider -n 2 tests/python
 fi
 part ""
 echo "wheel: ${PYTHONS[*]} built, repaired, installed and tested"

@@ -1,6 +1,10 @@
 find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
 find_package(pybind11 2.12 CONFIG REQUIRED)
 
+# No link-time optimisation (pybind11_add_module's default in Release): each binding file
+# holds the C++ it calls, so LTO finds little to gain across them, and it made the link the
+# longest step of every wheel's build.
+set(CMAKE_INTERPROCEDURAL_OPTIMIZATION OFF)
 pybind11_add_module(_core MODULE
   module.cpp expose_errors.cpp expose_params.cpp expose_model.cpp expose_integration.cpp
   expose_mpc.cpp expose_ekf.cpp)

@@ -1,6 +1,7 @@
 // The previous release's include paths still compile and give the same names (forwarding
 // headers, docs/layout.md).
 #include <catch2/catch.hpp>
+#include <type_traits>
 
 #include "crane3d/batch.hpp"
 #include "crane3d/closed_loop.hpp"
@@ -26,8 +27,6 @@
 #include "crane3d/scenarios.hpp"
 #include "crane3d/sensors.hpp"
 #include "crane3d/sundials_fixed.hpp"
-
-#include <type_traits>
 
 TEST_CASE("old include paths: the forwarding headers give the same names", "[layout]") {
   // one name from each layer, reached through the old paths only; compared as types, so
