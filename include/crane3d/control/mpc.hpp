@@ -36,6 +36,12 @@
 // below tolerance * (1 + J) (converged), and the best iterate, always a feasible rollout,
 // is applied.
 //
+// On any model (MpcOf<M>; Mpc is the crane's): the weights, the bounds and the estimator
+// are the model's sizes, MpcDefaults<M> gives its default weights and bounds (NaN, refused
+// by name, for a model without them), and MpcStatePenalty<M> its soft state bound (the
+// crane's rope angle; none by default). The box QP of a stage is exact for any number of
+// inputs (box_qp.hpp); the feedback gains act on its free directions only.
+//
 // Fallbacks, counted in MpcStats: when the forward passes of the shifted plan leave the
 // model's domain the shifted plan is rolled out as it is, then zero controls; if those
 // fail too, the first control of the shifted previous plan is applied (fallback = true,
@@ -64,20 +70,86 @@
 
 namespace crane3d {
 
-struct MpcOptions {
-  int horizon = 25;  // N intervals
-  double dt = 0.05;  // [s] sampling and interval length
+// A model's default MPC weights and input bounds. None for a model that does not
+// specialise this: its options are NaN until set, which the controller's constructor
+// refuses by name.
+template <class Model>
+struct MpcDefaults {
+  static StateOf<Model> q() { return StateOf<Model>::Constant(std::nan("")); }
+  static ControlOf<Model> r() { return ControlOf<Model>::Constant(std::nan("")); }
+  static ControlOf<Model> u_min() { return ControlOf<Model>::Constant(std::nan("")); }
+  static ControlOf<Model> u_max() { return ControlOf<Model>::Constant(std::nan("")); }
+};
+template <>
+struct MpcDefaults<CraneModel> {
   // stage weights on x - r (diagonal): positions [1/m^2], angles [1/rad^2], rates
   // (tuned on the README example: the mismatched, noisy plant of examples/mpc_transfer.py)
-  State q = (State() << 2000, 2000, 1e4, 1e4, 1, 1, 50, 50).finished();
-  Control r = Control::Constant(1e-3);  // on u - v [1/N^2]
+  static State q() { return (State() << 2000, 2000, 1e4, 1e4, 1, 1, 50, 50).finished(); }
+  static Control r() { return Control::Constant(1e-3); }  // on u - v [1/N^2]
+  static Control u_min() { return Control::Constant(-30.0); }
+  static Control u_max() { return Control::Constant(30.0); }
+};
+
+// A soft bound on the state, pen(x) in the objective with its gradient and Gauss-Newton
+// Hessian: none for a model that does not specialise this. Its options are a base of the
+// controller's options (MpcOptionsOf), so the crane's read o.max_rope_angle.
+template <class Model>
+struct MpcStatePenalty {
+  struct Options {};
+  static void validate(const Options&) {}
+  static double value(const Options&, const StateOf<Model>&, StateOf<Model>*,
+                      Eigen::Matrix<double, Model::nx, Model::nx>*) {
+    return 0.0;
+  }
+};
+// The crane's: the rope angle, pen(x) = w (max(0, sin^2 a - sin^2 a_max) / sin^2 a_max)^2,
+// sin^2 a = s3^2 + s4^2 (5).
+template <>
+struct MpcStatePenalty<CraneModel> {
+  struct Options {
+    double max_rope_angle = 0.1745329251994330;  // [rad] soft bound a_max (10 deg)
+    double rope_angle_weight = 1e3;              // w of pen(x); 0 turns the bound off
+  };
+  static void validate(const Options& o) {
+    if (!(std::isfinite(o.max_rope_angle) && o.max_rope_angle > 0 &&
+          o.max_rope_angle < 1.5707963267948966))
+      throw ControllerSettingError("max_rope_angle", o.max_rope_angle,
+                                   "must be in (0, pi/2) [rad]");
+    if (!(std::isfinite(o.rope_angle_weight) && o.rope_angle_weight >= 0))
+      throw ControllerSettingError("rope_angle_weight", o.rope_angle_weight,
+                                   "must be finite and >= 0");
+  }
+  // pen(x) and, if asked, its gradient and Gauss-Newton Hessian (added in place).
+  static double value(const Options& o, const State& x, State* g,
+                      Eigen::Matrix<double, kNx, kNx>* H) {
+    if (!(o.rope_angle_weight > 0)) return 0.0;
+    const double s3 = std::sin(x[2]), s4 = std::sin(x[3]);
+    const double smax = std::sin(o.max_rope_angle);
+    const double s2 = smax * smax;
+    const double e = (s3 * s3 + s4 * s4 - s2) / s2;
+    if (e <= 0) return 0.0;
+    if (g || H) {
+      State dphi = State::Zero();
+      dphi[2] = std::sin(2 * x[2]) / s2;
+      dphi[3] = std::sin(2 * x[3]) / s2;
+      if (g) *g += 2 * o.rope_angle_weight * e * dphi;
+      if (H) *H += 2 * o.rope_angle_weight * dphi * dphi.transpose();
+    }
+    return o.rope_angle_weight * e * e;
+  }
+};
+
+template <class Model>
+struct MpcOptionsOf : MpcStatePenalty<Model>::Options {
+  int horizon = 25;  // N intervals
+  double dt = 0.05;  // [s] sampling and interval length
+  StateOf<Model> q = MpcDefaults<Model>::q();    // stage weights on x - r (diagonal)
+  ControlOf<Model> r = MpcDefaults<Model>::r();  // on u - v
   // terminal weights (diagonal); empty (the default): the Riccati cost-to-go at the target
   Eigen::VectorXd q_terminal;
-  Control u_min = Control::Constant(-30.0);
-  Control u_max = Control::Constant(30.0);
-  double max_rope_angle = 0.1745329251994330;  // [rad] soft bound a_max (10 deg)
-  double rope_angle_weight = 1e3;              // w of pen(x); 0 turns the bound off
-  int max_iterations = 1;                      // DDP iterations per control step
+  ControlOf<Model> u_min = MpcDefaults<Model>::u_min();
+  ControlOf<Model> u_max = MpcDefaults<Model>::u_max();
+  int max_iterations = 1;  // DDP iterations per control step
   // Rollouts of the full model per control step, all iterations and line searches
   // together: the bound on the work of one step (a rollout is N steps with sensitivities,
   // about 1 ms at N = 25, dt = 50 ms; see BM_mpc_step). Measured on the README example
@@ -92,8 +164,9 @@ struct MpcOptions {
   // dt = 50 ms, about 1 MB. 0 keeps none (lastStats() still holds the latest call's).
   int history_capacity = 12000;
   SolverOptions step = controllerStepOptions();  // the rollouts' step (ekf.hpp says why)
-  EkfOptions estimator;
+  EkfOptionsOf<Model> estimator;
 };
+using MpcOptions = MpcOptionsOf<CraneModel>;
 
 struct MpcStats {
   double t = 0;             // the time the controller was called at
@@ -123,14 +196,26 @@ inline double threadCpuTime() {
 }
 }  // namespace detail
 
-class Mpc {
- public:
-  using StageGain = Eigen::Matrix<double, kNu, kNx>;
-  using Mat8 = Eigen::Matrix<double, kNx, kNx>;
-  using Mat82 = Eigen::Matrix<double, kNx, kNu>;
-  using Mat2 = Eigen::Matrix<double, kNu, kNu>;
+template <class Model>
+class MpcOf {
+  static constexpr int kNx = Model::nx;
+  static constexpr int kNu = Model::nu;
+  using Penalty = MpcStatePenalty<Model>;
 
-  Mpc(const CraneModel& model, const MpcOptions& o, const State& target = State::Zero())
+ public:
+  using State = StateOf<Model>;
+  using Control = ControlOf<Model>;
+  using Measurement = SensorOf<Model>;
+  using Options = MpcOptionsOf<Model>;
+  using Estimator = EkfOf<Model>;
+  using StateRows = StateMatrixOf<Model>;    // (N + 1) x nx: a plan's states by rows
+  using ControlRows = ControlMatrixOf<Model>;  // N x nu: its controls
+  using StageGain = Eigen::Matrix<double, kNu, kNx>;
+  using Mat8 = Eigen::Matrix<double, kNx, kNx>;   // nx x nx (8 x 8 for the crane)
+  using Mat82 = Eigen::Matrix<double, kNx, kNu>;  // nx x nu
+  using Mat2 = Eigen::Matrix<double, kNu, kNu>;   // nu x nu
+
+  MpcOf(const Model& model, const Options& o, const State& target = State::Zero())
       : model_(model), o_(o), ekf_(model, checkedDt(o.dt), o.estimator) {
     validate();
     setTarget(target);
@@ -140,14 +225,14 @@ class Mpc {
   // A fixed target state (the reference rows all equal to it, controls 0).
   void setTarget(const State& target) {
     requireFinite(target, "target");
-    RowMatrixX8 xr(1, kNx);
+    StateRows xr(1, kNx);
     xr.row(0) = target.transpose();
-    setReference(xr, RowMatrixX2::Zero(1, kNu));
+    setReference(xr, ControlRows::Zero(1, kNu));
   }
 
   // A planned trajectory: row k of x_ref (M x 8) and u_ref (M x 2, or 0 rows: zero
   // controls) is the reference at t = k dt; past its end the last row holds.
-  void setReference(const RowMatrixX8& x_ref, const RowMatrixX2& u_ref = RowMatrixX2()) {
+  void setReference(const StateRows& x_ref, const ControlRows& u_ref = ControlRows()) {
     if (x_ref.rows() < 1)
       throw ControllerSettingError("x_ref rows", 0, "must be >= 1 (one reference state)");
     if (u_ref.rows() != 0 && u_ref.rows() != x_ref.rows())
@@ -156,7 +241,7 @@ class Mpc {
     requireFinite(x_ref, "x_ref");
     requireFinite(u_ref, "u_ref");
     x_ref_ = x_ref;
-    u_ref_ = u_ref.rows() ? u_ref : RowMatrixX2(RowMatrixX2::Zero(x_ref.rows(), kNu));
+    u_ref_ = u_ref.rows() ? u_ref : ControlRows(ControlRows::Zero(x_ref.rows(), kNu));
     const State last = x_ref_.row(x_ref_.rows() - 1).transpose();
     if (o_.q_terminal.size() == kNx) {
       Qf_ = o_.q_terminal.asDiagonal();
@@ -169,7 +254,7 @@ class Mpc {
   void reset() {
     const int N = o_.horizon;
     U_ = restPlan();
-    X_ = RowMatrixX8::Zero(N + 1, kNx);
+    X_ = StateRows::Zero(N + 1, kNx);
     A_.assign(N, Mat8::Zero());
     B_.assign(N, Mat82::Zero());
     k_.assign(N, Control::Zero());
@@ -188,7 +273,7 @@ class Mpc {
   // what the estimator predicts with, so call it every dt, in order.
   Control operator()(double t, const Measurement& y) {
     if (!std::isfinite(t)) throw ControllerSettingError("t", t, "must be finite [s]");
-    validateMeasurement(y);
+    ekf_.validate(y);
     const auto t0 = std::chrono::steady_clock::now();
     const double c0 = detail::threadCpuTime();
     MpcStats st;
@@ -221,8 +306,8 @@ class Mpc {
   }
 
   // The plan of the last solve: U (N x 2) and its rollout X (N + 1 x 8) from the estimate.
-  const RowMatrixX2& plan() const noexcept { return U_; }
-  const RowMatrixX8& predicted() const noexcept { return X_; }
+  const ControlRows& plan() const noexcept { return U_; }
+  const StateRows& predicted() const noexcept { return X_; }
   // The statistics of the latest min(calls, history_capacity) control steps since the
   // last reset, oldest first (a copy: not for the control path; lastStats() is).
   std::vector<MpcStats> history() const {
@@ -237,13 +322,13 @@ class Mpc {
   const MpcStats& lastStats() const noexcept { return last_; }
   // Control steps since the last reset, including those the history no longer holds.
   long calls() const noexcept { return calls_; }
-  const Ekf& estimator() const noexcept { return ekf_; }
-  const MpcOptions& options() const noexcept { return o_; }
+  const Estimator& estimator() const noexcept { return ekf_; }
+  const Options& options() const noexcept { return o_; }
   const Mat8& terminalWeight() const noexcept { return Qf_; }
 
   // The cost of U from x0 at time t under the current reference (a rollout; throws what
   // step() throws). For tests: the objective that solve() minimises.
-  double cost(double t, const State& x0, const RowMatrixX2& U) const {
+  double cost(double t, const State& x0, const ControlRows& U) const {
     if (U.rows() != o_.horizon)
       throw ControllerSettingError("U rows", static_cast<double>(U.rows()),
                                    "must equal the horizon " + std::to_string(o_.horizon));
@@ -319,19 +404,13 @@ class Mpc {
     }
     if (o_.q_terminal.size() != 0 && o_.q_terminal.size() != kNx)
       throw ControllerSettingError("q_terminal size", static_cast<double>(o_.q_terminal.size()),
-                                   "must be 0 (Riccati) or 8");
+                                   "must be 0 (Riccati) or " + std::to_string(kNx));
     for (Eigen::Index i = 0; i < o_.q_terminal.size(); ++i)
       if (!(std::isfinite(o_.q_terminal[i]) && o_.q_terminal[i] >= 0))
         throw ControllerSettingError("q_terminal[" + std::to_string(i) + "]", o_.q_terminal[i],
                                      "must be finite and >= 0");
-    if (!(std::isfinite(o_.max_rope_angle) && o_.max_rope_angle > 0 &&
-          o_.max_rope_angle < 1.5707963267948966))
-      throw ControllerSettingError("max_rope_angle", o_.max_rope_angle,
-                                   "must be in (0, pi/2) [rad]");
-    if (!(std::isfinite(o_.rope_angle_weight) && o_.rope_angle_weight >= 0))
-      throw ControllerSettingError("rope_angle_weight", o_.rope_angle_weight,
-                                   "must be finite and >= 0");
-    detail::validateOptions(o_.step);
+    Penalty::validate(o_);
+    detail::validateOptions(o_.step, kNx);
   }
 
   // The discrete-time LQR's cost-to-go at the target: the fixed point of the Riccati
@@ -341,8 +420,8 @@ class Mpc {
     const Mat8 Q = o_.q.asDiagonal();
     const Mat2 R = o_.r.asDiagonal();
     try {
-      const erk::StepResult s = step(model_, target, Control::Zero(), o_.dt, o_.step,
-                                     erk::StepSensitivity::state_control);
+      const StepResultOf<Model> s = step(model_, target, Control::Zero(), o_.dt, o_.step,
+                                         StepSensitivity::state_control);
       const auto dare = solveDare<kNx, kNu>(s.dx_dx, s.dx_du, Q, R, 1e-10, 20000);
       if (dare.finite) return dare.P;
     } catch (const std::exception&) {
@@ -358,37 +437,22 @@ class Mpc {
   long refRow(long i) const { return std::min<long>(i, static_cast<long>(x_ref_.rows()) - 1); }
 
   // pen(x) and, if asked, its gradient and Gauss-Newton Hessian (added in place).
-  double ropePenalty(const State& x, State* g, Mat8* H) const {
-    if (!(o_.rope_angle_weight > 0)) return 0.0;
-    const double s3 = std::sin(x[2]), s4 = std::sin(x[3]);
-    const double smax = std::sin(o_.max_rope_angle);
-    const double s2 = smax * smax;
-    const double e = (s3 * s3 + s4 * s4 - s2) / s2;
-    if (e <= 0) return 0.0;
-    if (g || H) {
-      State dphi = State::Zero();
-      dphi[2] = std::sin(2 * x[2]) / s2;
-      dphi[3] = std::sin(2 * x[3]) / s2;
-      if (g) *g += 2 * o_.rope_angle_weight * e * dphi;
-      if (H) *H += 2 * o_.rope_angle_weight * dphi * dphi.transpose();
-    }
-    return o_.rope_angle_weight * e * e;
-  }
+  double penalty(const State& x, State* g, Mat8* H) const { return Penalty::value(o_, x, g, H); }
 
   double stageCost(const State& x, const Control& u, long i) const {
     const State dx = x - x_ref_.row(refRow(i)).transpose();
     const Control du = u - u_ref_.row(refRow(i)).transpose();
     return dx.dot(o_.q.cwiseProduct(dx)) + du.dot(o_.r.cwiseProduct(du)) +
-           ropePenalty(x, nullptr, nullptr);
+           penalty(x, nullptr, nullptr);
   }
   double terminalCost(const State& x, long i) const {
     const State dx = x - x_ref_.row(refRow(i)).transpose();
-    return dx.dot(Qf_ * dx) + ropePenalty(x, nullptr, nullptr);
+    return dx.dot(Qf_ * dx) + penalty(x, nullptr, nullptr);
   }
 
   // Rolls out from x0: u_k = clamp(Ubar_k + alpha k_k + K_k (x_k - Xbar_k)) (alpha < 0:
   // U as given), with sensitivities. Returns false when a step fails.
-  bool rollout(const State& x0, long i0, double alpha, RowMatrixX2& U, RowMatrixX8& X,
+  bool rollout(const State& x0, long i0, double alpha, ControlRows& U, StateRows& X,
                std::vector<Mat8>& A, std::vector<Mat82>& B, double& J, long& steps) const {
     const int N = o_.horizon;
     State x = x0;
@@ -404,8 +468,8 @@ class Mpc {
         }
         U.row(k) = u.transpose();
         J += stageCost(x, u, i0 + k);
-        const erk::StepResult s =
-            step(model_, x, u, o_.dt, o_.step, erk::StepSensitivity::state_control);
+        const StepResultOf<Model> s =
+            step(model_, x, u, o_.dt, o_.step, StepSensitivity::state_control);
         steps += s.stats.steps;
         A[k] = s.dx_dx;
         B[k] = s.dx_du;
@@ -429,14 +493,14 @@ class Mpc {
     State xN = X_.row(N).transpose();
     State Vx = 2 * Qf_ * (xN - x_ref_.row(refRow(i0 + N)).transpose());
     Mat8 Vxx = 2 * Qf_;
-    ropePenalty(xN, &Vx, &Vxx);
+    penalty(xN, &Vx, &Vxx);
     dV1 = dV2 = 0;
     for (int k = N - 1; k >= 0; --k) {
       const State x = X_.row(k).transpose();
       const Control u = U_.row(k).transpose();
       State lx = 2 * o_.q.cwiseProduct(x - x_ref_.row(refRow(i0 + k)).transpose());
       Mat8 lxx = 2 * Qs;
-      ropePenalty(x, &lx, &lxx);
+      penalty(x, &lx, &lxx);
       const Control lu = 2 * o_.r.cwiseProduct(u - u_ref_.row(refRow(i0 + k)).transpose());
       const Mat8& A = A_[k];
       const Mat82& B = B_[k];
@@ -450,14 +514,35 @@ class Mpc {
       const Mat2 Qr = Quu + mu * Mat2::Identity();
       const Eigen::LLT<Mat2> llt(Qr);
       if (llt.info() != Eigen::Success) return false;
-      bool free[2] = {true, true};
+      bool free[kNu];
+      bool all_free = true;
       const Control d = boxQp<kNu>(Qr, Qu, o_.u_min - u, o_.u_max - u, free);
+      for (int i = 0; i < kNu; ++i) all_free = all_free && free[i];
       StageGain K = StageGain::Zero();
-      if (free[0] && free[1]) {
+      if (all_free) {
         K = -llt.solve(Qux);
       } else {
-        for (int i = 0; i < 2; ++i)
-          if (free[i]) K.row(i) = -Qux.row(i) / Qr(i, i);
+        // the free directions' gains: the reduced system of the free rows (the clamped
+        // controls have no feedback)
+        int nf = 0;
+        int idx[kNu] = {};
+        for (int i = 0; i < kNu; ++i)
+          if (free[i]) idx[nf++] = i;
+        if (nf == 1) {
+          K.row(idx[0]) = -Qux.row(idx[0]) / Qr(idx[0], idx[0]);
+        } else if constexpr (kNu > 1) {
+          if (nf > 1) {
+            Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kNu, kNu> Hf(nf, nf);
+            Eigen::Matrix<double, Eigen::Dynamic, kNx, 0, kNu, kNx> Gf(nf, kNx);
+            for (int a = 0; a < nf; ++a) {
+              for (int b = 0; b < nf; ++b) Hf(a, b) = Qr(idx[a], idx[b]);
+              Gf.row(a) = Qux.row(idx[a]);
+            }
+            const Eigen::Matrix<double, Eigen::Dynamic, kNx, 0, kNu, kNx> Kf =
+                -Hf.llt().solve(Gf);
+            for (int a = 0; a < nf; ++a) K.row(idx[a]) = Kf.row(a);
+          }
+        }
       }
       k_[k] = d;
       K_[k] = K;
@@ -478,7 +563,7 @@ class Mpc {
   Control control(double t, const State& x0, MpcStats& st) {
     const int N = o_.horizon;
     const long i0 = referenceIndex(t);
-    RowMatrixX2 shifted = U_;
+    ControlRows shifted = U_;
     if (have_plan_ && N > 1) {
       shifted.topRows(N - 1) = U_.bottomRows(N - 1);
       shifted.row(N - 1) = U_.row(N - 1);
@@ -489,8 +574,8 @@ class Mpc {
       B_[N - 1] = B_[N - 2];
     }
     U_ = shifted;
-    RowMatrixX2 U(N, kNu);
-    RowMatrixX8 X(N + 1, kNx);
+    ControlRows U(N, kNu);
+    StateRows X(N + 1, kNx);
     std::vector<Mat8> At(N);
     std::vector<Mat82> Bt(N);
     double J = std::numeric_limits<double>::infinity();
@@ -579,12 +664,12 @@ class Mpc {
   // The plan that holds the force nearest to zero the bounds allow: the first plan, and
   // the one tried when the warm start fails. A rollout takes its plan as given, so a
   // plan of zeros outside the box (bounds of [1e6, 1e6] N) was applied as such.
-  RowMatrixX2 restPlan() const {
+  ControlRows restPlan() const {
     const Control u0 = Control::Zero().cwiseMax(o_.u_min).cwiseMin(o_.u_max);
     return u0.transpose().replicate(o_.horizon, 1);
   }
 
-  Control fallback(const RowMatrixX2& shifted, MpcStats& st) {
+  Control fallback(const ControlRows& shifted, MpcStats& st) {
     st.fallback = true;
     U_ = shifted;
     u_last_ = (have_plan_ ? Control(U_.row(0).transpose()) : Control::Zero())
@@ -595,14 +680,14 @@ class Mpc {
     return u_last_;
   }
 
-  CraneModel model_;
-  MpcOptions o_;
-  Ekf ekf_;
-  RowMatrixX8 x_ref_;
-  RowMatrixX2 u_ref_;
+  Model model_;
+  Options o_;
+  Estimator ekf_;
+  StateRows x_ref_;
+  ControlRows u_ref_;
   Mat8 Qf_ = Mat8::Identity();
-  RowMatrixX2 U_;
-  RowMatrixX8 X_;
+  ControlRows U_;
+  StateRows X_;
   std::vector<Mat8> A_;
   std::vector<Mat82> B_;
   std::vector<Control> k_;
@@ -615,5 +700,6 @@ class Mpc {
   long calls_ = 0;
   MpcStats last_;
 };
+using Mpc = MpcOf<CraneModel>;
 
 }  // namespace crane3d
