@@ -38,7 +38,8 @@ Mpc::Options options() {
   o.step.atol = 1e-14;
   o.estimator.process_std = Vec2(1e-4, 1e-3);
   o.estimator.measurement_std = Mpc::Measurement::Constant(1e-4);
-  o.estimator.initial_std = Vec2(1e-3, 0.1);
+  // the first estimate's velocity is 0: its uncertainty covers the 0.5 m/s of the start
+  o.estimator.initial_std = Vec2(1e-3, 1.0);
   return o;
 }
 
@@ -102,8 +103,8 @@ TEST_CASE("MpcOf<oscillator>: active bounds hold and the plan beats the clipped 
           "[models][mpc]") {
   const OscillatorModel model;
   Mpc::Options o = options();
-  o.u_min = Mpc::Control::Constant(-2.0);
-  o.u_max = Mpc::Control::Constant(1.5);
+  o.u_min = Mpc::Control::Constant(-0.5);
+  o.u_max = Mpc::Control::Constant(0.4);
   Mpc mpc(model, o);
   Mat2 Ad;
   Vec2 Bd;
@@ -135,14 +136,15 @@ TEST_CASE("MpcOf<oscillator>: in closed loop through its EKF the mass comes to r
   o.step = crane3d::controllerStepOptions();
   Mpc mpc(model, o);
   Vec2 x(0.8, -0.5);
-  for (int k = 0; k < 100; ++k) {
+  for (int k = 0; k < 200; ++k) {
     const Mpc::Measurement y = model.sensor(x);
     const Mpc::Control u = mpc(k * o.dt, y);
     REQUIRE(std::isfinite(u[0]));
     x = crane3d::step(model, x, u, o.dt, crane3d::controllerStepOptions()).x;
   }
-  INFO("x(10 s) = " << x.transpose());
-  CHECK(x.norm() < 1e-3);
+  // uncontrolled, the damping alone (c / 2m = 0.15 /s) would leave ~5 cm after 20 s
+  INFO("x(20 s) = " << x.transpose());
+  CHECK(x.norm() < 1e-4);
   CHECK(mpc.estimator().resets() == 0);
 }
 
