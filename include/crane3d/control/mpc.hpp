@@ -141,8 +141,8 @@ struct MpcStatePenalty<CraneModel> {
 
 template <class Model>
 struct MpcOptionsOf : MpcStatePenalty<Model>::Options {
-  int horizon = 25;  // N intervals
-  double dt = 0.05;  // [s] sampling and interval length
+  int horizon = 25;                              // N intervals
+  double dt = 0.05;                              // [s] sampling and interval length
   StateOf<Model> q = MpcDefaults<Model>::q();    // stage weights on x - r (diagonal)
   ControlOf<Model> r = MpcDefaults<Model>::r();  // on u - v
   // terminal weights (diagonal); empty (the default): the Riccati cost-to-go at the target
@@ -208,7 +208,7 @@ class MpcOf {
   using Measurement = SensorOf<Model>;
   using Options = MpcOptionsOf<Model>;
   using Estimator = EkfOf<Model>;
-  using StateRows = StateMatrixOf<Model>;    // (N + 1) x nx: a plan's states by rows
+  using StateRows = StateMatrixOf<Model>;      // (N + 1) x nx: a plan's states by rows
   using ControlRows = ControlMatrixOf<Model>;  // N x nu: its controls
   using StageGain = Eigen::Matrix<double, kNu, kNx>;
   using Mat8 = Eigen::Matrix<double, kNx, kNx>;   // nx x nx (8 x 8 for the crane)
@@ -420,8 +420,8 @@ class MpcOf {
     const Mat8 Q = o_.q.asDiagonal();
     const Mat2 R = o_.r.asDiagonal();
     try {
-      const StepResultOf<Model> s = step(model_, target, Control::Zero(), o_.dt, o_.step,
-                                         StepSensitivity::state_control);
+      const StepResultOf<Model> s =
+          step(model_, target, Control::Zero(), o_.dt, o_.step, StepSensitivity::state_control);
       const auto dare = solveDare<kNx, kNu>(s.dx_dx, s.dx_du, Q, R, 1e-10, 20000);
       if (dare.finite) return dare.P;
     } catch (const std::exception&) {
@@ -538,8 +538,7 @@ class MpcOf {
               for (int b = 0; b < nf; ++b) Hf(a, b) = Qr(idx[a], idx[b]);
               Gf.row(a) = Qux.row(idx[a]);
             }
-            const Eigen::Matrix<double, Eigen::Dynamic, kNx, 0, kNu, kNx> Kf =
-                -Hf.llt().solve(Gf);
+            const Eigen::Matrix<double, Eigen::Dynamic, kNx, 0, kNu, kNx> Kf = -Hf.llt().solve(Gf);
             for (int a = 0; a < nf; ++a) K.row(idx[a]) = Kf.row(a);
           }
         }
