@@ -1,5 +1,5 @@
 """Runs every ```python block of README.md, in order, in one namespace. Used by
-test_readme.py and by the test command's fresh-venv `pip install .` check."""
+test_readme.py and by .ci/wheel.sh in each wheel's fresh venv."""
 
 import re
 import sys
