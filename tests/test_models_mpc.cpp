@@ -5,12 +5,15 @@
 // control is -K x0 with K from the matrix exponential's (Ad, Bd) and a Riccati recursion
 // written here (not the library's solveDare); with the bounds active it stays inside them
 // and beats the clipped LQR plan; and in closed loop through its EKF it brings the mass to
-// rest.
+// rest. The closed loop (control/closed_loop.hpp) on the same model: an output feedback
+// against the linear recursion of the exact discretisation, the sensor noise's level, and
+// a control of the wrong size as a named error.
 #include <Eigen/Dense>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <unsupported/Eigen/MatrixFunctions>
 
+#include "crane3d/control/closed_loop.hpp"
 #include "crane3d/control/mpc.hpp"
 #include "models/oscillator.hpp"
 
@@ -69,6 +72,16 @@ Eigen::RowVector2d lqrGain(const Mat2& A, const Vec2& B, const Mat2& Q, double R
     if (change <= 1e-15 * P.norm()) break;
   }
   return K;
+}
+
+crane3d::ClosedLoopOptionsOf<OscillatorModel> loopOptions(double noise, double rtol) {
+  crane3d::ClosedLoopOptionsOf<OscillatorModel> o;
+  o.solver.method = crane3d::Method::dop853;
+  o.solver.rtol = rtol;
+  o.solver.atol = 1e-2 * rtol;
+  o.noise_std[0] = noise;
+  o.seed = 7;
+  return o;
 }
 
 }  // namespace
@@ -161,4 +174,61 @@ TEST_CASE("MpcOf<oscillator>: a model without MPC defaults must be given its wei
   o = options();
   o.q_terminal = Eigen::VectorXd::Ones(8);  // the crane's length, not the model's
   CHECK_THROWS_WITH(Mpc(model, o), Catch::Contains("or 2"));
+}
+
+TEST_CASE("simulateClosedLoop<oscillator>: an output feedback follows the linear recursion",
+          "[models][closed_loop]") {
+  const OscillatorModel model;
+  const double dt = 0.05, T = 5.0, kp = 3.0;
+  const auto o = loopOptions(0.0, 1e-12);
+  const Vec2 x0(0.6, -0.3);
+  const auto r = crane3d::simulateClosedLoop(
+      model, x0,
+      [&](double, const Eigen::Matrix<double, 1, 1>& y) {
+        return Eigen::Matrix<double, 1, 1>(-kp * y[0]);
+      },
+      dt, T, o);
+  Mat2 Ad;
+  Vec2 Bd;
+  discretise(model, dt, Ad, Bd);
+  // u = -kp q: x+ = (Ad - Bd kp C) x with C = (1, 0)
+  Mat2 Acl = Ad;
+  Acl.col(0) -= kp * Bd;
+  REQUIRE(r.x.rows() == 101);
+  Vec2 x = x0;
+  double worst = 0;
+  for (Eigen::Index k = 0; k < r.x.rows(); ++k) {
+    worst = std::max(worst, (r.x.row(k).transpose() - x).norm());
+    if (k < r.u.rows()) {
+      CHECK(r.y(k, 0) == r.x(k, 0));  // no noise: y = h(x), the position
+      CHECK(r.u(k, 0) == Approx(-kp * r.x(k, 0)).epsilon(1e-15).margin(1e-15));
+    }
+    x = Acl * x;
+  }
+  CHECK(worst <= 1e-9);
+}
+
+TEST_CASE("simulateClosedLoop<oscillator>: sensor noise of the given level; bad controls named",
+          "[models][closed_loop]") {
+  const OscillatorModel model;
+  auto o = loopOptions(0.01, 1e-6);
+  const auto hold_still = [](double, const Eigen::Matrix<double, 1, 1>&) {
+    return Eigen::Matrix<double, 1, 1>(0.0);
+  };
+  // at rest, the measurements are the noise alone
+  const auto r = crane3d::simulateClosedLoop(model, Vec2::Zero(), hold_still, 0.01, 40.0, o);
+  const double n = static_cast<double>(r.y.rows());
+  const double mean = r.y.col(0).mean();
+  const double sd = std::sqrt((r.y.col(0).array() - mean).square().sum() / (n - 1));
+  CHECK(std::abs(mean) < 4 * 0.01 / std::sqrt(n));
+  CHECK(std::abs(sd / 0.01 - 1) < 4 / std::sqrt(2 * n));
+  o.noise_std[0] = -1.0;
+  CHECK_THROWS_WITH(crane3d::simulateClosedLoop(model, Vec2::Zero(), hold_still, 0.01, 1.0, o),
+                    Catch::Contains("noise_std[0]"));
+  o.noise_std[0] = 0.0;
+  const auto two = [](double, const Eigen::Matrix<double, 1, 1>&) {
+    return Eigen::Vector2d(1.0, 2.0);
+  };
+  CHECK_THROWS_WITH(crane3d::simulateClosedLoop(model, Vec2::Zero(), two, 0.01, 1.0, o),
+                    Catch::Contains("returned 2 entries, expected 1 (u)"));
 }

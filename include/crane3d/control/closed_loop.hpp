@@ -1,4 +1,6 @@
-// crane3d: closed-loop simulation of a sampled controller on the crane.
+// crane3d: closed-loop simulation of a sampled controller, on the crane or any model
+// (simulateClosedLoop is a template on it; ClosedLoopOptions and ClosedLoopResult are the
+// crane's ClosedLoopOptionsOf / ClosedLoopResultOf).
 //
 // Every dt the controller is called as u = controller(t_k, y) on the measurement of the
 // lab crane's encoders, y = (x_M, y_M, beta_x, beta_y) (sensors.hpp, eq. (4)), optionally
@@ -38,25 +40,61 @@ enum class BadControl {
   hold,   // keep the last good control (zero force before the first one), and count it
 };
 
-struct ClosedLoopOptions {
-  SolverOptions solver;         // of crane3d::step (method, tolerances)
-  double noise_position = 0.0;  // std of the noise on x_M, y_M [m]
-  double noise_angle = 0.0;     // std of the noise on beta_x, beta_y [rad]
-  long delay_steps = 0;         // the controller sees the measurement of delay_steps earlier
-  std::uint64_t seed = 0;       // of the std::mt19937_64 that draws the noise
-  BadControl on_bad_control = BadControl::raise;
+// The measurement noise of a model's sensors: the standard deviation of sensor i. By
+// default one per sensor (zero: none); its options are a base of ClosedLoopOptionsOf.
+template <class Model>
+struct SensorNoise {
+  struct Options {
+    SensorOf<Model> noise_std = SensorOf<Model>::Zero();  // per sensor, in its units
+  };
+  static double std(const Options& o, int i) { return o.noise_std[i]; }
+  static void validate(const Options& o) {
+    for (int i = 0; i < Model::ny; ++i)
+      if (!(std::isfinite(o.noise_std[i]) && o.noise_std[i] >= 0))
+        throw std::invalid_argument("noise_std[" + std::to_string(i) +
+                                    "] must be finite and >= 0, got " +
+                                    detail::exactNumber(o.noise_std[i]));
+  }
+};
+// The crane's: one level for the two cart encoders, one for the two rope-angle encoders.
+template <>
+struct SensorNoise<CraneModel> {
+  struct Options {
+    double noise_position = 0.0;  // std of the noise on x_M, y_M [m]
+    double noise_angle = 0.0;     // std of the noise on beta_x, beta_y [rad]
+  };
+  static double std(const Options& o, int i) { return i < 2 ? o.noise_position : o.noise_angle; }
+  static void validate(const Options& o) {
+    if (!(std::isfinite(o.noise_position) && o.noise_position >= 0))
+      throw std::invalid_argument("noise_position must be finite and >= 0, got " +
+                                  detail::exactNumber(o.noise_position));
+    if (!(std::isfinite(o.noise_angle) && o.noise_angle >= 0))
+      throw std::invalid_argument("noise_angle must be finite and >= 0, got " +
+                                  detail::exactNumber(o.noise_angle));
+  }
 };
 
-// t (K + 1), x (K + 1) x 8 at the samples, u and y (the measurements the controller was
+template <class Model>
+struct ClosedLoopOptionsOf : SensorNoise<Model>::Options {
+  SolverOptions solver;    // of crane3d::step (method, tolerances)
+  long delay_steps = 0;    // the controller sees the measurement of delay_steps earlier
+  std::uint64_t seed = 0;  // of the std::mt19937_64 that draws the noise
+  BadControl on_bad_control = BadControl::raise;
+};
+using ClosedLoopOptions = ClosedLoopOptionsOf<CraneModel>;
+
+// t (K + 1), x (K + 1) x nx at the samples, u and y (the measurements the controller was
 // given) K rows each, solve_times (K) the wall time of each controller call [s].
-struct ClosedLoopResult {
+template <class Model>
+struct ClosedLoopResultOf {
   Eigen::VectorXd t;
-  RowMatrixX8 x;
-  RowMatrixX2 u;
-  RowMatrixX4 y;
+  StateMatrixOf<Model> x;
+  ControlMatrixOf<Model> u;
+  RowsOf<Model::ny> y;
   Eigen::VectorXd solve_times;
   long held_controls = 0;  // bad controls replaced by the last good one (hold)
 };
+using ClosedLoopResult = ClosedLoopResultOf<CraneModel>;
 
 // The plant left the model's domain during the step from sample `step`: an
 // IntegrationDomainError whose time() is on the closed loop's clock.
@@ -89,65 +127,64 @@ inline long closedLoopSamples(double dt, double T) {
   return static_cast<long>(k);
 }
 
-inline void validateClosedLoop(const ClosedLoopOptions& o) {
-  if (!(std::isfinite(o.noise_position) && o.noise_position >= 0))
-    throw std::invalid_argument("noise_position must be finite and >= 0, got " +
-                                exactNumber(o.noise_position));
-  if (!(std::isfinite(o.noise_angle) && o.noise_angle >= 0))
-    throw std::invalid_argument("noise_angle must be finite and >= 0, got " +
-                                exactNumber(o.noise_angle));
+template <class Model>
+void validateClosedLoop(const ClosedLoopOptionsOf<Model>& o) {
+  SensorNoise<Model>::validate(o);
   if (o.delay_steps < 0)
     throw std::invalid_argument("delay_steps must be >= 0, got " + std::to_string(o.delay_steps));
 }
 
-inline Measurement measure(const State& x) {
-  return sensorOutput(x);
-}
 }  // namespace detail
 
 // Runs the loop for K = floor(T / dt) samples from x0. `controller` is any callable
-// controller(double t, const Measurement& y) returning a container with size() and
-// operator[] (Eigen::Vector2d, Eigen::VectorXd, std::array<double, 2>, ...).
-// Noise: each sample's measurement draws four standard normals in the order x_M, y_M,
-// beta_x, beta_y, scaled by noise_position and noise_angle (none are drawn when both are
+// controller(double t, const SensorOf<Model>& y) returning a container with size() and
+// operator[] (Eigen::Vector2d, Eigen::VectorXd, std::array<double, 2>, ...) of the model's
+// nu entries. y is the model's sensor(x). Noise: each sample's measurement draws ny
+// standard normals in the sensors' order (the crane: x_M, y_M, beta_x, beta_y), scaled by
+// each sensor's level (the crane: noise_position, noise_angle; none are drawn when all are
 // zero). Delay d: at sample k the controller sees the (noisy) measurement of sample
 // k - d; before the first d samples have passed it sees that of sample 0, as a sensor
 // buffer filled with the first reading would give it.
-template <class Controller>
-ClosedLoopResult simulateClosedLoop(const CraneModel& model, const State& x0,
-                                    Controller&& controller, double dt, double T,
-                                    const ClosedLoopOptions& opts = ClosedLoopOptions()) {
+template <class Model, class Controller>
+ClosedLoopResultOf<Model> simulateClosedLoop(
+    const Model& model, const StateOf<Model>& x0, Controller&& controller, double dt, double T,
+    const ClosedLoopOptionsOf<Model>& opts = ClosedLoopOptionsOf<Model>()) {
+  constexpr int nx = Model::nx, nu = Model::nu, ny = Model::ny;
+  using StateT = StateOf<Model>;
+  using ControlT = ControlOf<Model>;
+  using SensorT = SensorOf<Model>;
+  using Noise = SensorNoise<Model>;
   const long K = detail::closedLoopSamples(dt, T);
-  detail::validateClosedLoop(opts);
-  detail::validateOptions(opts.solver);
-  for (int i = 0; i < kNx; ++i)
+  detail::validateClosedLoop<Model>(opts);
+  detail::validateOptions(opts.solver, nx);
+  for (int i = 0; i < nx; ++i)
     if (!std::isfinite(x0[i])) throw DomainError(detail::nonFinite(i, x0[i]));
 
-  ClosedLoopResult r;
+  ClosedLoopResultOf<Model> r;
   r.t.resize(K + 1);
-  r.x.resize(K + 1, kNx);
-  r.u.resize(K, kNu);
-  r.y.resize(K, 4);
+  r.x.resize(K + 1, nx);
+  r.u.resize(K, nu);
+  r.y.resize(K, ny);
   r.solve_times.resize(K);
   // the measurements taken so far: a delayed controller reads one of them
-  RowMatrixX4 taken(K, 4);
+  RowsOf<ny> taken(K, ny);
   std::mt19937_64 rng(opts.seed);
   std::normal_distribution<double> normal(0.0, 1.0);
-  const bool noisy = opts.noise_position > 0 || opts.noise_angle > 0;
+  bool noisy = false;
+  for (int i = 0; i < ny; ++i) noisy = noisy || Noise::std(opts, i) > 0;
 
-  State x = x0;
-  Control u_last = Control::Zero();
+  StateT x = x0;
+  ControlT u_last = ControlT::Zero();
   for (long k = 0; k < K; ++k) {
     const double t = static_cast<double>(k) * dt;
     r.t[k] = t;
     r.x.row(k) = x.transpose();
-    Measurement y = detail::measure(x);
+    SensorT y = model.sensor(x);
     if (noisy) {
-      for (int i = 0; i < 4; ++i)
-        y[i] += (i < 2 ? opts.noise_position : opts.noise_angle) * normal(rng);
+      for (int i = 0; i < ny; ++i) y[i] += Noise::std(opts, i) * normal(rng);
     }
     taken.row(k) = y.transpose();
-    const Measurement seen =
+    const SensorT seen =
         taken.row(k >= opts.delay_steps ? k - opts.delay_steps : 0).transpose();
     r.y.row(k) = seen.transpose();
 
@@ -158,17 +195,20 @@ ClosedLoopResult simulateClosedLoop(const CraneModel& model, const State& x0,
 
     const long size = static_cast<long>(out.size());
     const double nan = std::numeric_limits<double>::quiet_NaN();
-    const std::array<double, 2> v{{size > 0 ? static_cast<double>(out[0]) : nan,
-                                   size > 1 ? static_cast<double>(out[1]) : nan}};
-    Control u;
-    if (size == 2 && std::isfinite(v[0]) && std::isfinite(v[1])) {
-      u << v[0], v[1];
+    ControlT u;
+    bool good = size == nu;
+    for (int i = 0; i < nu; ++i) {
+      u[i] = size > i ? static_cast<double>(out[i]) : nan;
+      good = good && std::isfinite(u[i]);
+    }
+    if (good) {
       u_last = u;
     } else if (opts.on_bad_control == BadControl::hold) {
       u = u_last;
       ++r.held_controls;
     } else {
-      throw ControllerError(k, t, size, v);
+      throw ControllerError(k, t, size, std::vector<double>(u.data(), u.data() + nu),
+                            Model::inputNames());
     }
     r.u.row(k) = u.transpose();
 

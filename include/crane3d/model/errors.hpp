@@ -12,6 +12,8 @@
 #include <cstdio>
 #include <stdexcept>
 #include <string>
+#include <utility>
+#include <vector>
 
 namespace crane3d {
 
@@ -157,30 +159,44 @@ class ParameterError : public std::invalid_argument {
 // t_k, the size returned and the first two entries (NaN where absent).
 class ControllerError : public std::invalid_argument {
  public:
+  // the crane's: two inputs (u_x, u_y)
   ControllerError(long step, double time, long size, std::array<double, 2> values)
-      : std::invalid_argument(describe(step, time, size, values)),
+      : ControllerError(step, time, size, std::vector<double>(values.begin(), values.end()),
+                        std::array<const char*, 2>{{"u_x", "u_y"}}) {}
+  // any model's: the first nu values returned (NaN where there were fewer), and its input
+  // names
+  template <std::size_t NU>
+  ControllerError(long step, double time, long size, std::vector<double> values,
+                  const std::array<const char*, NU>& names)
+      : std::invalid_argument(describe(step, time, size, values, names)),
         step_(step),
         time_(time),
         size_(size),
-        values_(values) {}
+        values_(std::move(values)) {}
   long step() const noexcept { return step_; }
   double time() const noexcept { return time_; }
   long size() const noexcept { return size_; }
-  const std::array<double, 2>& values() const noexcept { return values_; }
+  const std::vector<double>& values() const noexcept { return values_; }
 
  private:
-  static std::string describe(long step, double time, long size, std::array<double, 2> v) {
+  template <std::size_t NU>
+  static std::string describe(long step, double time, long size, const std::vector<double>& v,
+                              const std::array<const char*, NU>& names) {
     const std::string where =
         "controller at step " + std::to_string(step) + " (t = " + detail::exactNumber(time) + ")";
-    if (size != 2)
-      return where + " returned " + std::to_string(size) + " entries, expected 2 (u_x, u_y)";
-    return where + " returned a non-finite control u = (" + detail::exactNumber(v[0]) + ", " +
-           detail::exactNumber(v[1]) + ")";
+    std::string list;
+    for (std::size_t i = 0; i < NU; ++i) list += (i ? ", " : "") + std::string(names[i]);
+    if (size != static_cast<long>(NU))
+      return where + " returned " + std::to_string(size) + " entries, expected " +
+             std::to_string(NU) + " (" + list + ")";
+    std::string u;
+    for (std::size_t i = 0; i < v.size(); ++i) u += (i ? ", " : "") + detail::exactNumber(v[i]);
+    return where + " returned a non-finite control u = (" + u + ")";
   }
   long step_;
   double time_;
   long size_;
-  std::array<double, 2> values_;
+  std::vector<double> values_;
 };
 
 // A controller or estimator setting that cannot work (a horizon < 1, dt <= 0, bounds with
