@@ -184,8 +184,7 @@ ClosedLoopResultOf<Model> simulateClosedLoop(
       for (int i = 0; i < ny; ++i) y[i] += Noise::std(opts, i) * normal(rng);
     }
     taken.row(k) = y.transpose();
-    const SensorT seen =
-        taken.row(k >= opts.delay_steps ? k - opts.delay_steps : 0).transpose();
+    const SensorT seen = taken.row(k >= opts.delay_steps ? k - opts.delay_steps : 0).transpose();
     r.y.row(k) = seen.transpose();
 
     const auto start = std::chrono::steady_clock::now();
