@@ -3,12 +3,14 @@
 // crane (derivatives against automatic differentiation, simulate, step with its
 // sensitivities, Stepper, the cost and its adjoint gradient), and every oscillator result is
 // checked against its closed form: the matrix exponential for x(t) and dx+/dx, dx+/du, and
-// Van Loan's block exponential for the integral of a quadratic cost.
+// Van Loan's block exponential for the integral of a quadratic cost. Built into the core
+// tests (the explicit methods) and the CVODES tests, where bdf and adams run it as well.
 #include <Eigen/Dense>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <string>
 #include <tuple>
+#include <vector>
 #include <unsupported/Eigen/AutoDiff>
 #include <unsupported/Eigen/MatrixFunctions>
 
@@ -219,6 +221,19 @@ struct Transfer {
   }
 };
 
+// Every method this build has: the explicit ones always, CVODES' where it is linked.
+std::vector<Method> methods() {
+#ifdef CRANE3D_HAS_CVODES
+  return {Method::dop853, Method::dopri5, Method::bdf, Method::adams};
+#else
+  return {Method::dop853, Method::dopri5};
+#endif
+}
+// CVODES' multistep methods meet rtol 1e-11 with a global error some ten times the
+// explicit ones' (its step sensitivities are those of the continuous solution, to the
+// tolerance), so their bounds are ten times wider.
+double slack(Method m) { return crane3d::isExplicit(m) ? 1.0 : 10.0; }
+
 SolverOptions tight(Method m) {
   SolverOptions o;
   o.method = m;
@@ -229,17 +244,24 @@ SolverOptions tight(Method m) {
 
 }  // namespace
 
-TEST_CASE("oscillator: simulate with dop853 and dopri5 matches the matrix exponential",
-          "[models]") {
+TEST_CASE("oscillator: simulate with every method matches the matrix exponential", "[models]") {
   const OscillatorModel model;
   const Transfer tr;
   const Exact e(model);
-  for (Method m : {Method::dop853, Method::dopri5}) {
-    const auto r = crane3d::simulate(model, tr.x0, tr.t, tr.U, tight(m));
+  // dense output between the breakpoints, against the exponential from the last one
+  const Eigen::VectorXd t_eval = Eigen::VectorXd::LinSpaced(7, 0.05, 1.85);
+  for (Method m : methods()) {
+    INFO(crane3d::methodName(m));
+    const auto r = crane3d::simulate(model, tr.x0, tr.t, tr.U, tight(m), t_eval);
     Eigen::Vector2d x = tr.x0;
     for (int k = 0; k < 10; ++k) {
+      for (Eigen::Index i = 0; i < t_eval.size(); ++i) {
+        if (t_eval[i] < tr.t[k] || t_eval[i] >= tr.t[k + 1]) continue;
+        const Eigen::Vector2d xe = e.step(x, tr.U(k, 0), t_eval[i] - tr.t[k]);
+        CHECK((r.x_eval.row(i).transpose() - xe).norm() <= 1e-9 * slack(m));
+      }
       x = e.step(x, tr.U(k, 0), tr.t[k + 1] - tr.t[k]);
-      CHECK((r.x.row(k + 1).transpose() - x).norm() <= 1e-9);
+      CHECK((r.x.row(k + 1).transpose() - x).norm() <= 1e-9 * slack(m));
     }
   }
 }
@@ -251,11 +273,12 @@ TEST_CASE("oscillator: step and its sensitivities match the closed form", "[mode
   const Eigen::Matrix<double, 1, 1> u = Point<OscillatorModel>::u();
   const double dt = 0.05;
   const Eigen::Matrix3d E = e.aug(dt);
-  for (Method m : {Method::dop853, Method::dopri5}) {
+  for (Method m : methods()) {
+    INFO(crane3d::methodName(m));
     const auto s = crane3d::step(model, x, u, dt, tight(m), StepSensitivity::all);
-    CHECK((s.x - e.step(x, u[0], dt)).norm() <= 1e-11);
-    CHECK((s.dx_dx - E.topLeftCorner<2, 2>()).norm() <= 1e-9);
-    CHECK((s.dx_du - E.topRightCorner<2, 1>()).norm() <= 1e-9);
+    CHECK((s.x - e.step(x, u[0], dt)).norm() <= 1e-11 * slack(m));
+    CHECK((s.dx_dx - E.topLeftCorner<2, 2>()).norm() <= 1e-9 * slack(m));
+    CHECK((s.dx_du - E.topRightCorner<2, 1>()).norm() <= 1e-9 * slack(m));
     // dx+/dp by central differences of the closed form in (m, c, k)
     const auto& p0 = model.params();
     for (int j = 0; j < 3; ++j) {
@@ -266,7 +289,7 @@ TEST_CASE("oscillator: step and its sensitivities match the closed form", "[mode
       };
       const double hp = 1e-5;
       const Eigen::Vector2d fd = (shifted(hp) - shifted(-hp)) / (2 * hp);
-      CHECK((s.dx_dp.col(j) - fd).norm() <= 1e-8);
+      CHECK((s.dx_dp.col(j) - fd).norm() <= 1e-8 * slack(m));
     }
     // a Stepper gives step()'s numbers bit for bit
     crane3d::StepperOf<OscillatorModel> stepper(model, dt, tight(m), StepSensitivity::all);
@@ -282,14 +305,15 @@ TEST_CASE("oscillator: J and its adjoint gradient match Van Loan's closed form",
   const Transfer tr;
   const auto cost = tr.cost();
   const double J_exact = tr.J(model, tr.x0, tr.U);
-  for (Method m : {Method::dop853, Method::dopri5}) {
+  for (Method m : methods()) {
+    INFO(crane3d::methodName(m));
     const auto o = tight(m);
     const auto c = crane3d::evaluateCost(model, tr.x0, tr.t, tr.U, cost, o);
-    CHECK(c.J == Approx(J_exact).epsilon(1e-9));
+    CHECK(c.J == Approx(J_exact).epsilon(1e-9 * slack(m)));
     auto og = o;
     og.param_gradient = true;
     const auto g = crane3d::costGradient(model, tr.x0, tr.t, tr.U, cost, og);
-    CHECK(g.J == Approx(J_exact).epsilon(1e-9));
+    CHECK(g.J == Approx(J_exact).epsilon(1e-9 * slack(m)));
     // central differences of the closed-form J: a route independent of the integrator
     const double h = 1e-6;
     for (int k = 0; k < 10; ++k) {
@@ -330,14 +354,20 @@ TEST_CASE("models: bad input to a model's algorithms is a named error", "[models
   const Eigen::Vector2d bad(std::nan(""), 0.0);
   CHECK_THROWS_AS(crane3d::simulate(model, bad, tr.t, tr.U, tight(Method::dop853)),
                   crane3d::DomainError);
+#ifdef CRANE3D_HAS_CVODES
+  // the CVODES back end checks the state's size too, and refuses a non-finite state
+  o.method = Method::bdf;
+  o.atol_state = Eigen::VectorXd::Constant(8, 1e-9);
+  CHECK_THROWS_WITH(crane3d::costGradient(model, tr.x0, tr.t, tr.U, tr.cost(), o),
+                    Catch::Contains("atol_state has 8 entries; the model has 2 states"));
+  CHECK_THROWS_AS(crane3d::StepperOf<OscillatorModel>(model, 0.05, tight(Method::bdf))(
+                      bad, Eigen::Matrix<double, 1, 1>(0.0)),
+                  crane3d::DomainError);
+#else
   CHECK_THROWS_AS(crane3d::simulate(model, tr.x0, tr.t, tr.U, tight(Method::bdf)),
                   crane3d::UnavailableMethodError);
   CHECK_THROWS_AS(crane3d::StepperOf<OscillatorModel>(model, 0.05, tight(Method::bdf)),
                   crane3d::UnavailableMethodError);
-#ifdef CRANE3D_HAS_CVODES
-  // the CVODES back end serves the crane only: the message names the model
-  CHECK_THROWS_WITH(crane3d::simulate(model, tr.x0, tr.t, tr.U, tight(Method::bdf)),
-                    Catch::Contains("'oscillator'"));
 #endif
   CHECK_THROWS_AS(OscillatorModel(crane3d::test::OscillatorParams{-1.0, 0.1, 1.0}),
                   crane3d::ParameterError);

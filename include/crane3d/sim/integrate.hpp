@@ -8,7 +8,8 @@
 //                   adjoint; restarts for free at every control jump, so several times
 //                   faster on the lab crane (see docs/integration.md).
 // A back end provides simulate / evaluateCost / costGradient on the types of
-// sim/types.hpp; adding one means a Method value and a case below. CVODES is
+// sim/types.hpp, templates on the model; adding one means a Method value, a backend tag
+// and its case in detail::onBackend. CVODES is
 // compiled in where CRANE3D_HAS_CVODES is defined (the crane3d::cvodes CMake target does
 // it and links SUNDIALS); without it, bdf and adams throw UnavailableMethodError and
 // everything else (the explicit methods, step, Stepper, and what stands on them: the
@@ -22,7 +23,7 @@
 
 #include <memory>
 #include <string>
-#include <type_traits>
+#include <utility>
 
 #include "crane3d/sim/erk/integrator.hpp"
 #include "crane3d/sim/types.hpp"
@@ -53,18 +54,54 @@ void checkOutputs(const BasicCostGradient<NX, NU, NP>& r, double T) {
   requireFiniteOutput(r.dJ_dp, "the gradient dJ/dp", T);
 }
 
-// The CVODES back end serves the seed's crane; another model gets the named error.
-template <class Model>
-constexpr bool kCvodesServes =
+// The back ends behind one interface, so that each entry point below names the call once:
+// a backend tag's simulate / evaluateCost / costGradient forward to erk:: or cvodes::.
+template <class Tableau>
+struct ErkBackend {
+  template <class... A>
+  static auto simulate(A&&... a) {
+    return erk::simulate<Tableau>(std::forward<A>(a)...);
+  }
+  template <class... A>
+  static auto evaluateCost(A&&... a) {
+    return erk::evaluateCost<Tableau>(std::forward<A>(a)...);
+  }
+  template <class... A>
+  static auto costGradient(A&&... a) {
+    return erk::costGradient<Tableau>(std::forward<A>(a)...);
+  }
+};
 #ifdef CRANE3D_HAS_CVODES
-    std::is_same_v<Model, CraneModel>;
-#else
-    false;
+struct CvodesBackend {
+  template <class... A>
+  static auto simulate(A&&... a) {
+    return cvodes::simulate(std::forward<A>(a)...);
+  }
+  template <class... A>
+  static auto evaluateCost(A&&... a) {
+    return cvodes::evaluateCost(std::forward<A>(a)...);
+  }
+  template <class... A>
+  static auto costGradient(A&&... a) {
+    return cvodes::costGradient(std::forward<A>(a)...);
+  }
+};
 #endif
-template <class Model>
-[[noreturn]] void cvodesUnavailable(Method m) {
+
+// f(backend) for the back end of method m; without CVODES, bdf and adams are the named
+// error.
+template <class F>
+auto onBackend(Method m, F&& f) {
+  switch (m) {
+    case Method::dop853:
+      return f(ErkBackend<erk::Dop853Tableau>{});
+    case Method::dopri5:
+      return f(ErkBackend<erk::Dopri5Tableau>{});
+    default:
+      break;
+  }
 #ifdef CRANE3D_HAS_CVODES
-  throw UnavailableMethodError(m, Model::kName);
+  return f(CvodesBackend{});
 #else
   throw UnavailableMethodError(m);
 #endif
@@ -81,23 +118,8 @@ TrajectoryOf<Model> simulate(const Model& model, const StateOf<Model>& x0,
                              const Eigen::VectorXd& t_eval = Eigen::VectorXd()) {
   detail::validateProblem(model, x0, t_grid, U, opts);
   detail::validateTimes(t_grid, t_eval);
-  TrajectoryOf<Model> r;
-  switch (opts.method) {
-    case Method::dop853:
-      r = erk::simulate<erk::Dop853Tableau>(model, x0, t_grid, U, opts, t_eval);
-      break;
-    case Method::dopri5:
-      r = erk::simulate<erk::Dopri5Tableau>(model, x0, t_grid, U, opts, t_eval);
-      break;
-    default:
-#ifdef CRANE3D_HAS_CVODES
-      if constexpr (std::is_same_v<Model, CraneModel>) {
-        r = cvodes::simulate(model, x0, t_grid, U, opts, t_eval);
-        break;
-      }
-#endif
-      detail::cvodesUnavailable<Model>(opts.method);
-  }
+  TrajectoryOf<Model> r = detail::onBackend(
+      opts.method, [&](auto be) { return be.simulate(model, x0, t_grid, U, opts, t_eval); });
   detail::checkOutputs(r);
   return r;
 }
@@ -111,23 +133,8 @@ CostResultOf<Model> evaluateCost(const Model& model, const StateOf<Model>& x0,
                                  const SolverOptions& opts = SolverOptions()) {
   detail::validateProblem(model, x0, t_grid, U, opts);
   cost.validate(static_cast<int>(U.rows()));
-  CostResultOf<Model> r;
-  switch (opts.method) {
-    case Method::dop853:
-      r = erk::evaluateCost<erk::Dop853Tableau>(model, x0, t_grid, U, cost, opts);
-      break;
-    case Method::dopri5:
-      r = erk::evaluateCost<erk::Dopri5Tableau>(model, x0, t_grid, U, cost, opts);
-      break;
-    default:
-#ifdef CRANE3D_HAS_CVODES
-      if constexpr (std::is_same_v<Model, CraneModel>) {
-        r = cvodes::evaluateCost(model, x0, t_grid, U, cost, opts);
-        break;
-      }
-#endif
-      detail::cvodesUnavailable<Model>(opts.method);
-  }
+  CostResultOf<Model> r = detail::onBackend(
+      opts.method, [&](auto be) { return be.evaluateCost(model, x0, t_grid, U, cost, opts); });
   detail::checkOutputs(r, t_grid[t_grid.size() - 1]);
   return r;
 }
@@ -142,23 +149,8 @@ CostGradientOf<Model> costGradient(const Model& model, const StateOf<Model>& x0,
                                    const SolverOptions& opts = SolverOptions()) {
   detail::validateProblem(model, x0, t_grid, U, opts);
   cost.validate(static_cast<int>(U.rows()));
-  CostGradientOf<Model> r;
-  switch (opts.method) {
-    case Method::dop853:
-      r = erk::costGradient<erk::Dop853Tableau>(model, x0, t_grid, U, cost, opts);
-      break;
-    case Method::dopri5:
-      r = erk::costGradient<erk::Dopri5Tableau>(model, x0, t_grid, U, cost, opts);
-      break;
-    default:
-#ifdef CRANE3D_HAS_CVODES
-      if constexpr (std::is_same_v<Model, CraneModel>) {
-        r = cvodes::costGradient(model, x0, t_grid, U, cost, opts);
-        break;
-      }
-#endif
-      detail::cvodesUnavailable<Model>(opts.method);
-  }
+  CostGradientOf<Model> r = detail::onBackend(
+      opts.method, [&](auto be) { return be.costGradient(model, x0, t_grid, U, cost, opts); });
   detail::checkOutputs(r, t_grid[t_grid.size() - 1]);
   return r;
 }
@@ -205,10 +197,9 @@ class StepperOf {
       r = (*m.dopri5)(x, u, m.dt, m.which);
     } else {
 #ifdef CRANE3D_HAS_CVODES
-      if constexpr (std::is_same_v<Model, CraneModel>)
-        r = cvodes::step(m.model, x, u, m.dt, m.o, m.which);
+      r = cvodes::step(m.model, x, u, m.dt, m.o, m.which);
 #endif
-      // Impl's constructor refused the other cases
+      // without CVODES, Impl's constructor refused bdf and adams
     }
     detail::requireFiniteOutput(r.x, "x+", m.dt);
     detail::requireFiniteOutput(r.dx_dx, "dx+/dx", m.dt);
@@ -242,8 +233,9 @@ class StepperOf {
         dop853 = std::make_unique<erk::StepWorkspace<erk::Dop853Tableau, Model>>(model, o);
       if (o.method == Method::dopri5)
         dopri5 = std::make_unique<erk::StepWorkspace<erk::Dopri5Tableau, Model>>(model, o);
-      if (!isExplicit(o.method) && !detail::kCvodesServes<Model>)
-        detail::cvodesUnavailable<Model>(o.method);
+#ifndef CRANE3D_HAS_CVODES
+      if (!isExplicit(o.method)) throw UnavailableMethodError(o.method);
+#endif
     }
     Model model;
     double dt;

@@ -145,11 +145,6 @@ class UnavailableMethodError : public std::invalid_argument {
                               " needs the CVODES back end, which this program was built "
                               "without (link crane3d::cvodes, or use dop853 or dopri5)"),
         method_(m) {}
-  // a back end that does not serve this model (yet): model_name says which
-  UnavailableMethodError(Method m, const char* model_name)
-      : std::invalid_argument(std::string("method ") + methodName(m) + " is not available for " +
-                              "the model '" + model_name + "' (use dop853 or dopri5)"),
-        method_(m) {}
   Method method() const noexcept { return method_; }
 
  private:

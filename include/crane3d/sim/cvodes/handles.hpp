@@ -48,14 +48,16 @@ NVectorPtr makeVector(SUNContext ctx, bool fixed) {
   return NVectorPtr(v);
 }
 
-inline MatrixPtr makeMatrix(SUNContext ctx, bool fixed) {
-  SUNMatrix A = fixed ? newFixedMatrix<kNx>(ctx) : SUNDenseMatrix(kNx, kNx, ctx);
+template <int N>
+MatrixPtr makeMatrix(SUNContext ctx, bool fixed) {
+  SUNMatrix A = fixed ? newFixedMatrix<N>(ctx) : SUNDenseMatrix(N, N, ctx);
   if (!A) throw std::bad_alloc();
   return MatrixPtr(A);
 }
 
-inline LinSolPtr makeLinearSolver(N_Vector y, SUNMatrix A, SUNContext ctx, bool fixed) {
-  SUNLinearSolver s = fixed ? FixedLuSolver<kNx>::create(ctx) : SUNLinSol_Dense(y, A, ctx);
+template <int N>
+LinSolPtr makeLinearSolver(N_Vector y, SUNMatrix A, SUNContext ctx, bool fixed) {
+  SUNLinearSolver s = fixed ? FixedLuSolver<N>::create(ctx) : SUNLinSol_Dense(y, A, ctx);
   if (!s) throw std::bad_alloc();
   return LinSolPtr(s);
 }

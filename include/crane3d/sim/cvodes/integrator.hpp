@@ -44,8 +44,9 @@ inline SolverStats readStats(void* mem) {
 }
 
 // One forward CVODES problem with its linear solver and callback context.
-struct ForwardProblem {
-  IntervalContext ctx;
+template <class M>
+struct ForwardProblemOf {
+  IntervalContextOf<M> ctx;
   NVectorPtr atol;
   MatrixPtr A;
   LinSolPtr LS;
@@ -56,13 +57,18 @@ struct ForwardProblem {
   CvodePtr mem;  // declared last: destroyed first
 };
 
-class Session {
+// The SUNDIALS context, its error sink and the problems of one call, for model M.
+template <class M>
+class SessionOf {
  public:
-  Session(const CraneModel& model, const SolverOptions& opts)
+  using ForwardProblem = ForwardProblemOf<M>;
+  static constexpr int nx = M::nx;
+
+  SessionOf(const M& model, const SolverOptions& opts)
       : model_(model), opts_(opts), sunctx_(makeContext(&sink_)) {}
   // the context holds the sink's address
-  Session(const Session&) = delete;
-  Session& operator=(const Session&) = delete;
+  SessionOf(const SessionOf&) = delete;
+  SessionOf& operator=(const SessionOf&) = delete;
 
   SUNContext ctx() const { return sunctx_.get(); }
 
@@ -70,8 +76,8 @@ class Session {
   void clearErrors() { sink_.clear(); }
 
   // Creates and initialises a forward problem at (t0, y0) with control U_k.
-  std::unique_ptr<ForwardProblem> create(double t0, N_Vector y0, const Cost* cost, int k,
-                                         const Control& u) {
+  std::unique_ptr<ForwardProblem> create(double t0, N_Vector y0, const CostOf<M>* cost, int k,
+                                         const ControlOf<M>& u) {
     auto p = std::make_unique<ForwardProblem>();
     p->ctx.model = &model_;
     p->ctx.cost = cost;
@@ -83,31 +89,31 @@ class Session {
     p->mem.reset(mem);
     // set before CVodeCreateB, which copies it into the backward problems (SUNDIALS 6)
     check(*p, attachErrorSink(mem, sink_), t0);
-    check(*p, CVodeInit(mem, &rhs, t0, y0), t0);
+    check(*p, CVodeInit(mem, &rhs<M>, t0, y0), t0);
     check(*p, CVodeSetUserData(mem, &p->ctx), t0);
     if (opts_.atol_state) {
-      p->atol = makeVector<kNx>(ctx(), opts_.fixed_kernels);
-      view<kNx>(p->atol.get()) = *opts_.atol_state;
+      p->atol = makeVector<nx>(ctx(), opts_.fixed_kernels);
+      view<nx>(p->atol.get()) = *opts_.atol_state;
       check(*p, CVodeSVtolerances(mem, opts_.rtol, p->atol.get()), t0);
     } else {
       check(*p, CVodeSStolerances(mem, opts_.rtol, opts_.atol), t0);
     }
-    p->A = makeMatrix(ctx(), opts_.fixed_kernels);
-    p->LS = makeLinearSolver(y0, p->A.get(), ctx(), opts_.fixed_kernels);
+    p->A = makeMatrix<nx>(ctx(), opts_.fixed_kernels);
+    p->LS = makeLinearSolver<nx>(y0, p->A.get(), ctx(), opts_.fixed_kernels);
     check(*p, CVodeSetLinearSolver(mem, p->LS.get(), p->A.get()), t0);
-    check(*p, CVodeSetJacFn(mem, &jac), t0);
+    check(*p, CVodeSetJacFn(mem, &jac<M>), t0);
     if (opts_.h_max > 0) check(*p, CVodeSetMaxStep(mem, opts_.h_max), t0);
     if (cost) {
       p->q = makeVector<1>(ctx(), opts_.fixed_kernels);
       N_VConst(0.0, p->q.get());
-      check(*p, CVodeQuadInit(mem, &quad, p->q.get()), t0);
+      check(*p, CVodeQuadInit(mem, &quad<M>, p->q.get()), t0);
       check(*p, CVodeQuadSStolerances(mem, opts_.rtol, opts_.atol), t0);
       check(*p, CVodeSetQuadErrCon(mem, SUNTRUE), t0);
     }
     return p;
   }
 
-  void setInterval(ForwardProblem& p, int k, const Control& u) {
+  void setInterval(ForwardProblem& p, int k, const ControlOf<M>& u) {
     p.ctx.k = k;
     p.ctx.u = u;
     p.ctx.last_x.setConstant(std::numeric_limits<double>::quiet_NaN());  // u changed
@@ -161,28 +167,33 @@ class Session {
   }
 
  private:
-  const CraneModel& model_;
+  const M& model_;
   const SolverOptions& opts_;
   // One sink for every problem on the context: a Session runs one call at a time, and each
   // failure is read before the next call.
   ErrorSink sink_;
   ContextPtr sunctx_;  // after sink_: destroyed before it
 };
+using ForwardProblem = ForwardProblemOf<CraneModel>;
+using Session = SessionOf<CraneModel>;
 
 // Forward pass over the grid with one reused problem, reinitialised at each breakpoint.
 // Fills x at the grid, optional dense output, and J if a cost is given.
-inline SolverStats forwardPass(const CraneModel& model, const State& x0,
-                               const Eigen::Ref<const Eigen::VectorXd>& t_grid,
-                               const Eigen::Ref<const RowMatrixX2>& U, const SolverOptions& opts,
-                               const Cost* cost, const Eigen::VectorXd* t_eval, RowMatrixX8& x,
-                               RowMatrixX8* x_eval, double* J) {
+template <class M>
+SolverStats forwardPass(const M& model, const StateOf<M>& x0,
+                        const Eigen::Ref<const Eigen::VectorXd>& t_grid,
+                        const Eigen::Ref<const ControlMatrixOf<M>>& U, const SolverOptions& opts,
+                        const CostOf<M>* cost, const Eigen::VectorXd* t_eval, StateMatrixOf<M>& x,
+                        StateMatrixOf<M>* x_eval, double* J) {
+  constexpr int nx = M::nx;
   const int N = static_cast<int>(U.rows());
-  Session s(model, opts);
-  NVectorPtr y = makeVector<kNx>(s.ctx(), opts.fixed_kernels);
-  view<kNx>(y.get()) = x0;
-  x.resize(N + 1, kNx);
+  SessionOf<M> s(model, opts);
+  NVectorPtr y = makeVector<nx>(s.ctx(), opts.fixed_kernels);
+  view<nx>(y.get()) = x0;
+  x.resize(N + 1, nx);
   x.row(0) = x0.transpose();
-  std::unique_ptr<ForwardProblem> p = s.create(t_grid[0], y.get(), cost, 0, U.row(0).transpose());
+  std::unique_ptr<ForwardProblemOf<M>> p =
+      s.create(t_grid[0], y.get(), cost, 0, U.row(0).transpose());
   SolverStats total;
   double h = opts.h_init, Jrun = 0;
   Eigen::Index next_eval = 0;
@@ -200,7 +211,7 @@ inline SolverStats forwardPass(const CraneModel& model, const State& x0,
     }
     s.prepare(*p, t0, t1, total.steps, h);
     if (t_eval && x_eval) {
-      if (!ye) ye = makeVector<kNx>(s.ctx(), opts.fixed_kernels);
+      if (!ye) ye = makeVector<nx>(s.ctx(), opts.fixed_kernels);
       for (; next_eval < t_eval->size() && (*t_eval)[next_eval] < t1; ++next_eval) {
         const double te = (*t_eval)[next_eval];
         // CVODE refuses a tout within 2 roundoffs of t0 (CV_TOO_CLOSE); such a te is t0 to
@@ -208,15 +219,15 @@ inline SolverStats forwardPass(const CraneModel& model, const State& x0,
         const double near =
             4 * std::numeric_limits<double>::epsilon() * std::max(std::abs(t0), std::abs(te));
         if (te <= t0 + near) {
-          x_eval->row(next_eval) = view<kNx>(y.get()).transpose();
+          x_eval->row(next_eval) = view<nx>(y.get()).transpose();
           continue;
         }
         s.advance(*p, te, ye.get(), false);
-        x_eval->row(next_eval) = view<kNx>(ye.get()).transpose();
+        x_eval->row(next_eval) = view<nx>(ye.get()).transpose();
       }
     }
     s.advance(*p, t1, y.get(), false);
-    x.row(k + 1) = view<kNx>(y.get()).transpose();
+    x.row(k + 1) = view<nx>(y.get()).transpose();
     if (cost) {
       double tq = 0;
       s.check(*p, CVodeGetQuad(p->mem.get(), &tq, p->q.get()), t1);
@@ -238,25 +249,27 @@ namespace cvodes {
 
 // Integrates x' = F(x, u) from x0 over t_grid (N + 1 points) with U (N x 2) piecewise
 // constant; t_eval (non-decreasing, within [t_0, t_N]) adds dense output.
-inline Trajectory simulate(const CraneModel& model, const State& x0,
-                           const Eigen::Ref<const Eigen::VectorXd>& t_grid,
-                           const Eigen::Ref<const RowMatrixX2>& U, const SolverOptions& opts,
-                           const Eigen::VectorXd& t_eval) {
-  Trajectory out;
+template <class M>
+TrajectoryOf<M> simulate(const M& model, const StateOf<M>& x0,
+                         const Eigen::Ref<const Eigen::VectorXd>& t_grid,
+                         const Eigen::Ref<const ControlMatrixOf<M>>& U, const SolverOptions& opts,
+                         const Eigen::VectorXd& t_eval) {
+  TrajectoryOf<M> out;
   out.t = t_grid;
   out.t_eval = t_eval;
-  out.x_eval.resize(t_eval.size(), kNx);
+  out.x_eval.resize(t_eval.size(), M::nx);
   out.stats = detail::forwardPass(model, x0, t_grid, U, opts, nullptr, &t_eval, out.x, &out.x_eval,
                                   nullptr);
   return out;
 }
 
 // J alone (one forward pass with the running cost as a quadrature).
-inline CostResult evaluateCost(const CraneModel& model, const State& x0,
-                               const Eigen::Ref<const Eigen::VectorXd>& t_grid,
-                               const Eigen::Ref<const RowMatrixX2>& U, const Cost& cost,
-                               const SolverOptions& opts) {
-  CostResult r;
+template <class M>
+CostResultOf<M> evaluateCost(const M& model, const StateOf<M>& x0,
+                             const Eigen::Ref<const Eigen::VectorXd>& t_grid,
+                             const Eigen::Ref<const ControlMatrixOf<M>>& U, const CostOf<M>& cost,
+                             const SolverOptions& opts) {
+  CostResultOf<M> r;
   r.stats = detail::forwardPass(model, x0, t_grid, U, opts, &cost, nullptr, r.x, nullptr, &r.J);
   return r;
 }
@@ -265,10 +278,11 @@ namespace detail_cv {
 using namespace crane3d::detail;
 
 // What one interval's forward problem with its tape costs, an upper estimate: the CVODES
-// memory and linear solver (measured 18-26 KB) plus the Hermite data of one checkpoint
-// (two vectors per step, allocated up front by CVodeAdjInit).
+// memory and linear solver (measured 18-26 KB on the crane) plus the Hermite data of one
+// checkpoint (two vectors per step, allocated up front by CVodeAdjInit; 160 bytes each for
+// the crane's 8 states, a 96-byte vector header and the data).
 constexpr double kIntervalBytes = 32.0 * 1024;
-constexpr double kCheckpointPointBytes = 2 * 160.0;
+constexpr double checkpointPointBytes(int nx) { return 2 * (96.0 + 8.0 * nx); }
 
 inline long tapePoints(const SolverOptions& o, int k, long last_steps) {
   // CVODES allocates the Hermite data of a whole checkpoint up front (two vectors per
@@ -282,24 +296,26 @@ inline long tapePoints(const SolverOptions& o, int k, long last_steps) {
 // Forward with one tape per interval over [k_begin, k_end) from y (x at t_{k_begin}),
 // then backward over the same intervals, lambda handed on. Fills out.x rows k_begin+1..
 // k_end and adds the running cost to *Jrun.
-inline void tapedBlock(Session& s, const Eigen::Ref<const Eigen::VectorXd>& t_grid,
-                       const Eigen::Ref<const RowMatrixX2>& U, const Cost& cost,
-                       const SolverOptions& opts, int k_begin, int k_end, N_Vector y, double h,
-                       CostGradient& out, State& lam, bool last_block, double* Jrun,
-                       SolverStats& fwd) {
+template <class M>
+void tapedBlock(SessionOf<M>& s, const Eigen::Ref<const Eigen::VectorXd>& t_grid,
+                const Eigen::Ref<const ControlMatrixOf<M>>& U, const CostOf<M>& cost,
+                const SolverOptions& opts, int k_begin, int k_end, N_Vector y, double h,
+                CostGradientOf<M>& out, StateOf<M>& lam, bool last_block, double* Jrun,
+                SolverStats& fwd) {
+  constexpr int nx = M::nx, nu = M::nu, np = M::np, nq = kQuadratures<M>;
   const int n = k_end - k_begin;
-  std::vector<std::unique_ptr<ForwardProblem>> probs(static_cast<std::size_t>(n));
+  std::vector<std::unique_ptr<ForwardProblemOf<M>>> probs(static_cast<std::size_t>(n));
   long last_steps = 0;
   for (int k = k_begin; k < k_end; ++k) {
     const double t0 = t_grid[k], t1 = t_grid[k + 1];
     auto& slot = probs[static_cast<std::size_t>(k - k_begin)];
     slot = s.create(t0, y, &cost, k, U.row(k).transpose());
-    ForwardProblem& p = *slot;
+    ForwardProblemOf<M>& p = *slot;
     s.check(p, CVodeAdjInit(p.mem.get(), tapePoints(opts, k - k_begin, last_steps), CV_HERMITE),
             t0);
     s.prepare(p, t0, t1, fwd.steps, h);
     s.advance(p, t1, y, true);
-    out.x.row(k + 1) = view<kNx>(y).transpose();
+    out.x.row(k + 1) = view<nx>(y).transpose();
     double tq = 0;
     s.check(p, CVodeGetQuad(p.mem.get(), &tq, p.q.get()), t1);
     if (Jrun) *Jrun += N_VGetArrayPointer(p.q.get())[0];
@@ -310,31 +326,31 @@ inline void tapedBlock(Session& s, const Eigen::Ref<const Eigen::VectorXd>& t_gr
   }
   if (last_block) out.J += cost.terminal(out.x.row(U.rows()).transpose(), &lam);
 
-  NVectorPtr yB = makeVector<kNx>(s.ctx(), opts.fixed_kernels);
-  NVectorPtr qB = makeVector<kNq>(s.ctx(), opts.fixed_kernels);
+  NVectorPtr yB = makeVector<nx>(s.ctx(), opts.fixed_kernels);
+  NVectorPtr qB = makeVector<nq>(s.ctx(), opts.fixed_kernels);
   double hB = 0.0;  // the backward pass starts from the solver's estimate
   const int lmm = opts.method == Method::bdf ? CV_BDF : CV_ADAMS;
   for (int k = k_end - 1; k >= k_begin; --k) {
     const double t0 = t_grid[k], t1 = t_grid[k + 1];
     auto& slot = probs[static_cast<std::size_t>(k - k_begin)];
-    ForwardProblem& p = *slot;
+    ForwardProblemOf<M>& p = *slot;
     void* mem = p.mem.get();
     int which = 0;
-    view<kNx>(yB.get()) = lam;
+    view<nx>(yB.get()) = lam;
     N_VConst(0.0, qB.get());
     s.check(p, CVodeCreateB(mem, lmm, &which), t1);
-    s.check(p, CVodeInitB(mem, which, &rhsB, t1, yB.get()), t1);
+    s.check(p, CVodeInitB(mem, which, &rhsB<M>, t1, yB.get()), t1);
     s.check(p, CVodeSetUserDataB(mem, which, &p.ctx), t1);
     if (opts.atol_state) {
       s.check(p, CVodeSVtolerancesB(mem, which, opts.rtol, p.atol.get()), t1);
     } else {
       s.check(p, CVodeSStolerancesB(mem, which, opts.rtol, opts.atol), t1);
     }
-    p.AB = makeMatrix(s.ctx(), opts.fixed_kernels);
-    p.LSB = makeLinearSolver(yB.get(), p.AB.get(), s.ctx(), opts.fixed_kernels);
+    p.AB = makeMatrix<nx>(s.ctx(), opts.fixed_kernels);
+    p.LSB = makeLinearSolver<nx>(yB.get(), p.AB.get(), s.ctx(), opts.fixed_kernels);
     s.check(p, CVodeSetLinearSolverB(mem, which, p.LSB.get(), p.AB.get()), t1);
-    s.check(p, CVodeSetJacFnB(mem, which, &jacB), t1);
-    s.check(p, CVodeQuadInitB(mem, which, &quadB, qB.get()), t1);
+    s.check(p, CVodeSetJacFnB(mem, which, &jacB<M>), t1);
+    s.check(p, CVodeQuadInitB(mem, which, &quadB<M>, qB.get()), t1);
     s.check(p, CVodeQuadSStolerancesB(mem, which, opts.rtol, opts.atol), t1);
     s.check(p, CVodeSetQuadErrConB(mem, which, SUNTRUE), t1);
     s.check(p, CVodeSetMaxNumStepsB(mem, which, std::max(1L, opts.max_steps - out.backward.steps)),
@@ -351,10 +367,10 @@ inline void tapedBlock(Session& s, const Eigen::Ref<const Eigen::VectorXd>& t_gr
     double tret = 0;
     s.check(p, CVodeGetB(mem, which, &tret, yB.get()), t0);
     s.check(p, CVodeGetQuadB(mem, which, &tret, qB.get()), t0);
-    lam = view<kNx>(yB.get());
-    const auto q = view<kNq>(qB.get());
-    out.dJ_dU.row(k) = q.head<kNu>().transpose();
-    out.dJ_dp += q.tail<kNp>();
+    lam = view<nx>(yB.get());
+    const auto q = view<nq>(qB.get());
+    out.dJ_dU.row(k) = q.template head<nu>().transpose();
+    out.dJ_dp += q.template tail<np>();
     out.backward += readStats(memB);
     double hcur = 0;
     CVodeGetCurrentStep(memB, &hcur);
@@ -370,15 +386,17 @@ inline void tapedBlock(Session& s, const Eigen::Ref<const Eigen::VectorXd>& t_gr
 // the tapes are rebuilt block by block from the last block back (a second forward pass;
 // the gradient is then that of the rebuilt trajectory, which agrees with the first to
 // the solver's tolerance).
-inline CostGradient costGradient(const CraneModel& model, const State& x0,
-                                 const Eigen::Ref<const Eigen::VectorXd>& t_grid,
-                                 const Eigen::Ref<const RowMatrixX2>& U, const Cost& cost,
-                                 const SolverOptions& opts) {
+template <class M>
+CostGradientOf<M> costGradient(const M& model, const StateOf<M>& x0,
+                               const Eigen::Ref<const Eigen::VectorXd>& t_grid,
+                               const Eigen::Ref<const ControlMatrixOf<M>>& U,
+                               const CostOf<M>& cost, const SolverOptions& opts) {
   using namespace detail_cv;
+  constexpr int nx = M::nx;
   const int N = static_cast<int>(U.rows());
-  const double fixed = baseGradientBytes(N);
+  const double fixed = baseGradientBytes(N, nx, M::nu);
   checkMemory(fixed, opts, "the gradient's outputs");
-  const double point_bytes = kCheckpointPointBytes;
+  const double point_bytes = checkpointPointBytes(nx);
   if (opts.checkpoint_steps > 0)
     checkMemory(static_cast<double>(opts.checkpoint_steps) * point_bytes + kIntervalBytes, opts,
                 "the checkpoints of one interval (checkpoint_steps)");
@@ -387,30 +405,30 @@ inline CostGradient costGradient(const CraneModel& model, const State& x0,
       point_bytes * static_cast<double>(opts.checkpoint_steps > 0 ? opts.checkpoint_steps : 200);
   const auto block =
       static_cast<int>(std::clamp((opts.memory_limit - fixed) / per_interval, 1.0, 1e9));
-  Session s(model, opts);
-  CostGradient out;
-  out.x.resize(N + 1, kNx);
+  SessionOf<M> s(model, opts);
+  CostGradientOf<M> out;
+  out.x.resize(N + 1, nx);
   out.x.row(0) = x0.transpose();
-  out.dJ_dU.resize(N, kNu);
-  State lam = State::Zero();
-  NVectorPtr y = makeVector<kNx>(s.ctx(), opts.fixed_kernels);
+  out.dJ_dU.resize(N, M::nu);
+  StateOf<M> lam = StateOf<M>::Zero();
+  NVectorPtr y = makeVector<nx>(s.ctx(), opts.fixed_kernels);
   if (N <= block) {
-    view<kNx>(y.get()) = x0;
+    view<nx>(y.get()) = x0;
     double Jrun = 0;
     tapedBlock(s, t_grid, U, cost, opts, 0, N, y.get(), opts.h_init, out, lam, true, &Jrun,
                out.forward);
     out.J += Jrun;
   } else {
     // pass 1: x(t_k) and J without tapes
-    CostResult first;
+    CostResultOf<M> first;
     out.forward =
         forwardPass(model, x0, t_grid, U, opts, &cost, nullptr, first.x, nullptr, &first.J);
     out.J = 0;
-    const RowMatrixX8 xs = first.x;
+    const StateMatrixOf<M> xs = first.x;
     bool last = true;
     for (int k_end = N; k_end > 0; k_end -= block) {
       const int k_begin = std::max(0, k_end - block);
-      view<kNx>(y.get()) = xs.row(k_begin).transpose();
+      view<nx>(y.get()) = xs.row(k_begin).transpose();
       SolverStats re;
       tapedBlock(s, t_grid, U, cost, opts, k_begin, k_end, y.get(),
                  k_begin == 0 ? opts.h_init : 0.0, out, lam, last, nullptr, re);

@@ -11,6 +11,7 @@
 #pragma once
 
 #include <memory>
+#include <type_traits>
 #include <vector>
 
 #include "crane3d/identification/types.hpp"
@@ -42,37 +43,43 @@ struct VectorArray {
   }
 };
 
-using SensMatrix = SensitivityMatrix;
+// columns [dx/dx0 | dx/du | dx/dp (some)] at a fixed maximum size: no heap in the loop
+template <class M>
+using SensMatrixOf =
+    Eigen::Matrix<double, M::nx, Eigen::Dynamic, 0, M::nx, M::nx + M::nu + M::np>;
+using SensMatrix = SensMatrixOf<CraneModel>;
+static_assert(std::is_same_v<SensMatrix, SensitivityMatrix>);
 
 // Integrates over the merged grid segs with sensitivities for the columns [x0 (x0c) | u
 // (uc) | params]; node(segment index, x, S) is called at each piece's end with the state
 // and the sensitivity matrix there. The u columns are dx/du for the control of the
 // current interval; they restart from 0 at each control jump (a step has one interval).
-template <class Node>
-SolverStats sensitivityPass(const CraneModel& model, const State& x0,
+template <class M, class Node>
+SolverStats sensitivityPass(const M& model, const StateOf<M>& x0,
                             const Eigen::Ref<const Eigen::VectorXd>& t_grid,
-                            const Eigen::Ref<const RowMatrixX2>& U,
+                            const Eigen::Ref<const ControlMatrixOf<M>>& U,
                             const std::vector<Segment>& segs, const SolverOptions& opts, int x0c,
                             int uc, const std::vector<int>& params, bool with_sens, Node&& node) {
+  constexpr int nx = M::nx;
   const int np = static_cast<int>(params.size());
   const int Ns = with_sens ? x0c + uc + np : 0;
-  Session s(model, opts);
-  NVectorPtr y = makeVector<kNx>(s.ctx(), opts.fixed_kernels);
-  view<kNx>(y.get()) = x0;
-  std::unique_ptr<ForwardProblem> p =
+  SessionOf<M> s(model, opts);
+  NVectorPtr y = makeVector<nx>(s.ctx(), opts.fixed_kernels);
+  view<nx>(y.get()) = x0;
+  std::unique_ptr<ForwardProblemOf<M>> p =
       s.create(t_grid[0], y.get(), nullptr, 0, U.row(0).transpose());
   void* mem = p->mem.get();
-  SensMatrix S = SensMatrix::Zero(kNx, Ns);
+  SensMatrixOf<M> S = SensMatrixOf<M>::Zero(nx, Ns);
   if (Ns > 0) S.leftCols(x0c).setIdentity();
   VectorArray yS;
   if (Ns > 0) {
     yS = VectorArray(N_VCloneVectorArray(Ns, y.get()), Ns);
-    for (int i = 0; i < Ns; ++i) view<kNx>(yS.v[i]) = S.col(i);
+    for (int i = 0; i < Ns; ++i) view<nx>(yS.v[i]) = S.col(i);
     p->ctx.sens_x0c = x0c;
     p->ctx.sens_uc = uc;
     p->ctx.sens_np = np;
     p->ctx.sens_params = params.data();
-    s.check(*p, CVodeSensInit(mem, Ns, CV_STAGGERED, &sensRhs, yS.v), t_grid[0]);
+    s.check(*p, CVodeSensInit(mem, Ns, CV_STAGGERED, &sensRhs<M>, yS.v), t_grid[0]);
     s.check(*p, CVodeSensEEtolerances(mem), t_grid[0]);
     s.check(*p, CVodeSetSensErrCon(mem, SUNTRUE), t_grid[0]);
   }
@@ -89,7 +96,7 @@ SolverStats sensitivityPass(const CraneModel& model, const State& x0,
       s.setInterval(*p, k_cur, U.row(k_cur).transpose());
       s.check(*p, CVodeReInit(mem, t0, y.get()), t0);
       if (Ns > 0) {
-        for (int c = x0c; c < x0c + uc; ++c) view<kNx>(yS.v[c]).setZero();
+        for (int c = x0c; c < x0c + uc; ++c) view<nx>(yS.v[c]).setZero();
         s.check(*p, CVodeSensReInit(mem, CV_STAGGERED, yS.v), t0);
       }
       s.prepare(*p, t0, t_grid[k_cur + 1], total.steps, h);
@@ -98,9 +105,9 @@ SolverStats sensitivityPass(const CraneModel& model, const State& x0,
     if (Ns > 0) {
       double tret = 0;
       s.check(*p, CVodeGetSens(mem, &tret, yS.v), sg.t1);
-      for (int c = 0; c < Ns; ++c) S.col(c) = view<kNx>(yS.v[c]);
+      for (int c = 0; c < Ns; ++c) S.col(c) = view<nx>(yS.v[c]);
     }
-    node(i, State(view<kNx>(y.get())), S);
+    node(i, StateOf<M>(view<nx>(y.get())), S);
     if (sg.control_jump_after) h = s.lastStep(*p);
   }
   total += readStats(mem);
@@ -130,26 +137,28 @@ inline ResidualResult measurementResiduals(const CraneModel& model, const State&
 }
 
 // x+ = Phi(x, u, dt) with dx+/dx, dx+/du (and dx+/dp) by forward sensitivities.
-inline StepResult step(const CraneModel& model, const State& x, const Control& u, double dt,
-                       const SolverOptions& o, StepSensitivity which) {
+template <class M>
+StepResultOf<M> step(const M& model, const StateOf<M>& x, const ControlOf<M>& u, double dt,
+                     const SolverOptions& o, StepSensitivity which) {
+  constexpr int nx = M::nx, nu = M::nu, np = M::np;
   Eigen::VectorXd t(2);
   t << 0.0, dt;
-  const RowMatrixX2 U = u.transpose();
+  const ControlMatrixOf<M> U = u.transpose();
   detail::Segment one{0.0, dt, 0, 0, 0, true};
   std::vector<int> params;
   if (which == StepSensitivity::all)
-    for (int i = 0; i < kNp; ++i) params.push_back(i);
+    for (int i = 0; i < np; ++i) params.push_back(i);
   const bool sens = which != StepSensitivity::none;
-  StepResult r;
-  r.stats =
-      detail_cv::sensitivityPass(model, x, t, U, {one}, o, kNx, kNu, params, sens,
-                                 [&](std::size_t, const State& xe, const detail_cv::SensMatrix& S) {
-                                   r.x = xe;
-                                   if (!sens) return;
-                                   r.dx_dx = S.leftCols(kNx);
-                                   r.dx_du = S.middleCols(kNx, kNu);
-                                   if (which == StepSensitivity::all) r.dx_dp = S.rightCols(kNp);
-                                 });
+  StepResultOf<M> r;
+  r.stats = detail_cv::sensitivityPass(
+      model, x, t, U, {one}, o, nx, nu, params, sens,
+      [&](std::size_t, const StateOf<M>& xe, const detail_cv::SensMatrixOf<M>& S) {
+        r.x = xe;
+        if (!sens) return;
+        r.dx_dx = S.leftCols(nx);
+        r.dx_du = S.middleCols(nx, nu);
+        if (which == StepSensitivity::all) r.dx_dp = S.rightCols(np);
+      });
   return r;
 }
 
