@@ -10,11 +10,12 @@
 #include <cmath>
 #include <string>
 #include <tuple>
-#include <vector>
 #include <unsupported/Eigen/AutoDiff>
 #include <unsupported/Eigen/MatrixFunctions>
+#include <vector>
 
 #include "crane3d/control/ekf.hpp"
+#include "crane3d/identification/measurements.hpp"
 #include "crane3d/model/concept.hpp"
 #include "crane3d/sim/ensemble.hpp"
 #include "crane3d/sim/integrate.hpp"
@@ -232,7 +233,9 @@ std::vector<Method> methods() {
 // CVODES' multistep methods meet rtol 1e-11 with a global error some ten times the
 // explicit ones' (its step sensitivities are those of the continuous solution, to the
 // tolerance), so their bounds are ten times wider.
-double slack(Method m) { return crane3d::isExplicit(m) ? 1.0 : 10.0; }
+double slack(Method m) {
+  return crane3d::isExplicit(m) ? 1.0 : 10.0;
+}
 
 SolverOptions tight(Method m) {
   SolverOptions o;
@@ -340,6 +343,94 @@ TEST_CASE("oscillator: J and its adjoint gradient match Van Loan's closed form",
       CHECK(g.dJ_dp[j] == Approx(fd).epsilon(1e-6).margin(1e-8));
     }
   }
+}
+
+TEST_CASE(
+    "oscillator: measurement residuals, their Jacobians and the fit's gradient match the "
+    "closed form",
+    "[models]") {
+  const Transfer tr;
+  // q(t) in closed form along the transfer: the exponential from the last breakpoint
+  using Controls = crane3d::RowsOf<1>;
+  auto qAt = [&](const OscillatorModel& m, const Eigen::Vector2d& x0, const Controls& U, double t) {
+    const Exact e(m);
+    Eigen::Vector2d x = x0;
+    for (int k = 0; k < 10; ++k) {
+      const double h = tr.t[k + 1] - tr.t[k];
+      if (t <= tr.t[k] + h) return e.step(x, U(k, 0), t - tr.t[k])[0];
+      x = e.step(x, U(k, 0), h);
+    }
+    return x[0];
+  };
+  // samples off the grid, on it and at both ends, of a stiffer oscillator plus an offset
+  Eigen::VectorXd tm(7);
+  tm << 0.0, 0.13, 0.4, 0.77, 1.2, 1.55, 2.0;
+  const OscillatorModel truth(crane3d::test::OscillatorParams{1.0, 0.3, 9.0});
+  crane3d::RowMatrixXd y(7, 1);
+  for (int i = 0; i < 7; ++i) y(i, 0) = qAt(truth, tr.x0, tr.U, tm[i]) + 0.01 * std::sin(3.0 * i);
+  const double w = 2.0;
+  const crane3d::MeasurementsOf<OscillatorModel> meas(tm, y, {0}, Eigen::VectorXd::Constant(1, w));
+  const OscillatorModel model;
+  auto residuals = [&](const OscillatorModel& m, const Eigen::Vector2d& x0, const Controls& U) {
+    Eigen::VectorXd r(7);
+    for (int i = 0; i < 7; ++i) r[i] = w * (qAt(m, x0, U, tm[i]) - y(i, 0));
+    return r;
+  };
+  auto shifted = [&](int j, double d) {
+    auto p = model.params();
+    (j == 0 ? p.m : j == 1 ? p.c : p.k) += d;
+    return OscillatorModel(p);
+  };
+  const Eigen::VectorXd r_exact = residuals(model, tr.x0, tr.U);
+  const double hd = 1e-6;
+  for (Method m : methods()) {
+    INFO(crane3d::methodName(m));
+    const auto r = crane3d::measurementResiduals(model, tr.x0, tr.t, tr.U, meas, tight(m));
+    CHECK((r.r.col(0) - r_exact).norm() <= 1e-9 * slack(m));
+    CHECK(r.J == Approx(0.5 * r_exact.squaredNorm()).epsilon(1e-9 * slack(m)));
+    for (int i = 0; i < 2; ++i) {
+      Eigen::Vector2d xp = tr.x0, xm = tr.x0;
+      xp[i] += hd;
+      xm[i] -= hd;
+      const Eigen::VectorXd fd =
+          (residuals(model, xp, tr.U) - residuals(model, xm, tr.U)) / (2 * hd);
+      CHECK((r.dr_dx0.col(i) - fd).norm() <= 1e-7 * slack(m));
+    }
+    for (int j = 0; j < 3; ++j) {
+      const Eigen::VectorXd fd =
+          (residuals(shifted(j, hd), tr.x0, tr.U) - residuals(shifted(j, -hd), tr.x0, tr.U)) /
+          (2 * hd);
+      CHECK((r.dr_dp.col(j) - fd).norm() <= 1e-7 * slack(m));
+    }
+    if (!crane3d::isExplicit(m)) {
+      CHECK_THROWS_AS(crane3d::measurementCostGradient(model, tr.x0, tr.t, tr.U, meas, tight(m)),
+                      std::invalid_argument);
+      continue;
+    }
+    auto o = tight(m);
+    o.param_gradient = true;
+    const auto g = crane3d::measurementCostGradient(model, tr.x0, tr.t, tr.U, meas, o);
+    CHECK(g.J == Approx(0.5 * r_exact.squaredNorm()).epsilon(1e-9));
+    auto J = [&](const OscillatorModel& mm, const Eigen::Vector2d& x0, const Controls& U) {
+      return 0.5 * residuals(mm, x0, U).squaredNorm();
+    };
+    for (int k = 0; k < 10; ++k) {
+      Controls Up = tr.U, Um = tr.U;
+      Up(k, 0) += hd;
+      Um(k, 0) -= hd;
+      const double fd = (J(model, tr.x0, Up) - J(model, tr.x0, Um)) / (2 * hd);
+      CHECK(g.dJ_dU(k, 0) == Approx(fd).epsilon(1e-6).margin(1e-9));
+    }
+    for (int j = 0; j < 3; ++j) {
+      const double fd =
+          (J(shifted(j, hd), tr.x0, tr.U) - J(shifted(j, -hd), tr.x0, tr.U)) / (2 * hd);
+      CHECK(g.dJ_dp[j] == Approx(fd).epsilon(1e-6).margin(1e-9));
+    }
+    CHECK((g.dJ_dx0 - r.dr_dx0.transpose() * r.r.col(0)).norm() <= 1e-8);
+  }
+  // an output the model does not have is named
+  CHECK_THROWS_WITH(crane3d::MeasurementsOf<OscillatorModel>(tm, y, {1}),
+                    Catch::Contains("not one of the 1 outputs of the model 'oscillator'"));
 }
 
 TEST_CASE("models: bad input to a model's algorithms is a named error", "[models]") {

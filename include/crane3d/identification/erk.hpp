@@ -18,22 +18,26 @@ namespace crane3d {
 namespace erk {
 
 template <class Tab, class Model>
-ResidualResult measurementResiduals(const Model& model, const State& x0,
-                                    const Eigen::Ref<const Eigen::VectorXd>& t_grid,
-                                    const Eigen::Ref<const RowMatrixX2>& U,
-                                    const Measurements& meas, const SolverOptions& o, bool jacobian,
-                                    const JacobianColumns& columns) {
+ResidualResultOf<Model> measurementResiduals(const Model& model, const StateOf<Model>& x0,
+                                             const Eigen::Ref<const Eigen::VectorXd>& t_grid,
+                                             const Eigen::Ref<const ControlMatrixOf<Model>>& U,
+                                             const MeasurementsOf<Model>& meas,
+                                             const SolverOptions& o, bool jacobian,
+                                             const JacobianColumns& columns) {
+  using State = StateOf<Model>;
+  using Control = ControlOf<Model>;
+  using Record = typename Integrator<Tab, Model>::StepRecord;
   // the tape holds one piece at a time
-  detail::ResidualPass pass(meas, t_grid, x0, o, jacobian, columns);
+  detail::ResidualPassOf<Model> pass(model, meas, t_grid, x0, o, jacobian, columns);
   const std::vector<detail::Segment>& segs = pass.segs;
 
   Integrator<Tab, Model> in(model, o, nullptr);
   Integrator<Tab, Model> tan(model, o, nullptr);
   in.step_budget = o.max_steps;
-  Checkpoint cp;
+  typename Integrator<Tab, Model>::Checkpoint cp;
   cp.h =
       o.h_init > 0 ? o.h_init : in.initialStep(segs[0].t0, segs[0].t1, x0, U.row(0).transpose(), 0);
-  std::vector<StepRecord> tape;
+  std::vector<Record> tape;
   State x = x0;
   double q = 0;
   for (const detail::Segment& sg : segs) {
@@ -41,12 +45,12 @@ ResidualResult measurementResiduals(const Model& model, const State& x0,
     tape.clear();
     in.interval(sg.k, sg.t0, sg.t1, u, x, q, cp, jacobian ? &tape : nullptr, NoDense{},
                 sg.control_jump_after);
-    for (const StepRecord& rec : tape)
+    for (const auto& rec : tape)
       tan.tangentStepColumns(rec, u, pass.S, static_cast<int>(pass.x0c), pass.params.data(),
                              pass.np());
     pass.node(sg.first, sg.last, x, pass.S);
   }
-  ResidualResult& out = pass.out;
+  ResidualResultOf<Model>& out = pass.out;
   out.J = 0.5 * out.r.squaredNorm();
   out.stats = in.stats;
   out.stats.restarts = static_cast<long>(t_grid.size() - 1);
@@ -58,29 +62,34 @@ ResidualResult measurementResiduals(const Model& model, const State& x0,
 // J = 1/2 |r|^2 and its gradient dJ/dU, dJ/dx0, dJ/dp (CostGradient::x holds x(t_k) on
 // t_grid) by the discrete adjoint of the same pass.
 template <class Tab, class Model>
-CostGradient measurementCostGradient(const Model& model, const State& x0,
-                                     const Eigen::Ref<const Eigen::VectorXd>& t_grid,
-                                     const Eigen::Ref<const RowMatrixX2>& U,
-                                     const Measurements& meas, const SolverOptions& o) {
+CostGradientOf<Model> measurementCostGradient(const Model& model, const StateOf<Model>& x0,
+                                              const Eigen::Ref<const Eigen::VectorXd>& t_grid,
+                                              const Eigen::Ref<const ControlMatrixOf<Model>>& U,
+                                              const MeasurementsOf<Model>& meas,
+                                              const SolverOptions& o) {
+  using State = StateOf<Model>;
+  using Control = ControlOf<Model>;
+  using Record = typename Integrator<Tab, Model>::StepRecord;
+  constexpr int nx = Model::nx, nu = Model::nu;
   const Eigen::Index K = meas.samples(), m = meas.width();
   const auto N = static_cast<int>(U.rows());
-  const double fixed = detail::baseGradientBytes(N) +
-                       static_cast<double>(K) * static_cast<double>(m + kNx) * sizeof(double);
+  const double fixed = detail::baseGradientBytes(N, nx, nu) +
+                       static_cast<double>(K) * static_cast<double>(m + nx) * sizeof(double);
   detail::checkMemory(fixed, o, "the gradient's outputs and residuals");
-  detail::ResidualPass pass(meas, t_grid, x0, o, false, JacobianColumns{false, {}});
+  detail::ResidualPassOf<Model> pass(model, meas, t_grid, x0, o, false, JacobianColumns{false, {}});
   const std::vector<detail::Segment>& segs = pass.segs;
-  const ResidualResult& res = pass.out;
+  const ResidualResultOf<Model>& res = pass.out;
 
   Integrator<Tab, Model> in(model, o, nullptr);
   in.step_budget = o.max_steps;
-  Checkpoint cp;
+  typename Integrator<Tab, Model>::Checkpoint cp;
   cp.h =
       o.h_init > 0 ? o.h_init : in.initialStep(segs[0].t0, segs[0].t1, x0, U.row(0).transpose(), 0);
-  std::vector<StepRecord> tape;
+  std::vector<Record> tape;
   std::vector<std::size_t> seg_end(segs.size());
-  const auto tape_cap = static_cast<std::size_t>((o.memory_limit - fixed) / sizeof(StepRecord));
-  CostGradient out;
-  out.x.resize(N + 1, kNx);
+  const auto tape_cap = static_cast<std::size_t>((o.memory_limit - fixed) / sizeof(Record));
+  CostGradientOf<Model> out;
+  out.x.resize(N + 1, nx);
   out.x.row(0) = x0.transpose();
   State x = x0;
   double q = 0;
@@ -89,7 +98,7 @@ CostGradient measurementCostGradient(const Model& model, const State& x0,
     in.interval(sg.k, sg.t0, sg.t1, U.row(sg.k).transpose(), x, q, cp, &tape, NoDense{},
                 sg.control_jump_after);
     if (tape.size() > tape_cap)
-      detail::checkMemory(fixed + static_cast<double>(tape.size()) * sizeof(StepRecord), o,
+      detail::checkMemory(fixed + static_cast<double>(tape.size()) * sizeof(Record), o,
                           "the adjoint's tape of accepted steps");
     seg_end[i] = tape.size();
     if (sg.control_jump_after) out.x.row(sg.k + 1) = x.transpose();
@@ -103,12 +112,13 @@ CostGradient measurementCostGradient(const Model& model, const State& x0,
   const Eigen::VectorXd& w = meas.weights();
   auto jump = [&](Eigen::Index first, Eigen::Index last, State& lam) {
     for (Eigen::Index i = first; i < last; ++i) {
-      measurementOutputs(meas.outputs(), res.x.row(i).transpose(), pass.h, &pass.H);
+      MeasuredOutputs<Model>::evaluate(model, meas.outputs(), res.x.row(i).transpose(), pass.h,
+                                       &pass.H);
       lam += pass.H.transpose() * (w.array() * res.r.row(i).transpose().array()).matrix();
     }
   };
   Integrator<Tab, Model> back(model, o, nullptr);
-  out.dJ_dU.setZero(N, kNu);
+  out.dJ_dU.setZero(N, nu);
   State lam = State::Zero();
   for (std::size_t i = segs.size(); i-- > 0;) {
     const detail::Segment& sg = segs[i];

@@ -4,11 +4,11 @@
 // scheme's forward mode, identification/erk.hpp, or CVODES forward
 // sensitivities, sim/cvodes/sensitivity.hpp) and the gradient of J = 1/2 |r|^2 by
 // the explicit scheme's discrete adjoint. Like integrate.hpp, its bdf / adams path is there
-// where CRANE3D_HAS_CVODES is defined (crane3d::cvodes).
+// where CRANE3D_HAS_CVODES is defined (crane3d::cvodes). Each is a template on the model
+// (model/concept.hpp); a model's log holds the outputs of MeasuredOutputs<M>.
 #pragma once
 
 #include <string>
-#include <type_traits>
 
 #include "crane3d/identification/erk.hpp"
 #include "crane3d/identification/types.hpp"
@@ -19,18 +19,20 @@
 namespace crane3d {
 
 namespace detail {
-template <class R>
-R checkedMeasurementResult(R r, double T) {
+template <int NX>
+BasicResidualResult<NX> checkedMeasurementResult(BasicResidualResult<NX> r, double T) {
   requireFiniteOutput(r.J, "the measurement cost J", T);
-  if constexpr (std::is_same_v<R, ResidualResult>) {
-    requireFiniteOutput(r.r, "the residuals", T);
-    requireFiniteOutput(r.dr_dx0, "dr/dx0", T);
-    requireFiniteOutput(r.dr_dp, "dr/dp", T);
-  } else {
-    requireFiniteOutput(r.dJ_dU, "the gradient dJ/dU", T);
-    requireFiniteOutput(r.dJ_dx0, "the gradient dJ/dx0", T);
-    requireFiniteOutput(r.dJ_dp, "the gradient dJ/dp", T);
-  }
+  requireFiniteOutput(r.r, "the residuals", T);
+  requireFiniteOutput(r.dr_dx0, "dr/dx0", T);
+  requireFiniteOutput(r.dr_dp, "dr/dp", T);
+  return r;
+}
+template <int NX, int NU, int NP>
+BasicCostGradient<NX, NU, NP> checkedMeasurementResult(BasicCostGradient<NX, NU, NP> r, double T) {
+  requireFiniteOutput(r.J, "the measurement cost J", T);
+  requireFiniteOutput(r.dJ_dU, "the gradient dJ/dU", T);
+  requireFiniteOutput(r.dJ_dx0, "the gradient dJ/dx0", T);
+  requireFiniteOutput(r.dJ_dp, "the gradient dJ/dp", T);
   return r;
 }
 }  // namespace detail
@@ -39,18 +41,19 @@ R checkedMeasurementResult(R r, double T) {
 // if jacobian: the forward mode of the explicit scheme (dop853, dopri5; exact for the
 // computed r) or CVODES forward sensitivities (bdf, adams; to the tolerance). Throws what
 // simulate throws, and std::invalid_argument for measurements outside the horizon.
-inline ResidualResult measurementResiduals(const CraneModel& model, const State& x0,
-                                           const Eigen::Ref<const Eigen::VectorXd>& t_grid,
-                                           const Eigen::Ref<const RowMatrixX2>& U,
-                                           const Measurements& meas,
-                                           const SolverOptions& opts = SolverOptions(),
-                                           bool jacobian = true,
-                                           const JacobianColumns& columns = JacobianColumns()) {
+template <class Model>
+ResidualResultOf<Model> measurementResiduals(const Model& model, const StateOf<Model>& x0,
+                                             const Eigen::Ref<const Eigen::VectorXd>& t_grid,
+                                             const Eigen::Ref<const ControlMatrixOf<Model>>& U,
+                                             const MeasurementsOf<Model>& meas,
+                                             const SolverOptions& opts = SolverOptions(),
+                                             bool jacobian = true,
+                                             const JacobianColumns& columns = JacobianColumns()) {
   detail::validateMeasurementProblem(model, x0, t_grid, U, meas, opts);
   for (int p : columns.params)
-    if (p < 0 || p >= kNp)
+    if (p < 0 || p >= Model::np)
       throw std::invalid_argument("JacobianColumns: parameter index " + std::to_string(p) +
-                                  " outside [0, " + std::to_string(kNp) + ")");
+                                  " outside [0, " + std::to_string(Model::np) + ")");
   const double T = t_grid[t_grid.size() - 1];
   if (!isExplicit(opts.method)) {
 #ifdef CRANE3D_HAS_CVODES
@@ -74,11 +77,12 @@ inline ResidualResult measurementResiduals(const CraneModel& model, const State&
 // (dop853, dopri5); with bdf or adams a std::invalid_argument (the CVODES adjoint with
 // jumps at the samples is not provided: measurementResiduals' Jacobian gives the gradient
 // with respect to x0 and p as J_r^T r).
-inline CostGradient measurementCostGradient(const CraneModel& model, const State& x0,
-                                            const Eigen::Ref<const Eigen::VectorXd>& t_grid,
-                                            const Eigen::Ref<const RowMatrixX2>& U,
-                                            const Measurements& meas,
-                                            const SolverOptions& opts = SolverOptions()) {
+template <class Model>
+CostGradientOf<Model> measurementCostGradient(const Model& model, const StateOf<Model>& x0,
+                                              const Eigen::Ref<const Eigen::VectorXd>& t_grid,
+                                              const Eigen::Ref<const ControlMatrixOf<Model>>& U,
+                                              const MeasurementsOf<Model>& meas,
+                                              const SolverOptions& opts = SolverOptions()) {
   detail::validateMeasurementProblem(model, x0, t_grid, U, meas, opts);
   if (!isExplicit(opts.method))
     throw std::invalid_argument(

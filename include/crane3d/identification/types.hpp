@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "crane3d/model/concept.hpp"
 #include "crane3d/model/sensors.hpp"
 #include "crane3d/sim/types.hpp"
 
@@ -78,22 +79,72 @@ inline void measurementOutputs(const std::vector<Output>& which, const State& x,
   }
 }
 
+// What a log of model M can hold: its measurable outputs, their names and h(x) with
+// dh/dx. By default a model's sensor vector (sensor(x, H) of model/concept.hpp), an output
+// being a row index into it; the crane's log holds the outputs of the Output enum above,
+// its velocities among them, which its encoders' sensor vector does not.
+template <class M>
+struct MeasuredOutputs {
+  using Output = int;
+  static constexpr int count = M::ny;
+  static const char* name(Output o) noexcept {
+    return o >= 0 && o < count ? M::sensorNames()[static_cast<std::size_t>(o)] : "?";
+  }
+  static bool valid(Output o) noexcept { return o >= 0 && o < count; }
+  static void evaluate(const M& model, const std::vector<Output>& which, const StateOf<M>& x,
+                       Eigen::Ref<Eigen::VectorXd> y, RowMatrixXd* H) {
+    Eigen::Matrix<double, M::ny, M::nx> Hs;
+    const SensorOf<M> all = model.sensor(x, H ? &Hs : nullptr);
+    if (H) H->resize(static_cast<Eigen::Index>(which.size()), M::nx);
+    for (std::size_t j = 0; j < which.size(); ++j) {
+      const auto r = static_cast<Eigen::Index>(j);
+      y[r] = all[which[j]];
+      if (H) H->row(r) = Hs.row(which[j]);
+    }
+  }
+};
+template <>
+struct MeasuredOutputs<CraneModel> {
+  using Output = crane3d::Output;
+  static constexpr int count = kNumOutputs;
+  static const char* name(Output o) noexcept { return outputName(o); }
+  static bool valid(Output o) noexcept {
+    return static_cast<int>(o) >= 0 && static_cast<int>(o) < count;
+  }
+  static void evaluate(const CraneModel&, const std::vector<Output>& which, const State& x,
+                       Eigen::Ref<Eigen::VectorXd> y, RowMatrixXd* H) {
+    measurementOutputs(which, x, y, H);
+  }
+};
+
 // The measured outputs y (K x m) at times t (K, strictly increasing), for the outputs
-// named, with one weight per output (typically 1 / its noise standard deviation).
-class Measurements {
+// named, with one weight per output (typically 1 / its noise standard deviation), of a run
+// of model M; Measurements is the crane's.
+template <class M>
+class MeasurementsOf {
  public:
-  Measurements(Eigen::VectorXd t, RowMatrixXd y, std::vector<Output> outputs,
-               Eigen::VectorXd weights = Eigen::VectorXd())
+  using Outputs = MeasuredOutputs<M>;
+  using Output = typename Outputs::Output;
+
+  MeasurementsOf(Eigen::VectorXd t, RowMatrixXd y, std::vector<Output> outputs,
+                 Eigen::VectorXd weights = Eigen::VectorXd())
       : t_(std::move(t)), y_(std::move(y)), outputs_(std::move(outputs)), w_(std::move(weights)) {
     const Eigen::Index K = t_.size();
     const auto m = static_cast<Eigen::Index>(outputs_.size());
     if (K < 1) throw std::invalid_argument("Measurements: t has no samples");
     if (m < 1) throw std::invalid_argument("Measurements: no outputs given");
     for (Eigen::Index i = 0; i < m; ++i)
+      if (!Outputs::valid(outputs_[static_cast<std::size_t>(i)]))
+        throw std::invalid_argument(
+            "Measurements: output " + std::to_string(i) + " (" +
+            std::to_string(static_cast<int>(outputs_[static_cast<std::size_t>(i)])) +
+            ") is not one of the " + std::to_string(Outputs::count) + " outputs of the model '" +
+            M::kName + "'");
+    for (Eigen::Index i = 0; i < m; ++i)
       for (Eigen::Index j = 0; j < i; ++j)
         if (outputs_[static_cast<std::size_t>(i)] == outputs_[static_cast<std::size_t>(j)])
           throw std::invalid_argument(std::string("Measurements: output ") +
-                                      outputName(outputs_[static_cast<std::size_t>(i)]) +
+                                      Outputs::name(outputs_[static_cast<std::size_t>(i)]) +
                                       " is listed twice");
     if (y_.rows() != K || y_.cols() != m)
       throw std::invalid_argument("Measurements: y has shape (" + std::to_string(y_.rows()) + ", " +
@@ -110,7 +161,7 @@ class Measurements {
         if (!std::isfinite(y_(k, j)))
           throw std::invalid_argument(
               "Measurements: y[" + std::to_string(k) + ", " + std::to_string(j) + "] (" +
-              outputName(outputs_[static_cast<std::size_t>(j)]) + ") is not finite");
+              Outputs::name(outputs_[static_cast<std::size_t>(j)]) + ") is not finite");
     }
     if (w_.size() == 0) w_.setOnes(m);
     if (w_.size() != m)
@@ -145,31 +196,40 @@ class Measurements {
   std::vector<Output> outputs_;
   Eigen::VectorXd w_;
 };
+using Measurements = MeasurementsOf<CraneModel>;
 
 // Which columns of the residual Jacobian to compute: dr/dx0 or not, and dr/dp for the
-// parameters listed (ParamIndex values; empty: all kNp, in paramNames() order).
+// parameters listed (indices into the model's parameter vector, ParamIndex values for the
+// crane; empty: all np, in paramNames() order).
 struct JacobianColumns {
   bool x0 = true;
   std::vector<int> params;
 };
 
-// Residuals r (K x m, row k at t_k), the states x(t_k) (K x 8), J = 1/2 |r|^2, and with
-// jacobian = true dr/dx0 ((K m) x 8, empty if not asked for) and dr/dp ((K m) x the
+// Residuals r (K x m, row k at t_k), the states x(t_k) (K x nx), J = 1/2 |r|^2, and with
+// jacobian = true dr/dx0 ((K m) x nx, empty if not asked for) and dr/dp ((K m) x the
 // parameters asked for), the row k m + j for r_kj.
-struct ResidualResult {
+template <int NX>
+struct BasicResidualResult {
   RowMatrixXd r;
-  RowMatrixX8 x;
+  RowsOf<NX> x;
   double J = 0.0;
   RowMatrixXd dr_dx0;
   RowMatrixXd dr_dp;
   SolverStats stats;
 };
+using ResidualResult = BasicResidualResult<kNx>;
+template <class M>
+using ResidualResultOf = BasicResidualResult<M::nx>;
 
 namespace detail {
 
 // Sensitivities of the state, columns [dx/dx0 | dx/du | dx/dp (some)]: fixed maximum size,
 // so no heap in the integrators' loops.
-using SensitivityMatrix = Eigen::Matrix<double, kNx, Eigen::Dynamic, 0, kNx, kNx + kNu + kNp>;
+template <class M>
+using SensitivityMatrixOf =
+    Eigen::Matrix<double, M::nx, Eigen::Dynamic, 0, M::nx, M::nx + M::nu + M::np>;
+using SensitivityMatrix = SensitivityMatrixOf<CraneModel>;
 
 // One piece of the merged grid: [t0, t1] inside control interval k; the samples
 // [first, last) are taken at t1.
@@ -213,23 +273,24 @@ inline std::vector<Segment> mergedGrid(const Eigen::Ref<const Eigen::VectorXd>& 
   return segs;
 }
 
-inline void validateMeasurementProblem(const CraneModel& model, const State& x0,
-                                       const Eigen::Ref<const Eigen::VectorXd>& t_grid,
-                                       const Eigen::Ref<const RowMatrixX2>& U,
-                                       const Measurements& meas, const SolverOptions& o) {
+template <class M>
+void validateMeasurementProblem(const M& model, const StateOf<M>& x0,
+                                const Eigen::Ref<const Eigen::VectorXd>& t_grid,
+                                const Eigen::Ref<const ControlMatrixOf<M>>& U,
+                                const MeasurementsOf<M>& meas, const SolverOptions& o) {
   validateProblem(model, x0, t_grid, U, o);
   meas.validate(t_grid);
 }
 
 // The residuals of the samples [seg_first, seg_last) at state x into out.r (and dr/dx0,
 // dr/dp from the sensitivity S = [dx/dx0 (x0c columns) | dx/dp (the rest)] when given).
-template <class Sens>
-void sampleResiduals(const Measurements& meas, Eigen::Index first, Eigen::Index last,
-                     const State& x, ResidualResult& out, const Sens* S, RowMatrixXd& H,
-                     Eigen::VectorXd& h, Eigen::Index x0c = 0) {
+template <class M, class Sens>
+void sampleResiduals(const M& model, const MeasurementsOf<M>& meas, Eigen::Index first,
+                     Eigen::Index last, const StateOf<M>& x, ResidualResultOf<M>& out,
+                     const Sens* S, RowMatrixXd& H, Eigen::VectorXd& h, Eigen::Index x0c = 0) {
   const Eigen::Index m = meas.width();
   if (first == last) return;
-  measurementOutputs(meas.outputs(), x, h, S ? &H : nullptr);
+  MeasuredOutputs<M>::evaluate(model, meas.outputs(), x, h, S ? &H : nullptr);
   const Eigen::VectorXd& w = meas.weights();
   for (Eigen::Index i = first; i < last; ++i) {
     out.x.row(i) = x.transpose();
@@ -245,43 +306,48 @@ void sampleResiduals(const Measurements& meas, Eigen::Index first, Eigen::Index 
 // What every back end's residual pass starts with: the Jacobian's columns, the memory
 // check, the merged grid, the outputs sized, the sensitivity at t_0 (identity on the x0
 // columns) and the residuals of the samples taken at t_0.
-struct ResidualPass {
-  std::vector<int> params;  // the dr/dp columns, ParamIndex values
-  Eigen::Index x0c = 0;     // dr/dx0 columns: 0 or kNx
+template <class M>
+struct ResidualPassOf {
+  static constexpr int nx = M::nx;
+  std::vector<int> params;  // the dr/dp columns, indices into the parameter vector
+  Eigen::Index x0c = 0;     // dr/dx0 columns: 0 or nx
   Eigen::Index at_start = 0;
   std::vector<Segment> segs;
-  ResidualResult out;
-  SensitivityMatrix S;
+  ResidualResultOf<M> out;
+  SensitivityMatrixOf<M> S;
   RowMatrixXd H;  // dh/dx, reused
   Eigen::VectorXd h;
-  const Measurements& meas;
+  const M& model;
+  const MeasurementsOf<M>& meas;
   bool jacobian;
 
-  ResidualPass(const Measurements& m, const Eigen::Ref<const Eigen::VectorXd>& t_grid,
-               const State& x0, const SolverOptions& o, bool jac, const JacobianColumns& columns)
-      : params(columns.params), x0c(columns.x0 ? kNx : 0), meas(m), jacobian(jac) {
+  ResidualPassOf(const M& mod, const MeasurementsOf<M>& m,
+                 const Eigen::Ref<const Eigen::VectorXd>& t_grid, const StateOf<M>& x0,
+                 const SolverOptions& o, bool jac, const JacobianColumns& columns)
+      : params(columns.params), x0c(columns.x0 ? nx : 0), model(mod), meas(m), jacobian(jac) {
     if (params.empty())
-      for (int i = 0; i < kNp; ++i) params.push_back(i);
+      for (int i = 0; i < M::np; ++i) params.push_back(i);
     const Eigen::Index K = m.samples(), w = m.width();
     const auto np = static_cast<Eigen::Index>(params.size());
-    checkMemory(static_cast<double>(K) * static_cast<double>(w + kNx + (jac ? w * (x0c + np) : 0)) *
+    checkMemory(static_cast<double>(K) * static_cast<double>(w + nx + (jac ? w * (x0c + np) : 0)) *
                     sizeof(double),
                 o, "the residuals and their Jacobians");
     segs = mergedGrid(t_grid, m.t(), &at_start);
     out.r.resize(K, w);
-    out.x.resize(K, kNx);
+    out.x.resize(K, nx);
     if (jac) {
       out.dr_dx0.resize(K * w, x0c);
       out.dr_dp.resize(K * w, np);
     }
-    S = SensitivityMatrix::Zero(kNx, x0c + np);
+    S = SensitivityMatrixOf<M>::Zero(nx, x0c + np);
     S.leftCols(x0c).setIdentity();
     h.resize(w);
     node(0, at_start, x0, S);
   }
   // The samples [first, last) taken at state x with sensitivity Sx.
-  void node(Eigen::Index first, Eigen::Index last, const State& x, const SensitivityMatrix& Sx) {
-    sampleResiduals(meas, first, last, x, out, jacobian ? &Sx : nullptr, H, h, x0c);
+  void node(Eigen::Index first, Eigen::Index last, const StateOf<M>& x,
+            const SensitivityMatrixOf<M>& Sx) {
+    sampleResiduals(model, meas, first, last, x, out, jacobian ? &Sx : nullptr, H, h, x0c);
   }
   int np() const { return static_cast<int>(params.size()); }
 };

@@ -282,7 +282,9 @@ using namespace crane3d::detail;
 // checkpoint (two vectors per step, allocated up front by CVodeAdjInit; 160 bytes each for
 // the crane's 8 states, a 96-byte vector header and the data).
 constexpr double kIntervalBytes = 32.0 * 1024;
-constexpr double checkpointPointBytes(int nx) { return 2 * (96.0 + 8.0 * nx); }
+constexpr double checkpointPointBytes(int nx) {
+  return 2 * (96.0 + 8.0 * nx);
+}
 
 inline long tapePoints(const SolverOptions& o, int k, long last_steps) {
   // CVODES allocates the Hermite data of a whole checkpoint up front (two vectors per
@@ -389,8 +391,8 @@ void tapedBlock(SessionOf<M>& s, const Eigen::Ref<const Eigen::VectorXd>& t_grid
 template <class M>
 CostGradientOf<M> costGradient(const M& model, const StateOf<M>& x0,
                                const Eigen::Ref<const Eigen::VectorXd>& t_grid,
-                               const Eigen::Ref<const ControlMatrixOf<M>>& U,
-                               const CostOf<M>& cost, const SolverOptions& opts) {
+                               const Eigen::Ref<const ControlMatrixOf<M>>& U, const CostOf<M>& cost,
+                               const SolverOptions& opts) {
   using namespace detail_cv;
   constexpr int nx = M::nx;
   const int N = static_cast<int>(U.rows());

@@ -11,7 +11,6 @@
 #pragma once
 
 #include <memory>
-#include <type_traits>
 #include <vector>
 
 #include "crane3d/identification/types.hpp"
@@ -43,12 +42,9 @@ struct VectorArray {
   }
 };
 
-// columns [dx/dx0 | dx/du | dx/dp (some)] at a fixed maximum size: no heap in the loop
 template <class M>
-using SensMatrixOf =
-    Eigen::Matrix<double, M::nx, Eigen::Dynamic, 0, M::nx, M::nx + M::nu + M::np>;
-using SensMatrix = SensMatrixOf<CraneModel>;
-static_assert(std::is_same_v<SensMatrix, SensitivityMatrix>);
+using SensMatrixOf = SensitivityMatrixOf<M>;
+using SensMatrix = SensitivityMatrix;
 
 // Integrates over the merged grid segs with sensitivities for the columns [x0 (x0c) | u
 // (uc) | params]; node(segment index, x, S) is called at each piece's end with the state
@@ -119,17 +115,18 @@ SolverStats sensitivityPass(const M& model, const StateOf<M>& x0,
 
 // Residuals of meas along (x0, t_grid, U) and, with jacobian, dr/dx0 and dr/dp for the
 // columns asked for, by CVODES forward sensitivities.
-inline ResidualResult measurementResiduals(const CraneModel& model, const State& x0,
-                                           const Eigen::Ref<const Eigen::VectorXd>& t_grid,
-                                           const Eigen::Ref<const RowMatrixX2>& U,
-                                           const Measurements& meas, const SolverOptions& o,
-                                           bool jacobian, const JacobianColumns& columns) {
-  detail::ResidualPass pass(meas, t_grid, x0, o, jacobian, columns);
+template <class M>
+ResidualResultOf<M> measurementResiduals(const M& model, const StateOf<M>& x0,
+                                         const Eigen::Ref<const Eigen::VectorXd>& t_grid,
+                                         const Eigen::Ref<const ControlMatrixOf<M>>& U,
+                                         const MeasurementsOf<M>& meas, const SolverOptions& o,
+                                         bool jacobian, const JacobianColumns& columns) {
+  detail::ResidualPassOf<M> pass(model, meas, t_grid, x0, o, jacobian, columns);
   const std::vector<detail::Segment>& segs = pass.segs;
-  ResidualResult& out = pass.out;
+  ResidualResultOf<M>& out = pass.out;
   out.stats = detail_cv::sensitivityPass(
       model, x0, t_grid, U, segs, o, static_cast<int>(pass.x0c), 0, pass.params, jacobian,
-      [&](std::size_t i, const State& x, const detail_cv::SensMatrix& S) {
+      [&](std::size_t i, const StateOf<M>& x, const detail_cv::SensMatrixOf<M>& S) {
         pass.node(segs[i].first, segs[i].last, x, S);
       });
   out.J = 0.5 * out.r.squaredNorm();
