@@ -13,9 +13,9 @@
 // that a horizon shorter than the move still sees where the load has to stop.
 //
 // Method: box-constrained differential dynamic programming (iLQR / Gauss-Newton): a
-// backward pass on the step sensitivities A_k = dPhi/dx, B_k = dPhi/du, the 2 x 2 box QP of
-// each stage's control Q-function solved exactly (interior, four edges), the feedback
-// gains on the free directions only, and a backtracking line search on the full nonlinear
+// backward pass on the step sensitivities A_k = dPhi/dx, B_k = dPhi/du (control/box_ddp.hpp:
+// the 2 x 2 box QP of each stage's control Q-function solved exactly, the feedback gains on
+// the free directions only), and a backtracking line search on the full nonlinear
 // rollout. Why DDP and not SQP with real-time iteration: the crane has 2 controls and 8
 // states, so DDP's work per iteration is N small dense factorisations (O(N), no QP of 2N
 // variables to build or condense, no QP solver: Debian has no OSQP or qpOASES for C++),
@@ -62,7 +62,7 @@
 #include <time.h>
 #endif
 
-#include "crane3d/control/box_qp.hpp"
+#include "crane3d/control/box_ddp.hpp"
 #include "crane3d/control/ekf.hpp"
 #include "crane3d/control/lqr.hpp"
 #include "crane3d/model/errors.hpp"
@@ -257,8 +257,8 @@ class MpcOf {
     X_ = StateRows::Zero(N + 1, kNx);
     A_.assign(N, Mat8::Zero());
     B_.assign(N, Mat82::Zero());
-    k_.assign(N, Control::Zero());
-    K_.assign(N, StageGain::Zero());
+    gains_.d.assign(N, Control::Zero());
+    gains_.K.assign(N, StageGain::Zero());
     u_last_.setZero();
     have_plan_ = false;
     ekf_.reset();
@@ -463,7 +463,7 @@ class MpcOf {
         Control u = U_.row(k).transpose();
         if (alpha >= 0) {
           const State dx = x - X_.row(k).transpose();
-          u += alpha * k_[k] + K_[k] * dx;
+          u += alpha * gains_.d[static_cast<size_t>(k)] + gains_.K[static_cast<size_t>(k)] * dx;
           u = u.cwiseMax(o_.u_min).cwiseMin(o_.u_max);
         }
         U.row(k) = u.transpose();
@@ -484,8 +484,9 @@ class MpcOf {
     return std::isfinite(J);
   }
 
-  // Backward pass around (X_, U_, A_, B_): gains k_, K_ and the predicted decrease
-  // terms (dV1 = sum k'Qu, dV2 = sum 0.5 k'Quu k). False if Quu is not positive definite.
+  // Backward pass around (X_, U_, A_, B_) (control/box_ddp.hpp): the steps and gains of
+  // gains_ and the predicted decrease terms (dV1 = sum d'Qu, dV2 = sum 0.5 d'Quu d).
+  // False if Quu + mu I is not positive definite.
   bool backward(long i0, double mu, double& dV1, double& dV2) {
     const int N = o_.horizon;
     const Mat8 Qs = o_.q.asDiagonal();
@@ -494,64 +495,23 @@ class MpcOf {
     State Vx = 2 * Qf_ * (xN - x_ref_.row(refRow(i0 + N)).transpose());
     Mat8 Vxx = 2 * Qf_;
     penalty(xN, &Vx, &Vxx);
-    dV1 = dV2 = 0;
-    for (int k = N - 1; k >= 0; --k) {
-      const State x = X_.row(k).transpose();
-      const Control u = U_.row(k).transpose();
-      State lx = 2 * o_.q.cwiseProduct(x - x_ref_.row(refRow(i0 + k)).transpose());
-      Mat8 lxx = 2 * Qs;
-      penalty(x, &lx, &lxx);
-      const Control lu = 2 * o_.r.cwiseProduct(u - u_ref_.row(refRow(i0 + k)).transpose());
-      const Mat8& A = A_[k];
-      const Mat82& B = B_[k];
-      const Mat82 VB = Vxx * B;
-      const State Qx = lx + A.transpose() * Vx;
-      const Control Qu = lu + B.transpose() * Vx;
-      const Mat8 Qxx = lxx + A.transpose() * Vxx * A;
-      Mat2 Quu = 2 * Rs + B.transpose() * VB;
-      const StageGain Qux = VB.transpose() * A;
-      Quu = 0.5 * (Quu + Quu.transpose());
-      const Mat2 Qr = Quu + mu * Mat2::Identity();
-      const Eigen::LLT<Mat2> llt(Qr);
-      if (llt.info() != Eigen::Success) return false;
-      bool free[kNu];
-      bool all_free = true;
-      const Control d = boxQp<kNu>(Qr, Qu, o_.u_min - u, o_.u_max - u, free);
-      for (int i = 0; i < kNu; ++i) all_free = all_free && free[i];
-      StageGain K = StageGain::Zero();
-      if (all_free) {
-        K = -llt.solve(Qux);
-      } else {
-        // the free directions' gains: the reduced system of the free rows (the clamped
-        // controls have no feedback)
-        int nf = 0;
-        int idx[kNu] = {};
-        for (int i = 0; i < kNu; ++i)
-          if (free[i]) idx[nf++] = i;
-        if (nf == 1) {
-          K.row(idx[0]) = -Qux.row(idx[0]) / Qr(idx[0], idx[0]);
-        } else if constexpr (kNu > 1) {
-          if (nf > 1) {
-            Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kNu, kNu> Hf(nf, nf);
-            Eigen::Matrix<double, Eigen::Dynamic, kNx, 0, kNu, kNx> Gf(nf, kNx);
-            for (int a = 0; a < nf; ++a) {
-              for (int b = 0; b < nf; ++b) Hf(a, b) = Qr(idx[a], idx[b]);
-              Gf.row(a) = Qux.row(idx[a]);
-            }
-            const Eigen::Matrix<double, Eigen::Dynamic, kNx, 0, kNu, kNx> Kf = -Hf.llt().solve(Gf);
-            for (int a = 0; a < nf; ++a) K.row(idx[a]) = Kf.row(a);
-          }
-        }
-      }
-      k_[k] = d;
-      K_[k] = K;
-      dV1 += d.dot(Qu);
-      dV2 += 0.5 * d.dot(Quu * d);
-      Vx = Qx + K.transpose() * (Quu * d) + K.transpose() * Qu + Qux.transpose() * d;
-      Vxx = Qxx + K.transpose() * Quu * K + K.transpose() * Qux + Qux.transpose() * K;
-      Vxx = 0.5 * (Vxx + Vxx.transpose());
-    }
-    return true;
+    const bool ok = boxDdpBackward<kNx, kNu>(
+        N, A_, B_, Vx, Vxx, mu,
+        [&](int k, DdpStage<kNx, kNu>& s) {
+          const State x = X_.row(k).transpose();
+          const Control u = U_.row(k).transpose();
+          s.lx = 2 * o_.q.cwiseProduct(x - x_ref_.row(refRow(i0 + k)).transpose());
+          s.lxx = 2 * Qs;
+          penalty(x, &s.lx, &s.lxx);
+          s.lu = 2 * o_.r.cwiseProduct(u - u_ref_.row(refRow(i0 + k)).transpose());
+          s.luu = 2 * Rs;
+          s.lower = o_.u_min - u;
+          s.upper = o_.u_max - u;
+        },
+        gains_);
+    dV1 = gains_.dV1;
+    dV2 = gains_.dV2;
+    return ok;
   }
 
   // One control step. With a previous plan the first iteration is a real-time
@@ -689,8 +649,7 @@ class MpcOf {
   StateRows X_;
   std::vector<Mat8> A_;
   std::vector<Mat82> B_;
-  std::vector<Control> k_;
-  std::vector<StageGain> K_;
+  DdpGains<kNx, kNu> gains_;  // the last backward pass's steps and gains
   Control u_last_ = Control::Zero();
   bool have_plan_ = false;
   std::vector<MpcStats> history_;  // ring of history_capacity entries
