@@ -1,13 +1,15 @@
 """Compare two builds of the C++ benchmarks in one run: a refactoring's speed gate.
 
-    python bench/compare_builds.py OLD_BUILD NEW_BUILD [--rounds 5] [--filter REGEX ...]
+    python bench/compare_builds.py OLD_BUILD NEW_BUILD [--rounds 5] [--filter REGEX]
 
 OLD_BUILD and NEW_BUILD are CMake build directories with `bench/crane3d_bench_model` and
 `bench/crane3d_bench_integration` (for instance the previous commit in a git worktree and
 this one). The two builds run alternately, round after round, so that the machine's load
 drifts over both alike; the table gives each benchmark's median time per build and the
 ratio new / old of the medians (CPU time: the benchmarks are single-threaded). Exits with
-status 1 when a ratio exceeds --limit.
+status 1 when a ratio exceeds --limit. --filter replaces the default set by the
+crane3d_bench_integration benchmarks it matches (for instance the CVODES rows,
+'^BM_transfer_J(_and_gradient)?/method:[01]/fixed:1/atol:10$').
 """
 
 from __future__ import annotations
@@ -60,11 +62,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--min-time", type=float, default=0.3, help="seconds per benchmark run")
     ap.add_argument("--limit", type=float, default=1.03, help="largest accepted new / old")
+    ap.add_argument(
+        "--filter", help="a Google Benchmark regex over crane3d_bench_integration instead"
+    )
     args = ap.parse_args(argv)
+    sets = {"crane3d_bench_integration": args.filter} if args.filter else DEFAULT
     samples: dict[tuple[str, str], list[float]] = {}
     for r in range(args.rounds):
         for label, build in (("old", args.old), ("new", args.new)):
-            for exe, pattern in DEFAULT.items():
+            for exe, pattern in sets.items():
                 for name, t in run(build / "bench" / exe, pattern, args.min_time).items():
                     samples.setdefault((name, label), []).append(t)
         print(f"round {r + 1}/{args.rounds} done", file=sys.stderr, flush=True)
