@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "crane3d/control/mpc.hpp"
+#include "crane3d/sim/fixed/stepper.hpp"
 #include "crane3d/sim/scenarios.hpp"
 
 namespace {
@@ -250,6 +251,38 @@ void BM_stepper(benchmark::State& st) {
 BENCHMARK(BM_stepper)
     ->ArgNames({"method", "sens", "rtol"})
     ->ArgsProduct({{2}, {0, 1}, {6, 8}})
+    ->Unit(benchmark::kMicrosecond);
+
+// The same step by the fixed-step methods (crane3d/sim/fixed/stepper.hpp): scheme 0 RK4,
+// 1 Gauss-Legendre, 2 Radau IIA, with `stages` and `steps` per dt; x_err is max |x+ - x+_ref|
+// against an rtol 1e-12 DOP853 step from the same state.
+void BM_fixed_step(benchmark::State& st) {
+  const crane3d::CraneModel model;
+  crane3d::FixedStepOptions o;
+  o.scheme = static_cast<crane3d::FixedScheme>(st.range(0));
+  o.stages = static_cast<int>(st.range(1));
+  o.steps = static_cast<int>(st.range(2));
+  o.newton_tol = 1e-10;
+  crane3d::FixedStepper stepper(model, 0.02, o, static_cast<crane3d::StepSensitivity>(st.range(3)));
+  timeStep(st, [&](const crane3d::State& x, const crane3d::Control& u) { return stepper(x, u); });
+  crane3d::State x;
+  x << 0.1, -0.2, 0.08, -0.05, 0.3, -0.1, 0.2, 0.4;
+  const crane3d::Control u(6.0, -4.0);
+  crane3d::SolverOptions ref;
+  ref.rtol = 1e-12;
+  ref.atol = 1e-14;
+  st.counters["x_err"] =
+      (stepper(x, u).x - crane3d::step(model, x, u, 0.02, ref).x).cwiseAbs().maxCoeff();
+}
+BENCHMARK(BM_fixed_step)
+    ->ArgNames({"scheme", "stages", "steps", "sens"})
+    ->Args({0, 4, 1, 1})
+    ->Args({0, 4, 4, 1})
+    ->Args({1, 2, 1, 1})
+    ->Args({2, 1, 1, 1})
+    ->Args({2, 2, 1, 1})
+    ->Args({2, 2, 2, 1})
+    ->Args({2, 3, 1, 1})
     ->Unit(benchmark::kMicrosecond);
 
 // The MPC of include/crane3d/mpc.hpp (N = 25, dt = 50 ms, defaults) in the closed loop of

@@ -15,7 +15,7 @@ catch_discover_tests(crane3d_tests)
 # the core without SUNDIALS (crane3d::crane3d alone): explicit methods, ensembles, EKF, MPC,
 # and the CVODES methods as a named error; built in every configuration
 add_executable(crane3d_core_tests test_core_only.cpp test_models.cpp test_models_mpc.cpp
-                                 test_control_parts.cpp)
+                                 test_control_parts.cpp test_fixed_step.cpp)
 target_link_libraries(crane3d_core_tests PRIVATE crane3d::crane3d crane3d_warnings Catch2::Catch2
   crane3d_test_main)
 catch_discover_tests(crane3d_core_tests)
