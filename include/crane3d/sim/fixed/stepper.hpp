@@ -23,7 +23,8 @@
 //
 // On any model of model/concept.hpp. Errors: std::invalid_argument for bad options or dt,
 // DomainError for an (x, u) outside the domain, IntegrationDomainError when a stage state
-// leaves it, SolverError for Newton's failure. Nothing is printed; no heap in a step.
+// leaves it, SolverError for Newton's failure. Nothing is printed; no heap in a step (the
+// Newton matrices are fixed-size for each stage count).
 #pragma once
 
 #include <Eigen/Core>
@@ -33,6 +34,7 @@
 #include <cstdio>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 
 #include "crane3d/model/concept.hpp"
 #include "crane3d/sim/types.hpp"
@@ -199,31 +201,17 @@ class FixedStepperOf {
     DomainStatus st = model_.tryCalc(d_[0], x, u);
     if (st) st = detail::marginStatus(model_, d_[0], o_.horizontal_margin);
     if (!st) throw DomainError(st);
-    Result r;
-    const bool sens = which_ != StepSensitivity::none;
-    const bool params = which_ == StepSensitivity::all;
-    const int cols = nx + nu + (params ? np : 0);
-    Sens S = Sens::Zero(nx, sens ? cols : 0);
-    if (sens) S.leftCols(nx).setIdentity();
-    const double h = dt_ / o_.steps;
-    State xn = x;
-    for (int n = 0; n < o_.steps; ++n) {
-      const double t = n * h;
-      solveStages(t, h, xn, u, r.stats);
-      if (sens) sensitivity(h, u, params, S, r.stats);
-      State inc = State::Zero();
-      for (int i = 0; i < tab_.s; ++i) inc += tab_.b[i] * K_[i];
-      xn += h * inc;
-      ++r.stats.steps;
+    // the stage count as a compile-time constant: the Newton matrices are fixed-size
+    switch (tab_.s) {
+      case 1:
+        return run<1>(x, u);
+      case 2:
+        return run<2>(x, u);
+      case 3:
+        return run<3>(x, u);
+      default:
+        return run<4>(x, u);
     }
-    detail::requireFiniteOutput(xn, "x+", dt_);
-    r.x = xn;
-    if (sens) {
-      r.dx_dx = S.leftCols(nx);
-      r.dx_du = S.middleCols(nx, nu);
-      if (params) r.dx_dp = S.rightCols(np);
-    }
-    return r;
   }
 
   const Model& model() const noexcept { return model_; }
@@ -233,29 +221,64 @@ class FixedStepperOf {
 
  private:
   static constexpr int kMaxStages = 4;
-  static constexpr int kMaxRows = kMaxStages * nx;
-  using Block = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxRows, kMaxRows>;
-  using Sens = Eigen::Matrix<double, nx, Eigen::Dynamic, 0, nx, nx + nu + np>;
-  using StackedSens =
-      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxRows, nx + nu + np>;
+  static constexpr int kMaxCols = nx + nu + np;
+  using Sens = Eigen::Matrix<double, nx, Eigen::Dynamic, 0, nx, kMaxCols>;
+  template <int S>
+  using Stacked = Eigen::Matrix<double, S * nx, 1>;
+  template <int S>
+  using Newton = Eigen::Matrix<double, S * nx, S * nx>;
+
+  template <int S>
+  Result run(const State& x, const Control& u) {
+    Result r;
+    const bool sens = which_ != StepSensitivity::none;
+    const bool params = which_ == StepSensitivity::all;
+    const int cols = nx + nu + (params ? np : 0);
+    Sens Sx = Sens::Zero(nx, sens ? cols : 0);
+    if (sens) Sx.leftCols(nx).setIdentity();
+    const double h = dt_ / o_.steps;
+    State xn = x;
+    for (int n = 0; n < o_.steps; ++n) {
+      const double t = n * h;
+      if (tab_.is_implicit) {
+        solveStages<S>(t, h, xn, u, r.stats);
+      } else {
+        explicitStages<S>(t, h, xn, u, r.stats);
+      }
+      if (sens) sensitivity<S>(h, u, params, Sx, r.stats);
+      State inc = State::Zero();
+      for (int i = 0; i < S; ++i) inc += tab_.b[i] * K_[i];
+      xn += h * inc;
+      ++r.stats.steps;
+    }
+    detail::requireFiniteOutput(xn, "x+", dt_);
+    r.x = xn;
+    if (sens) {
+      r.dx_dx = Sx.leftCols(nx);
+      r.dx_du = Sx.middleCols(nx, nu);
+      if (params) r.dx_dp = Sx.rightCols(np);
+    }
+    return r;
+  }
 
   // Stage states Y_i = x + h sum_j a_ij K_j and F there, behind the domain checks; the
-  // residual max_i |h (K_i - F_i)| into *residual (R_ holds K - F). A stage outside the
+  // residual max_i |h (K_i - F_i)| into *residual and K - F into R. A stage outside the
   // domain is reported, not thrown: the line search shortens the step instead.
-  DomainStatus evaluate(double h, const State& x, const Control& u, double* residual,
+  template <int S>
+  DomainStatus evaluate(double h, const State& x, const Control& u, double* residual, Stacked<S>& R,
                         SolverStats& stats) {
     *residual = 0;
-    for (int i = 0; i < tab_.s; ++i) {
+    for (int i = 0; i < S; ++i) {
       State y = x;
-      for (int j = 0; j < tab_.s; ++j)
+      for (int j = 0; j < S; ++j)
         if (tab_.a[i][j] != 0.0) y += (h * tab_.a[i][j]) * K_[j];
       Y_[i] = y;
       DomainStatus st = model_.tryCalc(d_[i], y, u);
       if (st) st = detail::marginStatus(model_, d_[i], o_.horizontal_margin);
       if (!st) return st;
       ++stats.rhs_evals;
-      R_.segment(i * nx, nx) = K_[i] - d_[i].f;
-      *residual = std::max(*residual, h * R_.segment(i * nx, nx).cwiseAbs().maxCoeff());
+      R.template segment<nx>(i * nx) = K_[i] - d_[i].f;
+      *residual = std::max(*residual, h * R.template segment<nx>(i * nx).cwiseAbs().maxCoeff());
     }
     if (!std::isfinite(*residual)) {
       DomainStatus st;
@@ -265,76 +288,81 @@ class FixedStepperOf {
     }
     return DomainStatus{};
   }
+  template <int S>
   void jacobians(const Control& u, SolverStats& stats) {
-    for (int i = 0; i < tab_.s; ++i) {
+    for (int i = 0; i < S; ++i) {
       model_.calcDiff(d_[i], Y_[i], u);
       ++stats.jac_evals;
     }
   }
 
-  // M = I - h (a_ij F_x(Y_i)) blocks, from the Jacobians of the last evaluate.
-  void newtonMatrix(double h) {
-    const int s = tab_.s;
-    M_.setIdentity(s * nx, s * nx);
-    for (int i = 0; i < s; ++i)
-      for (int j = 0; j < s; ++j)
+  // M = I - h (a_ij F_x(Y_i)) blocks, from the Jacobians of the last evaluation.
+  template <int S>
+  Newton<S> newtonMatrix(double h) const {
+    Newton<S> M = Newton<S>::Identity();
+    for (int i = 0; i < S; ++i)
+      for (int j = 0; j < S; ++j)
         if (tab_.a[i][j] != 0.0)
-          M_.block(i * nx, j * nx, nx, nx) -= (h * tab_.a[i][j]) * d_[i].df_dx;
-    lu_.compute(M_);
+          M.template block<nx, nx>(i * nx, j * nx) -= (h * tab_.a[i][j]) * d_[i].df_dx;
+    return M;
   }
 
-  void solveStages(double t, double h, const State& x, const Control& u, SolverStats& stats) {
-    const int s = tab_.s;
-    if (!tab_.is_implicit) {
-      // explicit: the stages in order (a is strictly lower)
-      for (int i = 0; i < s; ++i) {
-        State y = x;
-        for (int j = 0; j < i; ++j)
-          if (tab_.a[i][j] != 0.0) y += (h * tab_.a[i][j]) * K_[j];
-        DomainStatus st = model_.tryCalc(d_[i], y, u);
-        if (st) st = detail::marginStatus(model_, d_[i], o_.horizontal_margin);
-        if (!st) throw IntegrationDomainError(-10, "FIXED_DOMAIN_FAIL", t + tab_.c[i] * h, st);
-        Y_[i] = y;
-        K_[i] = d_[i].f;
-        ++stats.rhs_evals;
-      }
-      return;
+  // RK4: the stages in order (a is strictly lower).
+  template <int S>
+  void explicitStages(double t, double h, const State& x, const Control& u, SolverStats& stats) {
+    for (int i = 0; i < S; ++i) {
+      State y = x;
+      for (int j = 0; j < i; ++j)
+        if (tab_.a[i][j] != 0.0) y += (h * tab_.a[i][j]) * K_[j];
+      DomainStatus st = model_.tryCalc(d_[i], y, u);
+      if (st) st = detail::marginStatus(model_, d_[i], o_.horizontal_margin);
+      if (!st) throw IntegrationDomainError(-10, "FIXED_DOMAIN_FAIL", t + tab_.c[i] * h, st);
+      Y_[i] = y;
+      K_[i] = d_[i].f;
+      ++stats.rhs_evals;
     }
+  }
+
+  template <int S>
+  void solveStages(double t, double h, const State& x, const Control& u, SolverStats& stats) {
     // the first guess: every stage's slope is F(x) (the explicit Euler predictor of the
     // stage states), or, where that leaves the domain, zero (every stage state at x)
     DomainStatus st = model_.tryCalc(d_[0], x, u);
     if (!st) throw IntegrationDomainError(-10, "FIXED_DOMAIN_FAIL", t, st);
     ++stats.rhs_evals;
-    for (int i = 0; i < s; ++i) K_[i] = d_[0].f;
+    for (int i = 0; i < S; ++i) K_[i] = d_[0].f;
     const double scale = o_.newton_tol * (1.0 + x.cwiseAbs().maxCoeff());
     double residual = 0;
-    st = evaluate(h, x, u, &residual, stats);
+    Stacked<S> R;
+    st = evaluate<S>(h, x, u, &residual, R, stats);
     if (!st) {
-      for (int i = 0; i < s; ++i) K_[i].setZero();
-      st = evaluate(h, x, u, &residual, stats);
+      for (int i = 0; i < S; ++i) K_[i].setZero();
+      st = evaluate<S>(h, x, u, &residual, R, stats);
       if (!st) throw IntegrationDomainError(-10, "FIXED_DOMAIN_FAIL", t, st);
     }
     for (int it = 0;; ++it) {
       if (residual <= scale) {
-        jacobians(u, stats);  // fresh at the converged stages, for the sensitivities
+        jacobians<S>(u, stats);  // fresh at the converged stages, for the sensitivities
         return;
       }
       if (it == o_.newton_iterations) break;
-      jacobians(u, stats);
-      newtonMatrix(h);
+      jacobians<S>(u, stats);
+      const Eigen::PartialPivLU<Newton<S>> lu(newtonMatrix<S>(h));
       ++stats.lin_setups;
       ++stats.nonlin_iters;
-      dK_ = lu_.solve(-R_.head(s * nx));
+      const Stacked<S> dK = lu.solve(-R);
       // Backtracking on the residual: the smoothed Coulomb friction's tanh(v / v_eps) bends
       // F within 0.01 m/s, where a full Newton step from F(x) overshoots and cycles.
-      std::array<State, kMaxStages> K0 = K_;
+      const std::array<State, kMaxStages> K0 = K_;
       bool accepted = false;
       double alpha = 1.0;
       for (int ls = 0; ls < 12 && !accepted; ++ls, alpha *= 0.5) {
-        for (int i = 0; i < s; ++i) K_[i] = K0[i] + alpha * dK_.segment(i * nx, nx);
+        for (int i = 0; i < S; ++i) K_[i] = K0[i] + alpha * dK.template segment<nx>(i * nx);
         double trial = 0;
-        if (evaluate(h, x, u, &trial, stats) && trial < residual) {
+        Stacked<S> Rt;
+        if (evaluate<S>(h, x, u, &trial, Rt, stats) && trial < residual) {
           residual = trial;
+          R = Rt;
           accepted = true;
         }
       }
@@ -345,34 +373,64 @@ class FixedStepperOf {
     std::snprintf(buf, sizeof buf,
                   "%s with %d stages: Newton did not converge in %d iterations (residual "
                   "%.3g, tolerance %.3g); take more steps per dt or raise newton_iterations",
-                  fixedSchemeName(o_.scheme), s, o_.newton_iterations, residual, scale);
+                  fixedSchemeName(o_.scheme), S, o_.newton_iterations, residual, scale);
     throw SolverError(-4, "FIXED_NEWTON_FAIL", t, buf);
   }
 
-  // S <- S + h sum_i b_i dK_i with M dK = J S + [0 | F_u | F_p] at the converged stages.
-  void sensitivity(double h, const Control& u, bool params, Sens& S, SolverStats& stats) {
-    const int s = tab_.s;
-    const Eigen::Index cols = S.cols();
-    if (!tab_.is_implicit) {
-      for (int i = 0; i < s; ++i) {
-        model_.calcDiff(d_[i], Y_[i], u);
-        ++stats.jac_evals;
-      }
-    }
+  // Sx <- Sx + h sum_i b_i dK_i with M dK = J Sx + [0 | F_u | F_p] at the converged stages;
+  // for RK4 (M block lower triangular) by forward substitution, stage by stage.
+  template <int S>
+  void sensitivity(double h, const Control& u, bool params, Sens& Sx, SolverStats& stats) {
+    const Eigen::Index cols = Sx.cols();
+    if (!tab_.is_implicit) jacobians<S>(u, stats);
     if (params)
-      for (int i = 0; i < s; ++i) model_.calcDiffParams(d_[i], Y_[i], u);
-    newtonMatrix(h);
-    StackedSens rhs(s * nx, cols);
-    for (int i = 0; i < s; ++i) {
-      auto blk = rhs.middleRows(i * nx, nx);
-      blk.noalias() = d_[i].df_dx * S;
-      blk.middleCols(nx, nu) += d_[i].df_du;
-      if (params) blk.rightCols(np) += d_[i].df_dp;
-    }
-    const StackedSens dK = lu_.solve(rhs);
+      for (int i = 0; i < S; ++i) model_.calcDiffParams(d_[i], Y_[i], u);
     Sens inc = Sens::Zero(nx, cols);
-    for (int i = 0; i < s; ++i) inc += tab_.b[i] * dK.middleRows(i * nx, nx);
-    S += h * inc;
+    if (!tab_.is_implicit) {
+      std::array<Sens, kMaxStages> dK;
+      for (int i = 0; i < S; ++i) {
+        Sens dY = Sx;
+        for (int j = 0; j < i; ++j)
+          if (tab_.a[i][j] != 0.0) dY += (h * tab_.a[i][j]) * dK[j];
+        dK[i].noalias() = d_[i].df_dx * dY;
+        addForcing(i, params, dK[i]);
+        inc += tab_.b[i] * dK[i];
+      }
+    } else if (params) {
+      implicitSensitivity<S, kMaxCols>(h, Sx, inc);
+    } else {
+      implicitSensitivity<S, nx + nu>(h, Sx, inc);
+    }
+    Sx += h * inc;
+  }
+
+  // The implicit methods' M dK = J Sx + forcing with C columns at compile time (the solve
+  // of fixed-size blocks; with a dynamic column count GCC 12 warned of unset blocks).
+  template <int S, int C>
+  void implicitSensitivity(double h, const Sens& Sx, Sens& inc) const {
+    using Rhs = Eigen::Matrix<double, S * nx, C>;
+    const Eigen::Matrix<double, nx, C> Sc = Sx;
+    Rhs rhs;
+    for (int i = 0; i < S; ++i) {
+      auto blk = rhs.template middleRows<nx>(i * nx);
+      blk.noalias() = d_[i].df_dx * Sc;
+      addForcing(i, C == kMaxCols, blk);
+    }
+    const Rhs dK = Eigen::PartialPivLU<Newton<S>>(newtonMatrix<S>(h)).solve(rhs);
+    for (int i = 0; i < S; ++i) inc += tab_.b[i] * dK.template middleRows<nx>(i * nx);
+  }
+
+  // dF/du (and, with params, dF/dp) of stage i into its columns of a sensitivity block;
+  // a block of nx + nu columns at compile time has no parameter columns.
+  template <class Blk>
+  void addForcing(int i, bool params, Blk&& blk) const {
+    blk.middleCols(nx, nu) += d_[i].df_du;
+    constexpr int cols = std::decay_t<Blk>::ColsAtCompileTime;
+    if constexpr (cols == Eigen::Dynamic || cols == kMaxCols) {
+      if (params) blk.rightCols(np) += d_[i].df_dp;
+    } else {
+      (void)params;
+    }
   }
 
   Model model_;
@@ -382,11 +440,6 @@ class FixedStepperOf {
   FixedTableau tab_;
   std::array<typename Model::Data, kMaxStages> d_;
   std::array<State, kMaxStages> K_, Y_;
-  Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxRows, 1> R_ =
-      Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxRows, 1>::Zero(kMaxRows);
-  Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxRows, 1> dK_;
-  Block M_;
-  Eigen::PartialPivLU<Block> lu_;
 };
 using FixedStepper = FixedStepperOf<CraneModel>;
 
