@@ -257,6 +257,10 @@ class FixedStepperOf {
       r.dx_dx = Sx.leftCols(nx);
       r.dx_du = Sx.middleCols(nx, nu);
       if (params) r.dx_dp = Sx.rightCols(np);
+      // as the Stepper's: a derivative that is not finite is an error, not a result
+      detail::requireFiniteOutput(r.dx_dx, "dx+/dx", dt_);
+      detail::requireFiniteOutput(r.dx_du, "dx+/du", dt_);
+      detail::requireFiniteOutput(r.dx_dp, "dx+/dp", dt_);
     }
     return r;
   }
