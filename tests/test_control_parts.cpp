@@ -227,30 +227,19 @@ TEST_CASE("box DDP: a stage whose Q_uu is not positive definite fails the pass",
   const std::vector<Eigen::Matrix3d> As(3, p.A);
   const std::vector<Eigen::Matrix<double, 3, 2>> Bs(3, p.B);
   crane3d::DdpGains<3, 2> gains;
-  const bool ok = crane3d::boxDdpBackward<3, 2>(
-      3, As, Bs, Eigen::Vector3d::Zero(), Eigen::Matrix3d::Zero(), 0.0,
-      [&](int, crane3d::DdpStage<3, 2>& s) {
-        s.lx.setZero();
-        s.lxx.setZero();
-        s.lu.setOnes();
-        s.luu = -Eigen::Matrix2d::Identity();
-        s.lower.setConstant(-1);
-        s.upper.setConstant(1);
-      },
-      gains);
-  CHECK_FALSE(ok);
+  auto concave = [](int, crane3d::DdpStage<3, 2>& s) {
+    s.lx.setZero();
+    s.lxx.setZero();
+    s.lu.setOnes();
+    s.luu = -Eigen::Matrix2d::Identity();
+    s.lower.setConstant(-1);
+    s.upper.setConstant(1);
+  };
+  CHECK_FALSE(crane3d::boxDdpBackward<3, 2>(3, As, Bs, Eigen::Vector3d::Zero(),
+                                            Eigen::Matrix3d::Zero(), 0.0, concave, gains));
   // mu makes it positive definite again
-  CHECK(crane3d::boxDdpBackward<3, 2>(
-      3, As, Bs, Eigen::Vector3d::Zero(), Eigen::Matrix3d::Zero(), 2.0,
-      [&](int, crane3d::DdpStage<3, 2>& s) {
-        s.lx.setZero();
-        s.lxx.setZero();
-        s.lu.setOnes();
-        s.luu = -Eigen::Matrix2d::Identity();
-        s.lower.setConstant(-1);
-        s.upper.setConstant(1);
-      },
-      gains));
+  CHECK(crane3d::boxDdpBackward<3, 2>(3, As, Bs, Eigen::Vector3d::Zero(), Eigen::Matrix3d::Zero(),
+                                      2.0, concave, gains));
 }
 
 TEST_CASE("box QP: the result satisfies the KKT conditions for 1, 2 and 3 inputs", "[control]") {

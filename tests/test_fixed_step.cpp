@@ -78,13 +78,8 @@ Eigen::Matrix3d stabilityFunction(const Variant& v, const Eigen::Matrix3d& Z) {
 
 // (x+, u) = R(h Maug)^n (x, u) for the oscillator with u held
 Eigen::Matrix3d closedForm(const Variant& v, const OscillatorModel& model, double dt, int n) {
-  const auto& p = model.params();
-  Eigen::Matrix3d Maug = Eigen::Matrix3d::Zero();
-  Maug(0, 1) = 1;
-  Maug(1, 0) = -p.k / p.m;
-  Maug(1, 1) = -p.c / p.m;
-  Maug(1, 2) = 1 / p.m;
-  const Eigen::Matrix3d R = stabilityFunction(v, Maug * (dt / n));
+  const Eigen::Matrix3d R =
+      stabilityFunction(v, crane3d::test::augmentedDynamics(model) * (dt / n));
   Eigen::Matrix3d E = Eigen::Matrix3d::Identity();
   for (int i = 0; i < n; ++i) E = R * E;
   return E;
@@ -171,19 +166,24 @@ TEST_CASE("fixed step: the crane's sensitivities are central differences of its 
     const auto r = step(x, u);
     crane3d::FixedStepper plain(model, dt, o);
     const double h = 1e-6;
-    for (int j = 0; j < 8; ++j) {
+    // column j of (x, u) by central differences of x+
+    auto central = [&](int j) {
       crane3d::State xp = x, xm = x;
-      xp[j] += h;
-      xm[j] -= h;
-      const crane3d::State fd = (plain(xp, u).x - plain(xm, u).x) / (2 * h);
-      CHECK((r.dx_dx.col(j) - fd).norm() <= 1e-6 * (1 + fd.norm()));
-    }
-    for (int j = 0; j < 2; ++j) {
       crane3d::Control up = u, um = u;
-      up[j] += h;
-      um[j] -= h;
-      const crane3d::State fd = (plain(x, up).x - plain(x, um).x) / (2 * h);
-      CHECK((r.dx_du.col(j) - fd).norm() <= 1e-6 * (1 + fd.norm()));
+      if (j < 8) {
+        xp[j] += h;
+        xm[j] -= h;
+      } else {
+        up[j - 8] += h;
+        um[j - 8] -= h;
+      }
+      return crane3d::State((plain(xp, up).x - plain(xm, um).x) / (2 * h));
+    };
+    for (int j = 0; j < 10; ++j) {
+      const crane3d::State d = central(j);
+      const crane3d::State col =
+          j < 8 ? crane3d::State(r.dx_dx.col(j)) : crane3d::State(r.dx_du.col(j - 8));
+      CHECK((col - d).norm() <= 1e-6 * (1 + d.norm()));
     }
     const auto p0 = model.params().vector();
     for (int j = 0; j < crane3d::kNp; ++j) {

@@ -152,19 +152,14 @@ namespace {
 // The closed form of the oscillator x' = A x + B u with u held: x(h) = e^{A h} x0 +
 // int_0^h e^{A s} ds B u, both blocks of one exponential of [[A, B], [0, 0]] h.
 struct Exact {
+  Eigen::Matrix3d M;  // [[A, B], [0, 0]]
   Eigen::Matrix2d A;
   Eigen::Vector2d B;
-  explicit Exact(const OscillatorModel& m) {
-    const auto& p = m.params();
-    A << 0, 1, -p.k / p.m, -p.c / p.m;
-    B << 0, 1 / p.m;
-  }
-  Eigen::Matrix3d aug(double h) const {
-    Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
-    M.topLeftCorner<2, 2>() = A;
-    M.topRightCorner<2, 1>() = B;
-    return Eigen::Matrix3d((M * h).exp());
-  }
+  explicit Exact(const OscillatorModel& m)
+      : M(crane3d::test::augmentedDynamics(m)),
+        A(M.topLeftCorner<2, 2>()),
+        B(M.topRightCorner<2, 1>()) {}
+  Eigen::Matrix3d aug(double h) const { return Eigen::Matrix3d((M * h).exp()); }
   Eigen::Vector2d step(const Eigen::Vector2d& x, double u, double h) const {
     const Eigen::Matrix3d E = aug(h);
     return E.topLeftCorner<2, 2>() * x + E.topRightCorner<2, 1>() * u;

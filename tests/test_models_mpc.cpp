@@ -48,13 +48,7 @@ Mpc::Options options() {
 
 // x+ = Ad x + Bd u for u held over dt: the exponential of [[A, B], [0, 0]] dt
 void discretise(const OscillatorModel& model, double dt, Mat2& Ad, Vec2& Bd) {
-  const auto& p = model.params();
-  Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
-  M(0, 1) = 1.0;
-  M(1, 0) = -p.k / p.m;
-  M(1, 1) = -p.c / p.m;
-  M(1, 2) = 1.0 / p.m;
-  const Eigen::Matrix3d E = (M * dt).exp();
+  const Eigen::Matrix3d E = (crane3d::test::augmentedDynamics(model) * dt).exp();
   Ad = E.topLeftCorner<2, 2>();
   Bd = E.topRightCorner<2, 1>();
 }

@@ -143,5 +143,18 @@ using OscillatorModel = OscillatorModelTpl<double>;
 using OscillatorParams = OscillatorParamsTpl<double>;
 static_assert(requireModel<OscillatorModel>());
 
+// The closed-form references' generator: z' = [[A, B], [0, 0]] z for z = (q, qdot, u) with
+// u held, written from the equation of motion m q'' + c q' + k q = u (not from calc), so
+// that the tests' exponentials and stability functions are an independent route.
+inline Eigen::Matrix3d augmentedDynamics(const OscillatorModel& model) {
+  const auto& p = model.params();
+  Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
+  M(0, 1) = 1.0;
+  M(1, 0) = -p.k / p.m;
+  M(1, 1) = -p.c / p.m;
+  M(1, 2) = 1.0 / p.m;
+  return M;
+}
+
 }  // namespace test
 }  // namespace crane3d

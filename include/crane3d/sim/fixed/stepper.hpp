@@ -273,14 +273,8 @@ class FixedStepperOf {
                         SolverStats& stats) {
     *residual = 0;
     for (int i = 0; i < S; ++i) {
-      State y = x;
-      for (int j = 0; j < S; ++j)
-        if (tab_.a[i][j] != 0.0) y += (h * tab_.a[i][j]) * K_[j];
-      Y_[i] = y;
-      DomainStatus st = model_.tryCalc(d_[i], y, u);
-      if (st) st = detail::marginStatus(model_, d_[i], o_.horizontal_margin);
+      const DomainStatus st = stage<S>(i, S, h, x, u, stats);
       if (!st) return st;
-      ++stats.rhs_evals;
       R.template segment<nx>(i * nx) = K_[i] - d_[i].f;
       *residual = std::max(*residual, h * R.template segment<nx>(i * nx).cwiseAbs().maxCoeff());
     }
@@ -311,19 +305,28 @@ class FixedStepperOf {
     return M;
   }
 
-  // RK4: the stages in order (a is strictly lower).
+  // Stage i: Y_i = x + h sum_{j < upto} a_ij K_j and calc there into d_[i], behind the
+  // domain checks (RK4 passes upto = i: a is strictly lower).
+  template <int S>
+  DomainStatus stage(int i, int upto, double h, const State& x, const Control& u,
+                     SolverStats& stats) {
+    State y = x;
+    for (int j = 0; j < upto; ++j)
+      if (tab_.a[i][j] != 0.0) y += (h * tab_.a[i][j]) * K_[j];
+    Y_[i] = y;
+    DomainStatus st = model_.tryCalc(d_[i], y, u);
+    if (st) st = detail::marginStatus(model_, d_[i], o_.horizontal_margin);
+    if (st) ++stats.rhs_evals;
+    return st;
+  }
+
+  // RK4: the stages in order.
   template <int S>
   void explicitStages(double t, double h, const State& x, const Control& u, SolverStats& stats) {
     for (int i = 0; i < S; ++i) {
-      State y = x;
-      for (int j = 0; j < i; ++j)
-        if (tab_.a[i][j] != 0.0) y += (h * tab_.a[i][j]) * K_[j];
-      DomainStatus st = model_.tryCalc(d_[i], y, u);
-      if (st) st = detail::marginStatus(model_, d_[i], o_.horizontal_margin);
+      const DomainStatus st = stage<S>(i, i, h, x, u, stats);
       if (!st) throw IntegrationDomainError(-10, "FIXED_DOMAIN_FAIL", t + tab_.c[i] * h, st);
-      Y_[i] = y;
       K_[i] = d_[i].f;
-      ++stats.rhs_evals;
     }
   }
 
